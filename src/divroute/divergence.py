@@ -1,0 +1,398 @@
+"""Reduced f-divergence distances d_f(y, z) of eq. (4), one-to-all fields and site matrices.
+
+``d_f(y, z) = sum_j phi_j(y) f(phi_j(z) / phi_j(y))`` with ``y`` the *target*; the argument
+order matters because the reduced distance is not symmetric.
+
+Zeros, deliberately
+-------------------
+Boundary vertices have exactly-zero coordinates (the box basis gives them a single 1).  A term
+with ``phi_j(y) > 0`` and ``phi_j(z) = 0`` is ``phi_j(y) f(0)``; one with ``phi_j(y) = 0`` and
+``phi_j(z) > 0`` is ``phi_j(z) f*(0)`` where ``f*(0) = lim_{t->inf} f(t) / t``; one with both
+zero is 0.  So KL (``f(0) = +inf``) is ``+inf`` at boundary vertices for every interior target:
+the walker is never drawn onto the boundary.  No numpy warning is raised on the way.  Interior
+coordinates are floored at :data:`divroute.coordinates.COORD_FLOOR` (1e-300) by the coordinate
+solver, so their logarithms stay finite (>= -690.8).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ParameterError
+
+NAMES = ("kl", "rkl", "hellinger", "chi2", "l2")
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """A strictly convex f with f(1) = 0, and how to evaluate its reduced divergence.
+
+    Attributes
+    ----------
+    name : str
+    f : callable, vectorised on positive float64 arrays
+    f0 : float, ``f(0)`` (the term's value per unit ``phi_j(y)`` when ``phi_j(z) = 0``)
+    fstar0 : float, ``lim_{t->inf} f(t)/t`` (per unit ``phi_j(z)`` when ``phi_j(y) = 0``)
+    transform : str or None, the stored per-vertex transform of the fast one-to-all field
+        (``"log"``, ``"sqrt"``, ``"square"``, ``"phi"``, ``"l2"``) or None for elementwise.
+    """
+
+    name: str
+    f: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+    f0: float
+    fstar0: float
+    transform: str | None = None
+
+    @property
+    def is_divergence(self) -> bool:
+        return self.name != "l2"
+
+    def __repr__(self) -> str:
+        return f"Divergence({self.name!r})"
+
+
+def _kl(x):
+    return -np.log(x)
+
+
+def _rkl(x):
+    return x * np.log(x)
+
+
+def _hellinger(x):
+    return 2.0 * (1.0 - np.sqrt(x))
+
+
+def _chi2(x):
+    return x * x - 1.0
+
+
+KL = Divergence("kl", _kl, np.inf, 0.0, "log")
+RKL = Divergence("rkl", _rkl, 0.0, np.inf, "phi")
+HELLINGER = Divergence("hellinger", _hellinger, 2.0, 0.0, "sqrt")
+CHI2 = Divergence("chi2", _chi2, -1.0, np.inf, "square")
+#: The L2 distance between the (reduced) Poisson kernels, Fig. 1 left; not a divergence, and
+#: trapped in local minima on complex domains.  See :func:`l2_distance`.
+L2 = Divergence("l2", lambda x: (x - 1.0) ** 2, 1.0, np.inf, "l2")
+_BUILTIN = {d.name: d for d in (KL, RKL, HELLINGER, CHI2, L2)}
+ALIASES = {
+    "kullback-leibler": "kl",
+    "reverse-kl": "rkl",
+    "h": "hellinger",
+    "chi-squared": "chi2",
+    "chisq": "chi2",
+}
+
+
+def custom(
+    f: Callable,
+    *,
+    name: str = "custom",
+    f0: float | None = None,
+    fstar0: float | None = None,
+    check: bool = True,
+) -> Divergence:
+    """A user-supplied strictly convex ``f`` with ``f(1) = 0``.
+
+    ``f0`` defaults to ``f(0)`` when that is finite and to ``+inf`` otherwise; ``fstar0``
+    (``lim f(t)/t``) defaults to ``+inf`` unless ``f(t)/t`` has settled at t = 1e8 and 1e12.
+    With ``check`` the function is probed on a grid: ``f(1) = 0`` and strict midpoint
+    convexity must hold, otherwise :class:`ParameterError` says which failed.
+    """
+    if not callable(f):
+        raise ParameterError(f"divergence must be a name or a callable, got {type(f).__name__}")
+    with np.errstate(all="ignore"):
+        try:
+            one = float(np.asarray(f(np.array([1.0])), dtype=np.float64).ravel()[0])
+        except Exception as exc:  # noqa: BLE001 - a user's function may raise anything
+            raise ParameterError(f"the divergence function failed on x = 1: {exc}") from exc
+        if check:
+            if not abs(one) <= 1e-9:
+                raise ParameterError(f"a divergence needs f(1) = 0, got f(1) = {one:.6g}")
+            x = np.geomspace(1e-6, 1e6, 241)
+            h = 1e-3 * x
+            try:
+                fx = np.asarray(f(x), dtype=np.float64)
+                fl = np.asarray(f(x - h), dtype=np.float64)
+                fr = np.asarray(f(x + h), dtype=np.float64)
+            except Exception as exc:  # noqa: BLE001
+                raise ParameterError(
+                    f"the divergence function failed on a test grid: {exc}"
+                ) from exc
+            second = fl + fr - 2 * fx
+            ok = np.isfinite(second)
+            tol = 1e-12 * (np.abs(fl) + np.abs(fr) + 2 * np.abs(fx))
+            if (
+                not np.any(ok)
+                or np.any(second[ok] <= -tol[ok])
+                or np.count_nonzero(second[ok] > tol[ok]) < 0.5 * ok.sum()
+            ):
+                bad = x[ok][np.argmin(second[ok])] if np.any(ok) else float("nan")
+                raise ParameterError(
+                    f"the divergence function must be strictly convex; it is not near x = {bad:.3g}"
+                )
+        if f0 is None:
+            v = float(np.asarray(f(np.array([0.0])), dtype=np.float64).ravel()[0])
+            f0 = v if np.isfinite(v) else np.inf
+        if fstar0 is None:
+            a = float(np.asarray(f(np.array([1e8])), dtype=np.float64)[0]) / 1e8
+            b = float(np.asarray(f(np.array([1e12])), dtype=np.float64)[0]) / 1e12
+            fstar0 = (
+                b
+                if np.isfinite(a) and np.isfinite(b) and abs(a - b) <= 1e-3 * (1 + abs(b))
+                else np.inf
+            )
+    return Divergence(name, f, float(f0), float(fstar0), None)
+
+
+def get_divergence(spec: str | Callable | Divergence) -> Divergence:
+    """A :class:`Divergence` from a name (``kl, rkl, hellinger, chi2, l2``) or a callable f."""
+    if isinstance(spec, Divergence):
+        return spec
+    if isinstance(spec, str):
+        key = ALIASES.get(spec.lower(), spec.lower())
+        if key in _BUILTIN:
+            return _BUILTIN[key]
+        raise ParameterError(
+            f"divergence must be one of {', '.join(NAMES)} or a callable f, got {spec!r}"
+        )
+    return custom(spec)
+
+
+def _terms(div: Divergence, y: NDArray[np.float64], Z: NDArray[np.float64]):
+    """Elementwise ``y_j f(z_j / y_j)`` with the zero conventions of the module docstring."""
+    with np.errstate(all="ignore"):
+        yb = np.broadcast_to(y, Z.shape)
+        both = (yb > 0) & (Z > 0)
+        ratio = np.where(both, Z / np.where(yb > 0, yb, 1.0), 1.0)
+        T = np.where(both, yb * div.f(ratio), 0.0)
+        zy = (Z == 0) & (yb > 0)
+        if np.any(zy):
+            T = np.where(zy, yb * div.f0 if np.isfinite(div.f0) else np.inf, T)
+        yz = (yb == 0) & (Z > 0)
+        if np.any(yz):
+            T = np.where(yz, Z * div.fstar0 if np.isfinite(div.fstar0) else np.inf, T)
+    return T
+
+
+def naive_distance(
+    div: Divergence | str,
+    y: ArrayLike,
+    Z: ArrayLike,
+    segment_lengths: ArrayLike | None = None,
+    chunk: int = 65536,
+) -> NDArray[np.float64]:
+    """The plain double-precision formula (4): ``d_f(y, z)`` for every row z of Z.
+
+    Parameters
+    ----------
+    div : Divergence or name
+    y : (n,) coordinates of the target
+    Z : (N, n) coordinates of the points
+    segment_lengths : (n,), only for ``"l2"`` (see :func:`l2_distance`)
+
+    Returns
+    -------
+    d : (N,) float64 (``+inf`` where a zero coordinate makes it so)
+    """
+    div = get_divergence(div)
+    y = np.asarray(y, dtype=np.float64)
+    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    if div.name == "l2":
+        return l2_distance(y, Z, segment_lengths)
+    out = np.empty(len(Z))
+    for a in range(0, len(Z), chunk):
+        with np.errstate(all="ignore"):
+            out[a : a + chunk] = _terms(div, y, Z[a : a + chunk]).sum(axis=1)
+    return out
+
+
+def l2_distance(y, Z, segment_lengths=None) -> NDArray[np.float64]:
+    """Squared L2 distance between reduced Poisson kernels, ``sum_j (z_j - y_j)^2 / w_j``.
+
+    The kernel's density on segment j is ``phi_j / |E_j|``, so integrating the squared
+    difference gives weights ``w_j = |E_j| / perimeter`` (default: all equal to 1/n).
+    """
+    y = np.asarray(y, dtype=np.float64)
+    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    w = _l2_weights(segment_lengths, y.shape[-1])
+    return (((Z - y) ** 2) / w).sum(axis=1)
+
+
+def _l2_weights(segment_lengths, n):
+    if segment_lengths is None:
+        return np.full(n, 1.0 / n)
+    s = np.asarray(segment_lengths, dtype=np.float64)
+    return s / s.sum()
+
+
+class FieldEvaluator:
+    """Fast one-to-all distance fields from transformed coordinates stored once as float32.
+
+    Parameters
+    ----------
+    Phi : (k, n) float64, the coordinates of all vertices
+    div : Divergence or name
+    segment_lengths : (n,), used by ``"l2"``
+
+    Notes
+    -----
+    Strategy: every built-in divergence is affine in one transform ``T(Phi)``:
+
+    * KL:        ``d = sum y log y - log(Phi) @ y``
+    * Hellinger: ``d = 2 sum y - 2 sqrt(Phi) @ sqrt(y)``
+    * chi2:      ``d = Phi^2 @ (1/y) - sum y``
+    * reverse KL: ``d = rowsum(Phi log Phi) - Phi @ log y``
+    * L2:        ``d = |T|^2 - 2 T @ (y / sqrt w) + |y / sqrt w|^2`` with ``T = Phi / sqrt w``
+
+    so a field is one float32 matrix-vector product (BLAS sgemv).  Exact zeros of Phi are kept
+    out of the product (stored as 0) and reinstated as the ``f(0)`` term by a sparse product
+    with their indicator.  A generic f is evaluated elementwise in float64 chunks.  Float32
+    cannot separate neighbouring values next to the target; use :func:`naive_distance` on the
+    float64 coordinates for decisions there.
+    """
+
+    def __init__(
+        self,
+        Phi: ArrayLike,
+        div: Divergence | str = "kl",
+        *,
+        segment_lengths: ArrayLike | None = None,
+    ) -> None:
+        self.div = get_divergence(div)
+        Phi = np.asarray(Phi, dtype=np.float64)
+        self.Phi = Phi
+        self.shape = Phi.shape
+        self.segment_lengths = None if segment_lengths is None else np.asarray(segment_lengths)
+        zero = Phi <= 0
+        self._zero = sp.csr_matrix(zero.astype(np.float32)) if np.any(zero) else None
+        self.T: NDArray[np.float32] | None = None
+        self.row: NDArray[np.float64] | None = None
+        kind = self.div.transform
+        with np.errstate(all="ignore"):
+            if kind == "log":
+                self.T = np.where(zero, 0.0, np.log(np.where(zero, 1.0, Phi))).astype(np.float32)
+            elif kind == "sqrt":
+                self.T = np.sqrt(np.clip(Phi, 0, None)).astype(np.float32)
+            elif kind == "square":
+                self.T = (Phi * Phi).astype(np.float32)
+            elif kind == "phi":
+                self.T = Phi.astype(np.float32)
+                plogp = np.where(zero, 0.0, Phi * np.log(np.where(zero, 1.0, Phi)))
+                self.row = plogp.sum(axis=1)
+            elif kind == "l2":
+                w = _l2_weights(self.segment_lengths, Phi.shape[1])
+                self._w = w
+                T = Phi / np.sqrt(w)
+                self.T = T.astype(np.float32)
+                self.row = (T * T).sum(axis=1)
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the stored transform (float32, at most 4 bytes x k x n) and extras."""
+        total = 0 if self.T is None else self.T.nbytes
+        total += 0 if self.row is None else self.row.nbytes
+        if self._zero is not None:
+            total += self._zero.data.nbytes + self._zero.indices.nbytes + self._zero.indptr.nbytes
+        return total
+
+    def field(self, y: ArrayLike) -> NDArray[np.float64]:
+        """``d_f(y, x_i)`` for every vertex i, as float64 (computed in float32 for the
+        built-in divergences)."""
+        y = np.asarray(y, dtype=np.float64).ravel()
+        if y.shape[0] != self.shape[1]:
+            raise ParameterError(
+                f"target coordinates must have length {self.shape[1]}, got {y.shape[0]}"
+            )
+        div = self.div
+        if self.T is None:
+            return naive_distance(div, y, self.Phi)
+        ypos = y > 0
+        with np.errstate(all="ignore"):
+            if div.transform == "log":
+                c = float(np.sum(y[ypos] * np.log(y[ypos])))
+                d = c - (self.T @ y.astype(np.float32)).astype(np.float64)
+            elif div.transform == "sqrt":
+                d = 2.0 * y.sum() - 2.0 * (self.T @ np.sqrt(y).astype(np.float32)).astype(
+                    np.float64
+                )
+            elif div.transform == "square":
+                inv = np.where(ypos, 1.0 / np.where(ypos, y, 1.0), 0.0)
+                # Scale into float32 range; the product is rescaled in float64.
+                M = float(inv.max())
+                d = M * (self.T @ (inv / M).astype(np.float32)).astype(np.float64) - y.sum()
+            elif div.transform == "phi":
+                logy = np.where(ypos, np.log(np.where(ypos, y, 1.0)), 0.0)
+                d = self.row - (self.T @ logy.astype(np.float32)).astype(np.float64)
+            else:  # l2
+                ys = y / np.sqrt(self._w)
+                d = (
+                    self.row
+                    - 2.0 * (self.T @ ys.astype(np.float32)).astype(np.float64)
+                    + float(ys @ ys)
+                )
+                return np.maximum(d, 0.0)
+        return self._fix_zeros(d, y)
+
+    def _fix_zeros(self, d: NDArray[np.float64], y: NDArray[np.float64]):
+        """Reinstate the terms the product cannot hold (module docstring conventions).
+
+        Only KL needs the ``phi_ij = 0 < y_j`` fix (``f(0) = +inf``); for Hellinger, chi2 and
+        reverse KL the stored transform already yields ``y_j f(0)``.  Where ``y_j = 0`` and
+        ``f*(0) = +inf`` (chi2, reverse KL) every row with ``phi_ij > 0`` is ``+inf``.
+        """
+        if self._zero is not None and self.div.transform == "log":
+            hit = self._zero @ (y > 0).astype(np.float32)
+            d = np.where(hit > 0, np.inf, d)
+        if np.isinf(self.div.fstar0) and np.any(y <= 0):
+            bad = (self.Phi[:, y <= 0] > 0).any(axis=1)
+            d = np.where(bad, np.inf, d)
+        return d
+
+    def __repr__(self) -> str:
+        k, n = self.shape
+        return f"FieldEvaluator({self.div.name}, k={k}, n={n}, {self.nbytes / 1e6:.1f} MB)"
+
+
+def distance_matrix(
+    div: Divergence | str,
+    Y: ArrayLike,
+    Z: ArrayLike | None = None,
+    *,
+    segment_lengths: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """Many-to-many ``D[a, b] = d_f(Y[a], Z[b])`` (Y are targets), float64.
+
+    For the built-in divergences this is one dense matrix product (``Y @ log(Z).T`` for KL);
+    a generic f is evaluated row by row.
+    """
+    div = get_divergence(div)
+    Y = np.atleast_2d(np.asarray(Y, dtype=np.float64))
+    Z = Y if Z is None else np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    with np.errstate(all="ignore"):
+        if div.transform == "log" and np.all(Y > 0):
+            zero = Z <= 0
+            logZ = np.where(zero, 0.0, np.log(np.where(zero, 1.0, Z)))
+            D = (Y * np.log(Y)).sum(axis=1)[:, None] - Y @ logZ.T
+            if np.any(zero):
+                D[:, zero.any(axis=1)] = np.inf
+            return D
+        if div.transform == "sqrt":
+            return 2.0 * Y.sum(axis=1)[:, None] - 2.0 * np.sqrt(Y) @ np.sqrt(np.clip(Z, 0, None)).T
+        if div.transform == "square" and np.all(Y > 0):
+            return (1.0 / Y) @ (Z * Z).T - Y.sum(axis=1)[:, None]
+        if div.transform == "phi" and np.all(Y > 0):
+            zero = Z <= 0
+            plogp = np.where(zero, 0.0, Z * np.log(np.where(zero, 1.0, Z))).sum(axis=1)
+            return plogp[None, :] - np.log(Y) @ Z.T
+        if div.transform == "l2":
+            w = _l2_weights(segment_lengths, Y.shape[1])
+            A, B = Y / np.sqrt(w), Z / np.sqrt(w)
+            D = (A * A).sum(1)[:, None] - 2 * A @ B.T + (B * B).sum(1)[None, :]
+            return np.maximum(D, 0.0)
+    return np.stack([naive_distance(div, y, Z) for y in Y])

@@ -1,0 +1,479 @@
+"""Constrained Delaunay quality triangulation of a domain, and vectorised point location."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidDomainError, OutsideDomainError, ParameterError
+
+MIN_VERTICES = 100
+MAX_VERTICES = 5_000_000
+# Triangle's quality meshes hold about this many vertices per unit of area / max_area.
+_VERTICES_PER_AREA_UNIT = 0.78
+# Input vertices closer than this fraction of the mesh spacing to a straight line are dropped.
+SIMPLIFY_FRACTION = 0.01
+# A guard vertex sits this fraction of the mesh spacing before each partition point (box
+# basis): the FEM boundary data then jumps within 0.05 h of t_j, not across a whole edge;
+# measured on the disk at k = 50k this cuts the error of eq. (8) from 1.1e-2 to 8.7e-4.
+GUARD_FRACTION = 0.05
+
+
+def format_area(a: float) -> str:
+    """Triangle's ``a`` switch takes a plain decimal; '1e-05' would read as switch 'e'."""
+    return np.format_float_positional(float(a), precision=12, unique=False, trim="-")
+
+
+@dataclass(frozen=True)
+class BoundaryLoops:
+    """Closed polylines that are meshed exactly, each with its arclength parameter.
+
+    Attributes
+    ----------
+    loops : list of (p_i, 2) float arrays, loop 0 the outer ring (counter-clockwise),
+        then the holes (clockwise); no closing repeat.
+    """
+
+    loops: tuple[NDArray[np.float64], ...]
+
+    @cached_property
+    def lengths(self) -> NDArray[np.float64]:
+        return np.array([_ring_cumlength(L)[-1] for L in self.loops])
+
+    def cumlength(self, i: int) -> NDArray[np.float64]:
+        """Arclength at each vertex of loop i, and the total as a last entry."""
+        return _ring_cumlength(self.loops[i])
+
+
+def _ring_cumlength(P: NDArray[np.float64]) -> NDArray[np.float64]:
+    seg = np.linalg.norm(np.roll(P, -1, axis=0) - P, axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def point_at_arclength(P: NDArray[np.float64], s: ArrayLike) -> NDArray[np.float64]:
+    """Points at arclength positions ``s`` along the closed polyline P (start at P[0])."""
+    cum = _ring_cumlength(P)
+    s = np.mod(np.asarray(s, dtype=np.float64), cum[-1])
+    e = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(P) - 1)
+    a, b = P[e], P[(e + 1) % len(P)]
+    t = (s - cum[e]) / np.maximum(cum[e + 1] - cum[e], np.finfo(float).tiny)
+    return a + t[:, None] * (b - a)
+
+
+def mesh_spacing(area: float, vertices: int) -> float:
+    """Edge length of the equilateral triangles of a quality mesh with this many vertices."""
+    max_area = _VERTICES_PER_AREA_UNIT * area / vertices
+    return float(np.sqrt(4.0 * max_area / np.sqrt(3.0)))
+
+
+def simplified_loops(domain, spacing: float) -> BoundaryLoops:
+    """The domain's rings with nearly collinear vertices removed.
+
+    Vertices that lie within ``SIMPLIFY_FRACTION * spacing`` of the line through their
+    neighbours are invisible at the mesh's resolution but would force tiny triangles; they are
+    dropped by a topology-preserving Douglas-Peucker simplification (shapely), so holes never
+    touch the outer ring or each other.  The rings keep their orientation and start vertex.
+    """
+    import shapely
+
+    poly = domain.to_shapely()
+    simple = shapely.simplify(poly, SIMPLIFY_FRACTION * spacing, preserve_topology=True)
+    if simple.geom_type != "Polygon" or simple.is_empty or not simple.is_valid:
+        simple = poly
+    rings = [np.asarray(simple.exterior.coords)[:-1]]
+    rings += [np.asarray(r.coords)[:-1] for r in simple.interiors]
+    if len(rings) != len(domain.loops):
+        rings = [np.asarray(L, dtype=np.float64) for L in domain.loops]
+    out = []
+    for ring, ref in zip(rings, domain.loops):
+        ring = _orient_like(ring, ref)
+        out.append(np.ascontiguousarray(ring, dtype=np.float64))
+    return BoundaryLoops(tuple(out))
+
+
+def _signed_area(P: NDArray[np.float64]) -> float:
+    x, y = P[:, 0], P[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _orient_like(ring: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Same orientation as ``ref`` and starting at ref's start vertex when it survived."""
+    if np.sign(_signed_area(ring)) != np.sign(_signed_area(np.asarray(ref))):
+        ring = ring[::-1]
+    start = np.flatnonzero(np.all(ring == np.asarray(ref)[0], axis=1))
+    if len(start):
+        ring = np.roll(ring, -int(start[0]), axis=0)
+    else:
+        order = np.lexsort((ring[:, 1], ring[:, 0]))
+        ring = np.roll(ring, -int(order[0]), axis=0)
+    return ring
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle mesh of a planar domain with its boundary loops in order.
+
+    Attributes
+    ----------
+    vertices : (k, 2) float64
+    triangles : (t, 3) int64, counter-clockwise
+    loop_vertices : tuple of int arrays, the boundary vertices of each loop in arclength order
+        (loop 0 is the outer ring)
+    loop_arclength : tuple of float arrays, the arclength position of each of those vertices
+        along its loop (measured from the loop's start vertex)
+    loops : BoundaryLoops, the polylines that were meshed
+    """
+
+    vertices: NDArray[np.float64]
+    triangles: NDArray[np.int64]
+    loop_vertices: tuple[NDArray[np.int64], ...]
+    loop_arclength: tuple[NDArray[np.float64], ...]
+    loops: BoundaryLoops
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @cached_property
+    def boundary(self) -> NDArray[np.int64]:
+        """Sorted indices of all boundary vertices."""
+        return np.sort(np.concatenate(self.loop_vertices))
+
+    @cached_property
+    def is_boundary(self) -> NDArray[np.bool_]:
+        mask = np.zeros(self.n_vertices, dtype=bool)
+        mask[self.boundary] = True
+        return mask
+
+    @cached_property
+    def edges(self) -> NDArray[np.int64]:
+        """(e, 2) unique undirected edges, smaller index first."""
+        F = self.triangles
+        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        E.sort(axis=1)
+        return np.unique(E, axis=0)
+
+    @cached_property
+    def adjacency(self) -> sp.csr_matrix:
+        """(k, k) symmetric CSR matrix of Euclidean edge lengths (the mesh graph)."""
+        E = self.edges
+        w = np.linalg.norm(self.vertices[E[:, 0]] - self.vertices[E[:, 1]], axis=1)
+        k = self.n_vertices
+        A = sp.coo_matrix(
+            (np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(k, k)
+        )
+        A = A.tocsr()
+        A.sort_indices()
+        return A
+
+    @cached_property
+    def triangle_areas(self) -> NDArray[np.float64]:
+        P = self.vertices[self.triangles]
+        a, b = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+        return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+    @cached_property
+    def _trifinder(self):
+        from matplotlib.tri import Triangulation
+
+        tri = Triangulation(self.vertices[:, 0], self.vertices[:, 1], self.triangles)
+        return tri.get_trifinder()
+
+    def locate(self, points: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Containing triangle and barycentric weights of many points at once.
+
+        Parameters
+        ----------
+        points : (N, 2) array_like
+
+        Returns
+        -------
+        tri : (N,) int64, the index of the containing triangle
+        bary : (N, 3) float64, weights of that triangle's vertices (non-negative, sum 1)
+
+        Raises
+        ------
+        OutsideDomainError
+            If any point is outside the mesh; the message names the first such point.
+        """
+        P = _as_points(points)
+        tri = np.asarray(self._trifinder(P[:, 0], P[:, 1]), dtype=np.int64)
+        bad = np.flatnonzero(tri < 0)
+        if len(bad):
+            x, y = P[bad[0]]
+            more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+            raise OutsideDomainError(f"point ({x:.6g}, {y:.6g}) is outside the domain{more}")
+        bary = self.barycentric(P, tri)
+        return tri, bary
+
+    def barycentric(self, points: ArrayLike, tri: ArrayLike) -> NDArray[np.float64]:
+        """Barycentric weights of ``points`` in the triangles ``tri`` (clipped to >= 0)."""
+        P = np.asarray(points, dtype=np.float64)
+        T = self.vertices[self.triangles[np.asarray(tri)]]
+        a, b, c = T[:, 0], T[:, 1], T[:, 2]
+        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        l1 = (P[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (P[:, 1] - a[:, 1])
+        l2 = (b[:, 0] - a[:, 0]) * (P[:, 1] - a[:, 1]) - (P[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        l1, l2 = l1 / det, l2 / det
+        W = np.stack([1.0 - l1 - l2, l1, l2], axis=1)
+        W = np.clip(W, 0.0, None)
+        return W / W.sum(axis=1, keepdims=True)
+
+    def interpolation_matrix(self, points: ArrayLike) -> sp.csr_matrix:
+        """(N, k) sparse matrix of barycentric weights: values at points = M @ vertex values."""
+        tri, W = self.locate(points)
+        N = len(tri)
+        rows = np.repeat(np.arange(N), 3)
+        return sp.csr_matrix(
+            (W.ravel(), (rows, self.triangles[tri].ravel())), shape=(N, self.n_vertices)
+        )
+
+    def min_angle(self, *, exclude_input_corners: bool = True) -> float:
+        """Smallest triangle angle in degrees (optionally ignoring angles at sharp input corners,
+        which no triangulation can raise)."""
+        P = self.vertices[self.triangles]
+        ang = np.empty(self.triangles.shape)
+        for i in range(3):
+            a = P[:, (i + 1) % 3] - P[:, i]
+            b = P[:, (i + 2) % 3] - P[:, i]
+            cosv = np.einsum("ij,ij->i", a, b) / (
+                np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+            )
+            ang[:, i] = np.degrees(np.arccos(np.clip(cosv, -1, 1)))
+        if exclude_input_corners:
+            sharp = self.info.get("sharp_corners")
+            if sharp is not None and len(sharp):
+                at_corner = np.isin(self.triangles, sharp)
+                ang = np.where(at_corner, np.inf, ang)
+        return float(ang.min())
+
+    def __repr__(self) -> str:
+        return (
+            f"Mesh(vertices={self.n_vertices}, triangles={len(self.triangles)}, "
+            f"boundary_vertices={len(self.boundary)}, loops={len(self.loop_vertices)})"
+        )
+
+
+def _as_points(points: ArrayLike) -> NDArray[np.float64]:
+    try:
+        P = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"points must be numbers, got {type(points).__name__}") from exc
+    if P.ndim == 1 and P.shape == (2,):
+        P = P[None, :]
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise ParameterError(f"points must have shape (N, 2), got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        i = int(np.flatnonzero(~np.all(np.isfinite(P), axis=1))[0])
+        raise OutsideDomainError(f"point {i} ({P[i, 0]}, {P[i, 1]}) is not finite")
+    return P
+
+
+def _resample_loop(
+    P: NDArray[np.float64], spacing: float, marks: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Split the edges of closed polyline P so none is longer than ``spacing``, and insert
+    points at the arclength positions ``marks``; return points and their arclength."""
+    cum = _ring_cumlength(P)
+    total = cum[-1]
+    s = [cum[:-1]]
+    seglen = np.diff(cum)
+    nsub = np.maximum(1, np.ceil(seglen / spacing - 1e-9).astype(int))
+    for e in np.flatnonzero(nsub > 1):
+        s.append(cum[e] + seglen[e] * np.arange(1, nsub[e]) / nsub[e])
+    s = np.sort(np.concatenate(s))
+    if len(marks):
+        marks = np.mod(np.asarray(marks, dtype=np.float64), total)
+        # Drop resampled points too close to a mark (not input corners) so no sliver appears.
+        near = np.min(np.abs(_cyclic_diff(s[:, None], marks[None, :], total)), axis=1)
+        corner = np.isin(s, cum[:-1])
+        s = s[(near > 0.3 * spacing) | corner]
+        s = np.unique(np.concatenate([s, marks]))
+    s = _dedupe_sorted(s, total, 1e-9 * total)
+    return point_at_arclength(P, s), s
+
+
+def _cyclic_diff(a, b, period):
+    d = np.mod(a - b, period)
+    return np.where(d > period / 2, d - period, d)
+
+
+def _dedupe_sorted(s, total, eps):
+    keep = np.r_[True, np.diff(s) > eps]
+    s = s[keep]
+    if len(s) > 1 and total - s[-1] + s[0] <= eps:
+        s = s[:-1]
+    return s
+
+
+def triangulate(
+    domain,
+    vertices: int = 200_000,
+    *,
+    min_angle: float = 25.0,
+    loops: BoundaryLoops | None = None,
+    marks: list[NDArray[np.float64]] | None = None,
+    spacing: float | None = None,
+    tolerance: float = 0.15,
+    max_iterations: int = 4,
+    progress=None,
+) -> Mesh:
+    """Constrained Delaunay quality triangulation with a target vertex count.
+
+    Parameters
+    ----------
+    domain : Domain
+    vertices : int
+        Target number of mesh vertices k; reached within ``tolerance`` (default 15 %) by
+        re-meshing with a corrected maximum triangle area.
+    min_angle : float
+        Minimum angle in degrees (Triangle's ``q`` switch); angles at input corners sharper
+        than this stay as they are.
+    loops : BoundaryLoops, optional
+        The boundary polylines to mesh (default: :func:`simplified_loops` of the domain).
+    marks : list of float arrays, optional
+        For each loop, arclength positions that must become mesh vertices (the partition
+        points of the boundary and their guards).
+    spacing : float, optional
+        Boundary edge length; default from the target count.
+
+    Returns
+    -------
+    Mesh
+
+    Notes
+    -----
+    Uses Shewchuk's Triangle (switches ``p q a``).  Coordinates are shifted and scaled to the
+    unit box before meshing, so domains of any size and offset mesh alike.
+    """
+    import triangle as tr
+
+    vertices = int(vertices)
+    if vertices < MIN_VERTICES:
+        raise ParameterError(f"vertices must be at least {MIN_VERTICES}, got {vertices}")
+    if vertices > MAX_VERTICES:
+        raise ParameterError(f"vertices must be at most {MAX_VERTICES:,}, got {vertices:,}")
+    if not 0 < min_angle <= 33:
+        raise ParameterError(f"min_angle must be in (0, 33] degrees, got {min_angle}")
+    area = float(domain.area)
+    if spacing is None:
+        spacing = mesh_spacing(area, vertices)
+    if loops is None:
+        loops = simplified_loops(domain, spacing)
+    if marks is None:
+        marks = [np.zeros(0)] * len(loops.loops)
+
+    # Strategy: normalise to the unit box so Triangle sees well-scaled numbers.
+    allpts = np.concatenate(loops.loops)
+    lo = allpts.min(axis=0)
+    scale = float(np.max(allpts.max(axis=0) - lo))
+    if not scale > 0 or not np.isfinite(scale):
+        raise InvalidDomainError("the domain has zero extent")
+    centre = lo
+
+    pts, arcs, loop_of, seg = [], [], [], []
+    offset = 0
+    for li, (P, m) in enumerate(zip(loops.loops, marks)):
+        Q, s = _resample_loop(P, spacing, m)
+        n = len(Q)
+        pts.append((Q - centre) / scale)
+        arcs.append(s)
+        loop_of.append(np.full(n, li))
+        idx = offset + np.arange(n)
+        seg.append(np.stack([idx, np.roll(idx, -1)], axis=1))
+        offset += n
+    Vin = np.concatenate(pts)
+    Sin = np.concatenate(seg)
+    arc_in = np.concatenate(arcs)
+    loop_in = np.concatenate(loop_of)
+    nin = len(Vin)
+    if nin > vertices:
+        raise ParameterError(
+            f"the boundary alone needs {nin:,} mesh vertices, more than vertices={vertices:,}; "
+            "ask for more vertices or simplify the domain"
+        )
+    holes = _hole_points(domain, loops, centre, scale)
+    # Markers: input vertex i and its outgoing segment carry i + 2 (0 and 1 are Triangle's).
+    markers = np.arange(nin) + 2
+    A = {"vertices": Vin, "segments": Sin, "segment_markers": markers, "vertex_markers": markers}
+    if len(holes):
+        A["holes"] = holes
+
+    max_area = _VERTICES_PER_AREA_UNIT * area / vertices / scale**2
+    result = None
+    for _ in range(max_iterations):
+        flags = f"pq{min_angle:g}a{format_area(max_area)}Q"
+        result = tr.triangulate(A, flags)
+        got = len(result["vertices"])
+        if abs(got - vertices) <= 0.5 * tolerance * vertices:
+            break
+        interior_target = max(vertices - nin, 1)
+        interior_got = max(got - nin, 1)
+        max_area *= interior_got / interior_target
+        if progress is not None:
+            progress(f"re-meshing: {got:,} vertices for a target of {vertices:,}")
+
+    V = np.asarray(result["vertices"], dtype=np.float64) * scale + centre
+    F = np.asarray(result["triangles"], dtype=np.int64)
+    vm = np.asarray(result["vertex_markers"]).ravel().astype(np.int64)
+    # Triangle gives a Steiner point on a segment that segment's marker; recover its arclength.
+    on_boundary = vm >= 2
+    bidx = np.flatnonzero(on_boundary)
+    parent = vm[bidx] - 2
+    base = Vin[parent] * scale + centre
+    arc = arc_in[parent] + np.linalg.norm(V[bidx] - base, axis=1)
+    loop = loop_in[parent]
+    # Input vertices keep their exact positions.
+    is_input = bidx < nin
+    arc[is_input] = arc_in[bidx[is_input]]
+    loop_vertices, loop_arcs = [], []
+    for li in range(len(loops.loops)):
+        sel = np.flatnonzero(loop == li)
+        order = np.argsort(arc[sel], kind="stable")
+        loop_vertices.append(bidx[sel][order])
+        loop_arcs.append(arc[sel][order])
+    # Orient triangles counter-clockwise.
+    P = V[F]
+    d = (P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1]) - (P[:, 2, 0] - P[:, 0, 0]) * (
+        P[:, 1, 1] - P[:, 0, 1]
+    )
+    F[d < 0] = F[d < 0][:, [0, 2, 1]]
+    sharp = _sharp_corners(Vin * scale + centre, Sin, min_angle)
+    info = {
+        "target_vertices": vertices,
+        "spacing": spacing,
+        "max_area": max_area * scale**2,
+        "input_boundary_vertices": nin,
+        "sharp_corners": sharp,
+    }
+    return Mesh(V, F, tuple(loop_vertices), tuple(loop_arcs), loops, info)
+
+
+def _sharp_corners(Vin, Sin, min_angle):
+    """Input vertices whose interior angle is below min_angle (they index the mesh too:
+    Triangle keeps input vertices first and in order)."""
+    nxt = np.empty(len(Vin), dtype=np.int64)
+    prv = np.empty(len(Vin), dtype=np.int64)
+    nxt[Sin[:, 0]] = Sin[:, 1]
+    prv[Sin[:, 1]] = Sin[:, 0]
+    a = Vin[prv] - Vin
+    b = Vin[nxt] - Vin
+    cosv = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    ang = np.degrees(np.arccos(np.clip(cosv, -1, 1)))
+    return np.flatnonzero(ang < min_angle + 1e-9)
+
+
+def _hole_points(domain, loops: BoundaryLoops, centre, scale) -> NDArray[np.float64]:
+    """One point strictly inside each hole (for Triangle's hole switch)."""
+    from shapely.geometry import Polygon
+
+    out = []
+    for H in loops.loops[1:]:
+        p = Polygon(H).representative_point()
+        out.append([(p.x - centre[0]) / scale, (p.y - centre[1]) / scale])
+    return np.asarray(out, dtype=np.float64).reshape(-1, 2)

@@ -1,0 +1,125 @@
+"""Versioned, pickle-free ``.npz`` files written atomically (temporary file, then rename)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelFileError
+
+
+def atomic_write(path: str | os.PathLike, write) -> Path:
+    """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it into place.
+
+    An interrupted or failing write leaves no partial file behind (and an existing file at
+    ``path`` untouched).
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise ModelFileError(f"cannot write {path}: directory {directory} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def save_npz(path, kind: str, version: int, meta: dict, arrays: dict) -> Path:
+    """Write arrays plus a JSON header ``{"kind", "version", **meta}``, atomically."""
+    header = json.dumps({"kind": kind, "version": version, **meta}, sort_keys=True)
+    payload = {"__header__": np.array(header), **arrays}
+
+    def write(fh):
+        np.savez_compressed(fh, **payload)
+
+    return atomic_write(path, write)
+
+
+def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
+    """Read a file written by :func:`save_npz`; never unpickles.
+
+    Raises
+    ------
+    ModelFileError
+        Missing, empty, truncated or corrupt file, a file of another program or kind, or an
+        unsupported version; the message names the file and the problem.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ModelFileError(f"{path}: no such file")
+    if path.is_dir():
+        raise ModelFileError(f"{path}: is a directory, not a {kind} file")
+    if path.stat().st_size == 0:
+        raise ModelFileError(f"{path}: the file is empty")
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise ModelFileError(f"{path}: not a divroute {kind} file (not an .npz archive)")
+            names = list(z.files)
+            if "__header__" not in names:
+                raise ModelFileError(f"{path}: not a divroute {kind} file (no header)")
+            header = json.loads(str(z["__header__"][()]))
+            arrays = {name: z[name] for name in names if name != "__header__"}
+    except ModelFileError:
+        raise
+    except (
+        zipfile.BadZipFile,
+        OSError,
+        EOFError,
+        ValueError,
+        KeyError,
+        json.JSONDecodeError,
+        zlib_error(),
+    ) as exc:
+        raise ModelFileError(f"{path}: unreadable or truncated {kind} file ({exc})") from exc
+    if not isinstance(header, dict) or header.get("kind") != kind:
+        got = header.get("kind") if isinstance(header, dict) else None
+        raise ModelFileError(f"{path}: not a divroute {kind} file (it holds {got!r})")
+    if header.get("version") not in versions:
+        raise ModelFileError(
+            f"{path}: {kind} file version {header.get('version')!r} is not "
+            f"supported (this divroute reads {', '.join(map(str, versions))})"
+        )
+    return header, arrays
+
+
+def zlib_error():
+    import zlib
+
+    return zlib.error
+
+
+def require(arrays: dict, path, names: list[str]) -> None:
+    missing = [n for n in names if n not in arrays]
+    if missing:
+        raise ModelFileError(f"{path}: corrupt file, missing {', '.join(missing)}")
+
+
+def pack_list(arrays: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Concatenate a list of arrays, with offsets (len + 1) to split them again."""
+    sizes = [len(a) for a in arrays]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    if arrays:
+        data = np.concatenate([np.asarray(a) for a in arrays])
+    else:
+        data = np.zeros(0)
+    return data, offsets
+
+
+def unpack_list(data: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
+    return [data[offsets[i] : offsets[i + 1]] for i in range(len(offsets) - 1)]

@@ -1,0 +1,274 @@
+"""Boundary partition into segments, and the box / tent / Gaussian bases over it.
+
+Rules (deterministic; the paper's sections 4, 5.1 and 8):
+
+* ``"uniform"``: ``n`` segments of equal arclength *per loop*, the loops (outer ring and every
+  hole) sharing the ``n`` segments in proportion to their lengths, by largest remainder, with
+  at least one segment per loop.  On every loop the first partition point is the loop's start
+  vertex, which :class:`~divroute.domain.Domain` fixes as the ring's lexicographically
+  smallest vertex (smallest x, then smallest y); the others follow in the ring's orientation
+  (counter-clockwise for the outer ring, clockwise for holes).
+* ``"edges"``: at least one segment per polygon edge; an edge longer than
+  ``max_segment_length`` is split into equal parts shorter than it.  The partition points are
+  the polygon's vertices and those split points.  Given ``n`` and no
+  ``max_segment_length``, the longest length that yields at least ``n`` segments is used, so
+  ``n`` is a lower bound and the count can be larger (one per edge at least).
+
+Segment ``j`` is the half-open arc ``[t_j, t_{j+1})`` along its loop, so every boundary
+vertex belongs to exactly one segment and the box coordinates sum to one everywhere.
+Segments are numbered loop by loop (outer ring first) and along each loop in order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from .errors import ParameterError
+from .mesh import BoundaryLoops, point_at_arclength
+
+RULES = ("uniform", "edges")
+BASES = ("box", "tent", "gaussian")
+#: Default width of each basis, in units of the local segment length (see :func:`basis_values`).
+DEFAULT_WIDTH = {"box": 1.0, "tent": 1.0, "gaussian": 0.5}
+
+
+@dataclass(frozen=True)
+class Partition:
+    """Partition points ``t_1 .. t_n`` along the boundary loops.
+
+    Attributes
+    ----------
+    loop : (n,) int64, the loop of each point (0 = outer ring)
+    arclength : (n,) float64, its arclength position from the loop's start vertex
+    points : (n, 2) float64, its position
+    loop_lengths : (loops,) float64
+    rule : str
+    """
+
+    loop: NDArray[np.int64]
+    arclength: NDArray[np.float64]
+    points: NDArray[np.float64]
+    loop_lengths: NDArray[np.float64]
+    rule: str
+
+    @property
+    def n(self) -> int:
+        return len(self.loop)
+
+    @property
+    def segment_lengths(self) -> NDArray[np.float64]:
+        """(n,) arclength of each segment ``[t_j, t_{j+1})``."""
+        nxt = self.next_index()
+        d = self.arclength[nxt] - self.arclength
+        return np.where(d <= 0, d + self.loop_lengths[self.loop], d)
+
+    def next_index(self) -> NDArray[np.int64]:
+        """Index of ``t_{j+1}``, the next point on the same loop (cyclically)."""
+        nxt = np.arange(self.n) + 1
+        for li in np.unique(self.loop):
+            idx = np.flatnonzero(self.loop == li)
+            nxt[idx[-1]] = idx[0]
+        return nxt
+
+    def marks(self, n_loops: int, *, guard: float = 0.0) -> list[NDArray[np.float64]]:
+        """Per loop, the arclength positions that the mesh must hold as vertices.
+
+        With ``guard > 0`` a second vertex is placed ``min(guard, seglen / 4)`` before each
+        partition point, so that the piecewise-linear boundary data of the box basis jumps
+        within that distance of ``t_j`` rather than across a whole mesh edge.
+        """
+        out = []
+        prv = np.empty(self.n, dtype=np.int64)
+        prv[self.next_index()] = np.arange(self.n)
+        prev_len = self.segment_lengths[prv]
+        for li in range(n_loops):
+            sel = np.flatnonzero(self.loop == li)
+            s = self.arclength[sel]
+            if guard > 0 and len(sel) > 1:
+                g = np.minimum(guard, prev_len[sel] / 4)
+                s = np.concatenate([s, np.mod(s - g, self.loop_lengths[li])])
+            out.append(np.sort(s))
+        return out
+
+    def segment_of(self, loop_index: int, arclength: NDArray[np.float64]) -> NDArray[np.int64]:
+        """Segment index of boundary positions on one loop (half-open arcs)."""
+        sel = np.flatnonzero(self.loop == loop_index)
+        s = self.arclength[sel]
+        pos = np.searchsorted(s, arclength, side="right") - 1
+        # Before the first point: the loop's last segment, which wraps around.
+        pos = np.where(pos < 0, len(sel) - 1, pos)
+        return sel[pos]
+
+
+def _allocate(n: int, lengths: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Largest-remainder split of n segments over loops, at least one each."""
+    quota = n * lengths / lengths.sum()
+    count = np.maximum(1, np.floor(quota).astype(np.int64))
+    rem = quota - np.floor(quota)
+    while count.sum() < n:
+        i = int(np.argmax(np.where(count < quota + 1, rem, -np.inf)))
+        count[i] += 1
+        rem[i] = -np.inf
+    while count.sum() > n:
+        # Take back from the loop with the most segments per unit length.
+        dens = np.where(count > 1, count / lengths, -np.inf)
+        count[int(np.argmax(dens))] -= 1
+    return count
+
+
+def uniform_partition(loops: BoundaryLoops, n: int) -> Partition:
+    """``n`` segments equal in arclength on each loop (rule ``"uniform"``)."""
+    lengths = loops.lengths
+    if n < len(lengths):
+        raise ParameterError(
+            f"coords must be at least the number of boundary loops ({len(lengths)}: the outer "
+            f"ring and {len(lengths) - 1} holes), got {n}"
+        )
+    counts = _allocate(n, lengths)
+    loop, arc, pts = [], [], []
+    for li, (P, c) in enumerate(zip(loops.loops, counts)):
+        s = lengths[li] * np.arange(c) / c
+        loop.append(np.full(c, li))
+        arc.append(s)
+        pts.append(point_at_arclength(P, s))
+    return Partition(
+        np.concatenate(loop), np.concatenate(arc), np.concatenate(pts), lengths, "uniform"
+    )
+
+
+def _edge_counts(edge_len: NDArray[np.float64], max_len: float) -> NDArray[np.int64]:
+    return np.maximum(1, np.ceil(edge_len / max_len * (1 - 1e-12)).astype(np.int64))
+
+
+def edge_partition(
+    loops: BoundaryLoops, n: int | None = None, *, max_segment_length: float | None = None
+) -> Partition:
+    """At least one segment per polygon edge, long edges split (rule ``"edges"``)."""
+    cums = [loops.cumlength(i) for i in range(len(loops.loops))]
+    edge_len = np.concatenate([np.diff(c) for c in cums])
+    if max_segment_length is None:
+        if n is None or _edge_counts(edge_len, np.inf).sum() >= n:
+            max_segment_length = np.inf
+        else:
+            # Strategy: the count is a decreasing step function of the length; bisect for the
+            # longest length giving at least n segments.
+            lo, hi = edge_len.sum() / (4 * n), edge_len.max()
+            for _ in range(100):
+                mid = 0.5 * (lo + hi)
+                if _edge_counts(edge_len, mid).sum() >= n:
+                    lo = mid
+                else:
+                    hi = mid
+            max_segment_length = lo
+    elif not max_segment_length > 0:
+        raise ParameterError(f"max_segment_length must be > 0, got {max_segment_length}")
+    loop, arc, pts = [], [], []
+    for li, (P, cum) in enumerate(zip(loops.loops, cums)):
+        el = np.diff(cum)
+        c = _edge_counts(el, max_segment_length)
+        s = np.concatenate([cum[e] + el[e] * np.arange(c[e]) / c[e] for e in range(len(el))])
+        loop.append(np.full(len(s), li))
+        arc.append(s)
+        pts.append(point_at_arclength(P, s))
+    return Partition(
+        np.concatenate(loop), np.concatenate(arc), np.concatenate(pts), loops.lengths, "edges"
+    )
+
+
+def make_partition(
+    loops: BoundaryLoops, n: int, rule: str = "uniform", *, max_segment_length: float | None = None
+) -> Partition:
+    """Dispatch on ``rule`` (``"uniform"`` or ``"edges"``)."""
+    if rule == "uniform":
+        return uniform_partition(loops, n)
+    if rule == "edges":
+        return edge_partition(loops, n, max_segment_length=max_segment_length)
+    raise ParameterError(f"partition must be one of {', '.join(RULES)}, got {rule!r}")
+
+
+def basis_values(
+    partition: Partition,
+    loop_vertices,
+    loop_arclength,
+    basis: str = "box",
+    width: float | None = None,
+) -> sp.csr_matrix:
+    """Boundary data ``b_j`` of every coordinate at every boundary vertex.
+
+    Parameters
+    ----------
+    partition : Partition
+    loop_vertices, loop_arclength : per loop, mesh boundary vertex indices and positions
+    basis : {"box", "tent", "gaussian"}
+        * box: the indicator of segment j (eq. 5); ``width`` is ignored.
+        * tent: a hat centred on the midpoint of segment j, falling to zero ``width`` segments
+          away (at the neighbouring midpoints for the default width 1, which is the
+          piecewise-linear hat of [JMD*07]).
+        * gaussian: ``exp(-d^2 / (2 sigma^2))`` in arclength ``d`` along the loop from the
+          midpoint of segment j, with ``sigma = width * (length of segment j)``.
+        Tent and Gaussian values are normalised to sum to one at every boundary vertex, so the
+        coordinates sum to one everywhere whatever the width.
+    width : float, optional
+        In units of the local segment length; defaults are :data:`DEFAULT_WIDTH`.
+
+    Returns
+    -------
+    G : (b, n) csr_matrix, rows in the order of ``np.concatenate(loop_vertices)``
+    """
+    if basis not in BASES:
+        raise ParameterError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
+    width = DEFAULT_WIDTH[basis] if width is None else float(width)
+    if not (np.isfinite(width) and width > 0):
+        raise ParameterError(f"basis width must be a positive number, got {width}")
+    n = partition.n
+    seglen = partition.segment_lengths
+    mid = np.mod(partition.arclength + seglen / 2, partition.loop_lengths[partition.loop])
+    rows, cols, vals = [], [], []
+    offset = 0
+    for li, s in enumerate(loop_arclength):
+        nb = len(s)
+        r = offset + np.arange(nb)
+        offset += nb
+        seg = partition.segment_of(li, s)
+        if basis == "box":
+            rows.append(r)
+            cols.append(seg)
+            vals.append(np.ones(nb))
+            continue
+        sel = np.flatnonzero(partition.loop == li)
+        L = partition.loop_lengths[li]
+        # Strategy: dense (boundary vertices of this loop) x (segments of this loop) block.
+        d = s[:, None] - mid[sel][None, :]
+        d = np.mod(d + L / 2, L) - L / 2
+        if len(sel) == 1:
+            H = np.ones((nb, 1))
+        elif basis == "tent":
+            nxt = np.roll(np.arange(len(sel)), -1)
+            prv = np.roll(np.arange(len(sel)), 1)
+            right = np.mod(mid[sel][nxt] - mid[sel], L)
+            left = np.mod(mid[sel] - mid[sel][prv], L)
+            scale = np.where(d >= 0, right[None, :], left[None, :]) * width
+            H = np.clip(1 - np.abs(d) / scale, 0, None)
+        else:
+            sigma = width * seglen[sel]
+            H = np.exp(-0.5 * (d / sigma[None, :]) ** 2)
+        tot = H.sum(axis=1, keepdims=True)
+        # A vertex beyond every tent (narrow width) falls back to its own segment.
+        empty = tot[:, 0] <= 0
+        if np.any(empty):
+            H[empty] = 0
+            H[empty, np.searchsorted(sel, seg[empty])] = 1
+            tot = H.sum(axis=1, keepdims=True)
+        H = H / tot
+        rr, cc = np.nonzero(H > 0)
+        rows.append(r[rr])
+        cols.append(sel[cc])
+        vals.append(H[rr, cc])
+    G = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(offset, n)
+    )
+    return G

@@ -1,0 +1,435 @@
+"""The Planner facade: build a model from a domain, query distances, save and load it."""
+
+from __future__ import annotations
+
+import time
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import __version__
+from .coordinates import COORD_FLOOR, HarmonicSolver
+from .divergence import FieldEvaluator, get_divergence, naive_distance
+from .domain import Domain, as_domain
+from .laplacian import negative_cotangent_weights
+from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
+from .mesh import GUARD_FRACTION, BoundaryLoops, Mesh, mesh_spacing, simplified_loops, triangulate
+from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
+from .partition import BASES, RULES, Partition, basis_values, make_partition
+from .progress import as_progress
+
+MODEL_KIND = "model"
+MODEL_VERSION = 1
+MIN_COORDS = 3
+
+
+def _resolve_domain(domain) -> Domain:
+    """A Domain from a Domain, a gallery name, a file path, or anything :func:`as_domain` takes."""
+    if isinstance(domain, (str, Path)) and not str(domain).lstrip().upper().startswith(
+            ("POLYGON", "MULTIPOLYGON", "{")):
+        from . import gallery
+
+        if isinstance(domain, str) and domain in gallery.names():
+            return gallery.get(domain)
+        if not Path(domain).exists():
+            raise ParameterError(
+                f"domain {str(domain)!r} is neither a gallery domain "
+                f"({', '.join(gallery.names())}) nor an existing file")
+    return as_domain(domain)
+
+
+def build(
+    domain,
+    *,
+    vertices: int = 200_000,
+    coords: int = 30,
+    partition: str = "uniform",
+    basis: str = "box",
+    width: float | None = None,
+    divergence="kl",
+    seed: int = 0,
+    max_segment_length: float | None = None,
+    min_angle: float = 25.0,
+    backend: str = "auto",
+    progress=False,
+) -> Planner:
+    """Build a planner: mesh, factor, solve the reduced coordinates.
+
+    Parameters
+    ----------
+    domain : Domain, gallery name, shapely geometry, GeoJSON dict, WKT string or file path
+    vertices : int
+        Target number of mesh vertices k (reached within 15 %).
+    coords : int
+        Number n of reduced coordinates (>= 3, Theorem 1); with ``partition="edges"`` a lower
+        bound (one segment per polygon edge at least).
+    partition : {"uniform", "edges"}
+        Boundary partition rule, see :mod:`divroute.partition`.
+    basis : {"box", "tent", "gaussian"}
+    width : float, optional
+        Basis width in segment lengths (:func:`divroute.partition.basis_values`).
+    divergence : str or callable
+        ``"kl"``, ``"rkl"``, ``"hellinger"``, ``"chi2"``, ``"l2"`` or a strictly convex f with
+        f(1) = 0.  Only the default for queries; every query can name another.
+    seed : int
+        Seed of every random choice made later (site sampling); the build itself is
+        deterministic.
+    backend : str
+        Sparse Cholesky backend, ``"auto"`` for the fastest available.
+    progress : bool
+        Progress bars on stderr.
+
+    Returns
+    -------
+    Planner
+
+    Examples
+    --------
+    >>> import divroute
+    >>> p = divroute.build("disk", vertices=2000, coords=8)
+    >>> p.coordinates.shape[1]
+    8
+    >>> bool(abs(p.coordinates.sum(axis=1) - 1).max() < 1e-9)
+    True
+    """
+    prog = as_progress(progress)
+    dom = _resolve_domain(domain)
+    if isinstance(coords, bool) or not isinstance(coords, (int, np.integer)):
+        raise ParameterError(f"coords must be an integer, got {coords!r}")
+    if coords < MIN_COORDS:
+        raise ParameterError(
+            f"coords must be at least {MIN_COORDS} (Theorem 1 needs n >= 3), got {coords}"
+        )
+    if partition not in RULES:
+        raise ParameterError(f"partition must be one of {', '.join(RULES)}, got {partition!r}")
+    if basis not in BASES:
+        raise ParameterError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
+    if isinstance(vertices, bool) or not isinstance(vertices, (int, np.integer)):
+        raise ParameterError(f"vertices must be an integer, got {vertices!r}")
+    div = get_divergence(divergence)
+    t_start = time.perf_counter()
+    spacing = mesh_spacing(dom.area, int(vertices))
+    loops = simplified_loops(dom, spacing)
+    part = make_partition(loops, int(coords), partition, max_segment_length=max_segment_length)
+    if part.n >= 0.5 * vertices:
+        raise ParameterError(
+            f"{part.n} coordinates need a mesh far larger than vertices={vertices}"
+        )
+    guard = GUARD_FRACTION * spacing if basis == "box" else 0.0
+    with prog.step(f"meshing (~{int(vertices):,} vertices)"):
+        mesh = triangulate(
+            dom,
+            int(vertices),
+            min_angle=min_angle,
+            loops=loops,
+            marks=part.marks(len(loops.loops), guard=guard),
+            spacing=spacing,
+            progress=prog.message,
+        )
+    with prog.step("factorising the Laplacian"):
+        solver = HarmonicSolver(mesh, backend=backend)
+    neg_edges, _ = negative_cotangent_weights(mesh.vertices, mesh.triangles)
+    mesh.info["negative_cotangent_weights"] = int(len(neg_edges))
+    if len(neg_edges):
+        prog.message(f"note: {len(neg_edges)} mesh edges have negative cotangent weights")
+    G = basis_values(part, mesh.loop_vertices, mesh.loop_arclength, basis, width)
+    block = max(1, part.n // 10)
+    with prog.loop("solving for coordinates", part.n, unit="coord") as advance:
+        Phi = solver.extend(G, block=block, progress=advance)
+    timings = {
+        "mesh": prog.timings.get(f"meshing (~{int(vertices):,} vertices)"),
+        "factor": solver.factor_seconds,
+        "solve": solver.solve_seconds,
+        "total": time.perf_counter() - t_start,
+    }
+    params = {
+        "vertices": int(vertices),
+        "coords": int(coords),
+        "partition": partition,
+        "basis": basis,
+        "width": width,
+        "divergence": div.name
+        if div.transform or div.name in ("kl", "rkl", "hellinger", "chi2", "l2")
+        else "custom",
+        "seed": int(seed),
+        "max_segment_length": max_segment_length,
+        "min_angle": min_angle,
+        "backend": solver.backend,
+    }
+    planner = Planner(dom, mesh, part, Phi, params=params, timings=timings)
+    planner._divergence = div
+    return planner
+
+
+class Planner:
+    """A built model: domain, mesh, partition and the reduced coordinates of every vertex.
+
+    Build one with :func:`build` or :func:`load`.  Attributes: ``domain``, ``mesh``,
+    ``partition``, ``coordinates`` (k, n) float64, ``partition_points`` (n, 2), ``params``,
+    ``timings``.
+    """
+
+    def __init__(
+        self,
+        domain: Domain,
+        mesh: Mesh,
+        partition: Partition,
+        coordinates: NDArray[np.float64],
+        *,
+        params: dict,
+        timings: dict | None = None,
+    ):
+        self.domain = domain
+        self.mesh = mesh
+        self.partition = partition
+        self.coordinates = coordinates
+        self.params = dict(params)
+        self.timings = dict(timings or {})
+        self._fields: dict[str, FieldEvaluator] = {}
+        self._divergence = (
+            get_divergence(self.params.get("divergence", "kl"))
+            if self.params.get("divergence", "kl") != "custom"
+            else get_divergence("kl")
+        )
+
+    # -- basic facts --------------------------------------------------------------------
+    @property
+    def n_vertices(self) -> int:
+        return self.mesh.n_vertices
+
+    @property
+    def n_coords(self) -> int:
+        return self.coordinates.shape[1]
+
+    @property
+    def partition_points(self) -> NDArray[np.float64]:
+        return self.partition.points
+
+    @property
+    def divergence(self):
+        return self._divergence
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes held by the coordinates, the stored field transforms and the mesh."""
+        total = self.coordinates.nbytes + self.mesh.vertices.nbytes + self.mesh.triangles.nbytes
+        total += sum(f.nbytes for f in self._fields.values())
+        return int(total)
+
+    def __repr__(self) -> str:
+        name = self.domain.name or "domain"
+        return (
+            f"<Planner {name}: k={self.n_vertices:,} vertices, n={self.n_coords} coords, "
+            f"{len(self.mesh.boundary):,} boundary vertices, {self.params.get('basis')} "
+            f"basis, {self._divergence.name}, {self.memory_bytes / 2**20:.1f} MiB>"
+        )
+
+    # -- queries -----------------------------------------------------------------------
+    def field_evaluator(self, divergence=None) -> FieldEvaluator:
+        """The (cached) fast one-to-all evaluator for a divergence."""
+        div = self._divergence if divergence is None else get_divergence(divergence)
+        key = div.name if div.transform else f"custom-{id(div)}"
+        if key not in self._fields:
+            self._fields[key] = FieldEvaluator(
+                self.coordinates, div, segment_lengths=self.partition.segment_lengths
+            )
+        return self._fields[key]
+
+    def coordinates_at(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Reduced coordinates at arbitrary points (barycentric interpolation), (N, n).
+
+        A single point ``(x, y)`` gives an (n,) vector.  Points outside the mesh raise
+        :class:`OutsideDomainError`.
+        """
+        P = np.asarray(points, dtype=np.float64) if not isinstance(points, np.ndarray) else points
+        single = P.ndim == 1
+        M = self.mesh.interpolation_matrix(P)
+        out = M @ self.coordinates
+        out = np.maximum(out, 0.0)
+        return out[0] if single else out
+
+    def target_coordinates(self, target) -> NDArray[np.float64]:
+        """Coordinates of a target given as a vertex index or an (x, y) point."""
+        if isinstance(target, (int, np.integer)) and not isinstance(target, bool):
+            i = int(target)
+            if not 0 <= i < self.n_vertices:
+                raise ParameterError(f"vertex index {i} is out of range 0..{self.n_vertices - 1}")
+            return self.coordinates[i]
+        P = np.asarray(target, dtype=np.float64)
+        if P.shape != (2,):
+            raise ParameterError(
+                f"a target is a vertex index or an (x, y) point, got shape {P.shape}"
+            )
+        self.check_inside(P)
+        y = self.coordinates_at(P)
+        return np.maximum(y, COORD_FLOOR)
+
+    def check_inside(self, point: ArrayLike, *, what: str = "point") -> None:
+        """Raise OutsideDomainError unless the point is strictly inside the domain."""
+        P = np.asarray(point, dtype=np.float64).reshape(-1, 2)
+        inside = self.domain.contains(P)
+        if not np.all(inside):
+            x, y = P[int(np.flatnonzero(~inside)[0])]
+            where = (
+                "on the boundary of"
+                if self.domain.boundary_distance(np.array([[x, y]]))[0]
+                <= 1e-12 * self.domain.diameter
+                else "outside"
+            )
+            raise OutsideDomainError(
+                f"{what} ({x:.6g}, {y:.6g}) is {where} the domain (or in a hole)"
+            )
+
+    def distance_field(
+        self, target, *, divergence=None, exact: bool = False
+    ) -> NDArray[np.float64]:
+        """``d_f(target, x_i)`` for every mesh vertex i, (k,) float64.
+
+        Parameters
+        ----------
+        target : int vertex index or (x, y) point
+        divergence : optional override of the planner's divergence
+        exact : bool
+            Use the double-precision elementwise formula instead of the float32 product.
+        """
+        y = self.target_coordinates(target)
+        div = self._divergence if divergence is None else get_divergence(divergence)
+        if exact:
+            return naive_distance(div, y, self.coordinates, self.partition.segment_lengths)
+        return self.field_evaluator(div).field(y)
+
+    def distance(self, target, points, *, divergence=None) -> NDArray[np.float64]:
+        """Exact (float64) ``d_f(target, z)`` for a few points z (vertex indices or (N, 2))."""
+        y = self.target_coordinates(target)
+        div = self._divergence if divergence is None else get_divergence(divergence)
+        pts = np.asarray(points)
+        Z = self.coordinates[pts] if pts.dtype.kind in "iu" else self.coordinates_at(pts)
+        return naive_distance(div, y, np.atleast_2d(Z), self.partition.segment_lengths)
+
+    # -- files -------------------------------------------------------------------------
+    def save(self, path) -> Path:
+        """Write the model as a versioned ``.npz`` (atomic; no pickle)."""
+        d = self.domain
+        holes, hole_off = (
+            pack_list(list(d.holes)) if d.holes else (np.zeros((0, 2)), np.zeros(1, np.int64))
+        )
+        lv, lv_off = pack_list(list(self.mesh.loop_vertices))
+        la, _ = pack_list(list(self.mesh.loop_arclength))
+        ml, ml_off = pack_list(list(self.mesh.loops.loops))
+        p = self.partition
+        meta = {
+            "params": self.params,
+            "timings": self.timings,
+            "domain_name": d.name,
+            "partition_rule": p.rule,
+            "mesh_info": _jsonable(self.mesh.info),
+            "divroute_version": __version__,
+        }
+        arrays = {
+            "domain_outer": d.outer,
+            "domain_holes": np.asarray(holes, float).reshape(-1, 2),
+            "domain_hole_offsets": hole_off,
+            "vertices": self.mesh.vertices,
+            "triangles": self.mesh.triangles,
+            "loop_vertices": lv,
+            "loop_offsets": lv_off,
+            "loop_arclength": la,
+            "mesh_loops": ml,
+            "mesh_loop_offsets": ml_off,
+            "partition_loop": p.loop,
+            "partition_arclength": p.arclength,
+            "partition_points": p.points,
+            "partition_loop_lengths": p.loop_lengths,
+            "coordinates": self.coordinates,
+        }
+        return save_npz(path, MODEL_KIND, MODEL_VERSION, meta, arrays)
+
+
+def _jsonable(info: dict) -> dict:
+    out = {}
+    for k, v in info.items():
+        if isinstance(v, np.ndarray):
+            out[k] = v.tolist()
+        elif isinstance(v, (np.integer, np.floating)):
+            out[k] = v.item()
+        else:
+            out[k] = v
+    return out
+
+
+def load(path) -> Planner:
+    """Read a model written by :meth:`Planner.save`.
+
+    Raises
+    ------
+    ModelFileError
+        Missing, empty, truncated, corrupt or foreign files, or another version.
+    """
+    header, a = load_npz(path, MODEL_KIND, (MODEL_VERSION,))
+    require(
+        a,
+        path,
+        [
+            "domain_outer",
+            "domain_holes",
+            "domain_hole_offsets",
+            "vertices",
+            "triangles",
+            "loop_vertices",
+            "loop_offsets",
+            "loop_arclength",
+            "mesh_loops",
+            "mesh_loop_offsets",
+            "partition_loop",
+            "partition_arclength",
+            "partition_points",
+            "partition_loop_lengths",
+            "coordinates",
+        ],
+    )
+    try:
+        holes = unpack_list(a["domain_holes"], a["domain_hole_offsets"])
+        domain = Domain(a["domain_outer"], holes, name=header.get("domain_name"))
+        loops = BoundaryLoops(tuple(unpack_list(a["mesh_loops"], a["mesh_loop_offsets"])))
+        lv = unpack_list(a["loop_vertices"].astype(np.int64), a["loop_offsets"])
+        la = unpack_list(a["loop_arclength"], a["loop_offsets"])
+        info = dict(header.get("mesh_info", {}))
+        if "sharp_corners" in info:
+            info["sharp_corners"] = np.asarray(info["sharp_corners"], dtype=np.int64)
+        mesh = Mesh(
+            np.asarray(a["vertices"], np.float64),
+            np.asarray(a["triangles"], np.int64),
+            tuple(lv),
+            tuple(la),
+            loops,
+            info,
+        )
+        part = Partition(
+            a["partition_loop"].astype(np.int64),
+            a["partition_arclength"],
+            a["partition_points"],
+            a["partition_loop_lengths"],
+            header.get("partition_rule", "uniform"),
+        )
+        Phi = np.asarray(a["coordinates"], np.float64)
+        k = len(mesh.vertices)
+        if (
+            Phi.shape != (k, part.n)
+            or mesh.triangles.ndim != 2
+            or mesh.triangles.shape[1] != 3
+            or mesh.triangles.size
+            and (mesh.triangles.min() < 0 or mesh.triangles.max() >= k)
+        ):
+            raise ModelFileError(f"{path}: corrupt model (inconsistent array shapes)")
+    except ModelFileError:
+        raise
+    except (DivrouteError, ValueError, IndexError, TypeError, KeyError) as exc:
+        raise ModelFileError(f"{path}: corrupt model ({exc})") from exc
+    return Planner(
+        domain, mesh, part, Phi, params=header.get("params", {}), timings=header.get("timings", {})
+    )
+
+
+__all__ = ["build", "load", "Planner", "OutsideDomainError"]

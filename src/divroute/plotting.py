@@ -1,0 +1,162 @@
+"""Matplotlib figures of domains, meshes, distance fields and partition points (lazy import).
+
+Every function takes ``ax=None`` (a new equal-aspect axis is made), forwards ``**kwargs`` to
+the main matplotlib call and returns the artist it drew.  Colours follow the paper: sources
+green, targets red, partition points blue, saddles magenta.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .modelfile import atomic_write
+
+SOURCE_COLOR = "#1a9641"
+TARGET_COLOR = "#d7191c"
+PARTITION_COLOR = "#2b83ba"
+SADDLE_COLOR = "magenta"
+
+
+def _axis(ax):
+    if ax is None:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(7, 7))
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    return ax
+
+
+def plot_domain(
+    domain, ax=None, *, facecolor="#f4f4f4", edgecolor="black", linewidth=1.2, **kwargs
+):
+    """The domain filled, its outer ring and holes outlined."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path
+
+    ax = _axis(ax)
+    verts, codes = [], []
+    for ring in domain.loops:
+        ring = np.asarray(ring)
+        verts.extend(ring.tolist() + [ring[0].tolist()])
+        codes.extend([Path.MOVETO] + [Path.LINETO] * (len(ring) - 1) + [Path.CLOSEPOLY])
+    patch = PathPatch(
+        Path(verts, codes), facecolor=facecolor, edgecolor=edgecolor, linewidth=linewidth, **kwargs
+    )
+    ax.add_patch(patch)
+    xmin, ymin, xmax, ymax = domain.bounds
+    pad = 0.02 * max(xmax - xmin, ymax - ymin)
+    ax.set_xlim(xmin - pad, xmax + pad)
+    ax.set_ylim(ymin - pad, ymax + pad)
+    return patch
+
+
+def plot_mesh(mesh, ax=None, *, color="0.6", linewidth=0.2, **kwargs):
+    """The triangle mesh's edges."""
+    ax = _axis(ax)
+    V, F = mesh.vertices, mesh.triangles
+    return ax.triplot(V[:, 0], V[:, 1], F, color=color, linewidth=linewidth, **kwargs)
+
+
+def plot_field(
+    mesh,
+    values,
+    ax=None,
+    *,
+    isolines: int = 20,
+    cmap="viridis",
+    log: bool = True,
+    colorbar: bool = False,
+    **kwargs,
+):
+    """A scalar field on the mesh, colour-coded, with isolines.
+
+    ``values`` may hold ``+inf`` (boundary vertices for KL): those are drawn at the largest
+    finite value.  With ``log`` the colour follows ``log(1 + value / median)`` so the field's
+    structure near the target stays visible.
+    """
+    ax = _axis(ax)
+    V, F = mesh.vertices, mesh.triangles
+    v = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(v)
+    top = v[finite].max() if np.any(finite) else 1.0
+    v = np.where(finite, v, top)
+    if log:
+        scale = np.median(v[v > 0]) if np.any(v > 0) else 1.0
+        v = np.log1p(np.clip(v, 0, None) / scale)
+    art = ax.tripcolor(V[:, 0], V[:, 1], F, v, shading="gouraud", cmap=cmap, **kwargs)
+    if isolines:
+        ax.tricontour(
+            V[:, 0], V[:, 1], F, v, levels=isolines, colors="white", linewidths=0.4, alpha=0.7
+        )
+    if colorbar:
+        ax.figure.colorbar(art, ax=ax, shrink=0.7, label="log(1 + d / median d)" if log else "d")
+    return art
+
+
+def plot_points(points, ax=None, *, color=PARTITION_COLOR, size=18, zorder=5, **kwargs):
+    """Scatter points (partition points by default, in blue)."""
+    ax = _axis(ax)
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return ax.scatter(
+        P[:, 0],
+        P[:, 1],
+        s=size,
+        c=color,
+        zorder=zorder,
+        edgecolors="white",
+        linewidths=0.5,
+        **kwargs,
+    )
+
+
+def plot_path(points, ax=None, *, color="black", linewidth=1.6, **kwargs):
+    """A path as a polyline."""
+    ax = _axis(ax)
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    (line,) = ax.plot(P[:, 0], P[:, 1], color=color, linewidth=linewidth, zorder=4, **kwargs)
+    return line
+
+
+def plot_planner_field(
+    planner,
+    target,
+    ax=None,
+    *,
+    sources=(),
+    show_mesh=False,
+    show_partition=True,
+    divergence=None,
+    **kwargs,
+):
+    """The distance field to ``target`` over the domain, with the target (red), optional
+    sources (green) and the partition points (blue)."""
+    ax = _axis(ax)
+    plot_domain(planner.domain, ax, facecolor="none", zorder=3)
+    field = planner.distance_field(target, divergence=divergence)
+    art = plot_field(planner.mesh, field, ax, **kwargs)
+    if show_mesh:
+        plot_mesh(planner.mesh, ax)
+    if show_partition:
+        plot_points(planner.partition_points, ax)
+    t = planner.mesh.vertices[target] if np.ndim(target) == 0 else np.asarray(target)
+    plot_points(t, ax, color=TARGET_COLOR, size=60, zorder=7)
+    for s in sources:
+        plot_points(s, ax, color=SOURCE_COLOR, size=40, zorder=6)
+    return art
+
+
+def save_figure(fig, path, *, dpi: int = 150) -> None:
+    """Save a figure atomically (PNG, SVG or PDF by the file's suffix)."""
+    import matplotlib.pyplot as plt
+
+    from .errors import ParameterError
+
+    fmt = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
+    if fmt not in ("png", "svg", "pdf"):
+        raise ParameterError(f"figure file must end in .png, .svg or .pdf, got {path}")
+    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight"))
+    plt.close(fig)

@@ -1,0 +1,80 @@
+"""Progress reporting to stderr (tqdm), off unless asked for."""
+
+from __future__ import annotations
+
+import sys
+import time
+from contextlib import contextmanager
+
+
+class Progress:
+    """Step-wise progress of a long job: one bar over named steps, sub-bars for loops.
+
+    Parameters
+    ----------
+    enabled : bool
+        False makes every call a no-op (the library default; the CLI's ``--quiet``).
+    """
+
+    def __init__(self, enabled: bool = False) -> None:
+        self.enabled = bool(enabled)
+        self.timings: dict[str, float] = {}
+
+    @contextmanager
+    def step(self, name: str):
+        """Time a step; with progress on, show a spinner-style bar while it runs."""
+        t0 = time.perf_counter()
+        bar = None
+        if self.enabled:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(
+                total=1,
+                desc=name,
+                file=sys.stderr,
+                leave=True,
+                bar_format="{desc}: {bar} {elapsed}",
+                dynamic_ncols=True,
+            )
+        try:
+            yield self
+        finally:
+            self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t0
+            if bar is not None:
+                bar.update(1)
+                bar.close()
+
+    @contextmanager
+    def loop(self, name: str, total: int, unit: str = "it"):
+        """A bar over ``total`` units; the yielded callable advances it by its argument."""
+        t0 = time.perf_counter()
+        bar = None
+        if self.enabled:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(
+                total=total, desc=name, unit=unit, file=sys.stderr, leave=True, dynamic_ncols=True
+            )
+
+        def advance(n: int = 1) -> None:
+            if bar is not None:
+                bar.update(n)
+
+        try:
+            yield advance
+        finally:
+            self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t0
+            if bar is not None:
+                bar.close()
+
+    def message(self, text: str) -> None:
+        if self.enabled:
+            from tqdm.auto import tqdm
+
+            tqdm.write(text, file=sys.stderr)
+
+
+def as_progress(progress) -> Progress:
+    if isinstance(progress, Progress):
+        return progress
+    return Progress(bool(progress))

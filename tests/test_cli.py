@@ -1,0 +1,105 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from divroute import cli
+from divroute.analytic import disk_harmonic_measure
+
+
+def run(args, capsys):
+    code = cli.main(args)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def disk_model(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "disk.npz"
+    assert cli.main(["build", "disk", "--vertices", "8000", "--coords", "12", "-o", str(path),
+                     "--quiet"]) == 0
+    return path
+
+
+def test_build_then_inspect_matches_eq8(disk_model, capsys):
+    code, out, _ = run(["inspect", str(disk_model), "--at", "0.3", "0.2", "--json"], capsys)
+    assert code == 0
+    info = json.loads(out)
+    for key in ("vertices", "coords", "boundary_vertices", "memory_bytes", "partition_points",
+                "coordinates"):
+        assert key in info
+    P = np.array(info["partition_points"])
+    th = np.arctan2(P[:, 1], P[:, 0])
+    order = np.argsort(th)
+    exact = disk_harmonic_measure(np.array([0.3 + 0.2j]), th[order])[0]
+    got = np.array(info["coordinates"])[order]
+    assert np.abs(got - exact).max() < 5e-3  # 8k vertices; 2e-3 holds at 50k (test_coordinates)
+    assert info["coords"] == 12 and abs(info["vertices"] - 8000) < 1200
+
+
+def test_inspect_text(disk_model, capsys):
+    code, out, _ = run(["inspect", str(disk_model)], capsys)
+    assert code == 0 and "boundary_vertices" in out and "MiB" in out
+
+
+def test_gallery_lists_domains(capsys):
+    code, out, _ = run(["gallery"], capsys)
+    assert code == 0
+    for name in ("disk", "office", "spiral"):
+        assert name in out
+    code, out, _ = run(["gallery", "--json"], capsys)
+    assert {d["name"] for d in json.loads(out)} >= {"disk", "office"}
+
+
+def test_errors_are_one_line_exit_1(tmp_path, capsys):
+    code, out, err = run(["inspect", str(tmp_path / "nope.npz")], capsys)
+    assert code == 1 and err.count("\n") == 1 and "no such file" in err
+    assert "Traceback" not in err
+    code, _, err = run(["build", "nosuch", "-o", str(tmp_path / "x.npz"), "--quiet"], capsys)
+    assert code == 1 and "gallery" in err and err.count("\n") == 1
+    code, _, err = run(["build", "disk", "--coords", "2", "--vertices", "1000", "-o",
+                        str(tmp_path / "x.npz"), "--quiet"], capsys)
+    assert code == 1 and "at least 3" in err
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_outside_point_is_an_error(disk_model, capsys):
+    code, _, err = run(["inspect", str(disk_model), "--at", "3", "3"], capsys)
+    assert code == 1 and "outside" in err and "(3, 3)" in err
+
+
+def test_usage_error_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["build"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        cli.main(["frobnicate"])
+    assert e.value.code == 2
+
+
+def test_debug_shows_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "divroute.cli", "inspect", "--debug",
+                        str(tmp_path / "nope.npz")], capture_output=True, text=True)
+    assert r.returncode != 0 and "Traceback" in r.stderr and "ModelFileError" in r.stderr
+
+
+def test_version_and_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0
+    assert "divroute" in capsys.readouterr().out
+    for sub in ("build", "inspect", "gallery", "demo"):
+        with pytest.raises(SystemExit):
+            cli.main([sub, "--help"])
+        assert "examples:" in capsys.readouterr().out
+
+
+def test_demo_small(tmp_path, capsys):
+    code, out, _ = run(["demo", "--vertices", "3000", "--out", str(tmp_path / "d"), "--quiet"],
+                       capsys)
+    assert code == 0
+    png = tmp_path / "d" / "field.png"
+    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert str(png) in out

@@ -1,0 +1,150 @@
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+import divroute
+from divroute.divergence import naive_distance
+from divroute.errors import InvalidDomainError, ModelFileError, OutsideDomainError, ParameterError
+
+
+def test_build_attributes(disk_planner):
+    p = disk_planner
+    k, n = p.coordinates.shape
+    assert p.mesh.vertices.shape == (k, 2) and p.mesh.triangles.shape[1] == 3
+    assert p.partition_points.shape == (n, 2)
+    r = repr(p)
+    assert f"k={k:,}" in r and f"n={n}" in r and "boundary vertices" in r and "MiB" in r
+
+
+def test_distance_field_fast_equals_naive(disk_planner):
+    p = disk_planner
+    for div in ("kl", "hellinger", "chi2", "rkl"):
+        fast = p.distance_field((0.2, -0.3), divergence=div)
+        exact = p.distance_field((0.2, -0.3), divergence=div, exact=True)
+        fin = np.isfinite(exact)
+        assert np.array_equal(fin, np.isfinite(fast))
+        assert np.abs(fast[fin] - exact[fin]).max() <= 1e-5 * exact[fin].max()
+
+
+def test_distance_field_vertex_target_and_minimum(disk_planner):
+    p = disk_planner
+    i = int(np.flatnonzero(~p.mesh.is_boundary)[10])
+    d = p.distance_field(i, exact=True)
+    assert d[i] == 0.0 and np.all(d[np.arange(len(d)) != i] > 0)
+    # KL is +inf at boundary vertices, deliberately.
+    assert np.all(np.isinf(d[p.mesh.boundary]))
+
+
+def test_distance_matches_field(disk_planner):
+    p = disk_planner
+    idx = np.array([5, 100, 2000])
+    np.testing.assert_allclose(p.distance((0.1, 0.1), idx),
+                               p.distance_field((0.1, 0.1), exact=True)[idx])
+
+
+def test_coordinates_at_vertices_and_points(disk_planner):
+    p = disk_planner
+    V = p.mesh.vertices[:50]
+    np.testing.assert_allclose(p.coordinates_at(V), p.coordinates[:50], atol=1e-12)
+    one = p.coordinates_at((0.1, 0.2))
+    assert one.shape == (p.n_coords,) and abs(one.sum() - 1) < 1e-9
+
+
+def test_outside_and_boundary_targets(disk_planner):
+    with pytest.raises(OutsideDomainError, match=r"\(2, 2\) is outside"):
+        disk_planner.distance_field((2.0, 2.0))
+    with pytest.raises(OutsideDomainError, match="on the boundary"):
+        disk_planner.distance_field((-1.0, 0.0))
+    with pytest.raises(ParameterError, match="out of range"):
+        disk_planner.distance_field(10**9)
+
+
+def test_save_load_round_trip_bit_for_bit(disk_planner, tmp_path):
+    path = disk_planner.save(tmp_path / "m.npz")
+    q = divroute.load(path)
+    assert np.array_equal(q.coordinates, disk_planner.coordinates)
+    assert np.array_equal(q.mesh.vertices, disk_planner.mesh.vertices)
+    assert np.array_equal(q.mesh.triangles, disk_planner.mesh.triangles)
+    assert np.array_equal(q.partition_points, disk_planner.partition_points)
+    for a, b in zip(q.mesh.loop_vertices, disk_planner.mesh.loop_vertices):
+        assert np.array_equal(a, b)
+    assert q.domain == disk_planner.domain
+    np.testing.assert_array_equal(q.distance_field((0.3, 0.2)),
+                                  disk_planner.distance_field((0.3, 0.2)))
+    # Same model saved twice gives byte-identical files.
+    path2 = disk_planner.save(tmp_path / "m2.npz")
+    assert path.read_bytes() == path2.read_bytes()
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_load_bad_files(tmp_path, disk_planner):
+    with pytest.raises(ModelFileError, match="no such file"):
+        divroute.load(tmp_path / "missing.npz")
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    with pytest.raises(ModelFileError, match="empty"):
+        divroute.load(empty)
+    good = disk_planner.save(tmp_path / "good.npz")
+    trunc = tmp_path / "trunc.npz"
+    trunc.write_bytes(good.read_bytes()[: len(good.read_bytes()) // 2])
+    with pytest.raises(ModelFileError, match="unreadable or truncated"):
+        divroute.load(trunc)
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, a=np.arange(3))
+    with pytest.raises(ModelFileError, match="not a divroute model"):
+        divroute.load(foreign)
+    text = tmp_path / "text.npz"
+    text.write_text("hello")
+    with pytest.raises(ModelFileError):
+        divroute.load(text)
+    # A wrong version.
+    wrong = tmp_path / "wrong.npz"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(wrong, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "__header__.npy":
+                hdr = np.load(good, allow_pickle=False)["__header__"][()]
+                h = json.loads(str(hdr))
+                h["version"] = 99
+                import io
+
+                buf = io.BytesIO()
+                np.save(buf, np.array(json.dumps(h)))
+                data = buf.getvalue()
+            zout.writestr(item, data)
+    with pytest.raises(ModelFileError, match="version 99"):
+        divroute.load(wrong)
+    # A pickled object array is refused, never executed.
+    pick = tmp_path / "pickle.npz"
+    np.savez(pick, __header__=np.array([{"kind": "model"}], dtype=object))
+    with pytest.raises(ModelFileError):
+        divroute.load(pick)
+
+
+def test_bad_build_parameters():
+    with pytest.raises(ParameterError, match="at least 3"):
+        divroute.build("disk", vertices=2000, coords=2)
+    with pytest.raises(ParameterError, match="partition"):
+        divroute.build("disk", vertices=2000, partition="nope")
+    with pytest.raises(ParameterError, match="basis"):
+        divroute.build("disk", vertices=2000, basis="nope")
+    with pytest.raises(ParameterError, match="divergence"):
+        divroute.build("disk", vertices=2000, divergence="nope")
+    with pytest.raises(ParameterError, match="vertices"):
+        divroute.build("disk", vertices=10)
+    with pytest.raises(ParameterError, match="gallery|valid"):
+        divroute.build("nosuchdomain", vertices=2000)
+    with pytest.raises(InvalidDomainError):
+        divroute.build("POLYGON ((0 0, 1 1, 1 0, 0 1, 0 0))", vertices=2000)
+
+
+def test_custom_divergence_field(disk_planner):
+    f = lambda x: (np.sqrt(x) - 1) ** 2  # noqa: E731 - squared Hellinger distance
+    d = disk_planner.distance_field((0.1, 0.0), divergence=f)
+    y = disk_planner.target_coordinates((0.1, 0.0))
+    # sum y (sqrt(z/y) - 1)^2 = sum z - 2 sum sqrt(yz) + sum y: Hellinger, as both sum to 1.
+    ref = naive_distance("hellinger", y, disk_planner.coordinates)
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(d[fin], ref[fin], atol=1e-9)
