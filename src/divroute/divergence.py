@@ -250,113 +250,114 @@ class FieldEvaluator:
     * reverse KL: ``d = rowsum(Phi log Phi) - Phi @ log y``
     * L2:        ``d = |T|^2 - 2 T @ (y / sqrt w) + |y / sqrt w|^2`` with ``T = Phi / sqrt w``
 
-    so a field is one float32 matrix-vector product (BLAS sgemv).  Exact zeros of Phi are kept
-    out of the product (stored as 0) and reinstated as the ``f(0)`` term by a sparse product
-    with their indicator.  A generic f is evaluated elementwise in float64 chunks.  Float32
-    cannot separate neighbouring values next to the target; use :func:`naive_distance` on the
-    float64 coordinates for decisions there.
+    so a field is one float32 matrix-vector product.  T is stored column-major: BLAS sgemv
+    then streams the k x n matrix once, measured 5-10x faster than row-major for n ~ 30.
+    For KL, exact zeros of Phi are stored as ``log 0 = -inf`` and every positive target weight
+    is kept at least the smallest normal float32 (1.2e-38), so those rows come out ``+inf`` (the
+    ``f(0)`` term) and never NaN.  A generic f is evaluated elementwise in float64 chunks.
+    Float32 cannot separate neighbouring values next to the target; use
+    :func:`naive_distance` on the float64 coordinates for decisions there.
     """
 
-    def __init__(
-        self,
-        Phi: ArrayLike,
-        div: Divergence | str = "kl",
-        *,
-        segment_lengths: ArrayLike | None = None,
-    ) -> None:
+    def __init__(self, Phi: ArrayLike, div: Divergence | str = "kl", *,
+                 segment_lengths: ArrayLike | None = None) -> None:
         self.div = get_divergence(div)
         Phi = np.asarray(Phi, dtype=np.float64)
         self.Phi = Phi
         self.shape = Phi.shape
         self.segment_lengths = None if segment_lengths is None else np.asarray(segment_lengths)
-        zero = Phi <= 0
-        self._zero = sp.csr_matrix(zero.astype(np.float32)) if np.any(zero) else None
         self.T: NDArray[np.float32] | None = None
         self.row: NDArray[np.float64] | None = None
         kind = self.div.transform
         with np.errstate(all="ignore"):
             if kind == "log":
-                self.T = np.where(zero, 0.0, np.log(np.where(zero, 1.0, Phi))).astype(np.float32)
+                T = np.log(Phi)
             elif kind == "sqrt":
-                self.T = np.sqrt(np.clip(Phi, 0, None)).astype(np.float32)
+                T = np.sqrt(np.clip(Phi, 0, None))
             elif kind == "square":
-                self.T = (Phi * Phi).astype(np.float32)
+                T = Phi * Phi
             elif kind == "phi":
-                self.T = Phi.astype(np.float32)
-                plogp = np.where(zero, 0.0, Phi * np.log(np.where(zero, 1.0, Phi)))
-                self.row = plogp.sum(axis=1)
+                T = Phi
+                zero = Phi <= 0
+                self.row = np.where(zero, 0.0, Phi * np.log(np.where(zero, 1.0, Phi))).sum(1)
             elif kind == "l2":
-                w = _l2_weights(self.segment_lengths, Phi.shape[1])
-                self._w = w
-                T = Phi / np.sqrt(w)
-                self.T = T.astype(np.float32)
+                self._w = _l2_weights(self.segment_lengths, Phi.shape[1])
+                T = Phi / np.sqrt(self._w)
                 self.row = (T * T).sum(axis=1)
+            else:
+                T = None
+        if T is not None:
+            self.T = np.asfortranarray(T, dtype=np.float32)
+        self._out = None
 
     @property
     def nbytes(self) -> int:
-        """Memory of the stored transform (float32, at most 4 bytes x k x n) and extras."""
+        """Memory of the stored transform: 4 bytes x k x n (plus k floats for rkl and l2)."""
         total = 0 if self.T is None else self.T.nbytes
         total += 0 if self.row is None else self.row.nbytes
-        if self._zero is not None:
-            total += self._zero.data.nbytes + self._zero.indices.nbytes + self._zero.indptr.nbytes
         return total
+
+    def _product(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self._out is None:
+            self._out = np.empty(self.shape[0], dtype=np.float32)
+        with _single_threaded_blas():
+            np.matmul(self.T, w.astype(np.float32), out=self._out)
+        return self._out.astype(np.float64)
 
     def field(self, y: ArrayLike) -> NDArray[np.float64]:
         """``d_f(y, x_i)`` for every vertex i, as float64 (computed in float32 for the
         built-in divergences)."""
         y = np.asarray(y, dtype=np.float64).ravel()
         if y.shape[0] != self.shape[1]:
-            raise ParameterError(
-                f"target coordinates must have length {self.shape[1]}, got {y.shape[0]}"
-            )
+            raise ParameterError(f"target coordinates must have length {self.shape[1]}, "
+                                 f"got {y.shape[0]}")
         div = self.div
-        if self.T is None:
-            return naive_distance(div, y, self.Phi)
-        ypos = y > 0
+        if self.T is None or (np.any(y <= 0) and div.transform in ("log", "phi", "square")):
+            # A generic f, or a target with zero coordinates (a boundary vertex): the product
+            # forms would meet 0 * inf, so use the elementwise formula.
+            return naive_distance(div, y, self.Phi, self.segment_lengths)
         with np.errstate(all="ignore"):
             if div.transform == "log":
-                c = float(np.sum(y[ypos] * np.log(y[ypos])))
-                d = c - (self.T @ y.astype(np.float32)).astype(np.float64)
-            elif div.transform == "sqrt":
-                d = 2.0 * y.sum() - 2.0 * (self.T @ np.sqrt(y).astype(np.float32)).astype(
-                    np.float64
-                )
-            elif div.transform == "square":
-                inv = np.where(ypos, 1.0 / np.where(ypos, y, 1.0), 0.0)
+                w = np.maximum(y, _F32_TINY)
+                return float(np.sum(y * np.log(y))) - self._product(w)
+            if div.transform == "sqrt":
+                return 2.0 * y.sum() - 2.0 * self._product(np.sqrt(y))
+            if div.transform == "square":
+                inv = 1.0 / y
                 # Scale into float32 range; the product is rescaled in float64.
                 M = float(inv.max())
-                d = M * (self.T @ (inv / M).astype(np.float32)).astype(np.float64) - y.sum()
-            elif div.transform == "phi":
-                logy = np.where(ypos, np.log(np.where(ypos, y, 1.0)), 0.0)
-                d = self.row - (self.T @ logy.astype(np.float32)).astype(np.float64)
-            else:  # l2
-                ys = y / np.sqrt(self._w)
-                d = (
-                    self.row
-                    - 2.0 * (self.T @ ys.astype(np.float32)).astype(np.float64)
-                    + float(ys @ ys)
-                )
-                return np.maximum(d, 0.0)
-        return self._fix_zeros(d, y)
-
-    def _fix_zeros(self, d: NDArray[np.float64], y: NDArray[np.float64]):
-        """Reinstate the terms the product cannot hold (module docstring conventions).
-
-        Only KL needs the ``phi_ij = 0 < y_j`` fix (``f(0) = +inf``); for Hellinger, chi2 and
-        reverse KL the stored transform already yields ``y_j f(0)``.  Where ``y_j = 0`` and
-        ``f*(0) = +inf`` (chi2, reverse KL) every row with ``phi_ij > 0`` is ``+inf``.
-        """
-        if self._zero is not None and self.div.transform == "log":
-            hit = self._zero @ (y > 0).astype(np.float32)
-            d = np.where(hit > 0, np.inf, d)
-        if np.isinf(self.div.fstar0) and np.any(y <= 0):
-            bad = (self.Phi[:, y <= 0] > 0).any(axis=1)
-            d = np.where(bad, np.inf, d)
-        return d
+                return M * self._product(inv / M) - y.sum()
+            if div.transform == "phi":
+                return self.row - self._product(np.log(y))
+            ys = y / np.sqrt(self._w)
+            d = self.row - 2.0 * self._product(ys) + float(ys @ ys)
+            return np.maximum(d, 0.0)
 
     def __repr__(self) -> str:
         k, n = self.shape
         return f"FieldEvaluator({self.div.name}, k={k}, n={n}, {self.nbytes / 1e6:.1f} MB)"
+
+
+_CONTROLLER = None
+
+
+def _single_threaded_blas():
+    """One BLAS thread for the field's sgemv.
+
+    Measured on this 2-core machine at k = 200k: a single-threaded sgemv takes 0.35-0.94 ms
+    whatever else runs, while OpenBLAS's two threads swing from 0.5 to 8 ms as soon as the
+    other core is busy (a waiting thread spins).  A memory-bound product gains little from a
+    second thread, so predictability wins.  The limit costs about 10 microseconds.
+    """
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+_F32_TINY = float(np.finfo(np.float32).tiny)  # smallest normal: safe even where BLAS flushes subnormals
 
 
 def distance_matrix(

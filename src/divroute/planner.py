@@ -135,7 +135,7 @@ def build(
     if len(neg_edges):
         prog.message(f"note: {len(neg_edges)} mesh edges have negative cotangent weights")
     G = basis_values(part, mesh.loop_vertices, mesh.loop_arclength, basis, width)
-    block = max(1, part.n // 10)
+    block = 16  # the CHOLMOD solves measured fastest in blocks of 8-16 columns
     with prog.loop("solving for coordinates", part.n, unit="coord") as advance:
         Phi = solver.extend(G, block=block, progress=advance)
     timings = {
