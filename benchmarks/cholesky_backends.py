@@ -33,6 +33,9 @@ HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"
 RESULTS = HERE / "results"
 N_RHS = (30, 64)
+# The paper's 200k-vertex example has ~700 boundary vertices: the full Poisson kernel
+# needs that many right-hand sides.  Timed once per backend (it takes seconds).
+N_MANY = 700
 
 # Each entry: label, backend name, extra environment.
 RUNS = (
@@ -98,14 +101,16 @@ def worker(backend: str, matrix: str, repeats: int) -> dict:
 
     A = sp.load_npz(matrix).tocsc()
     n = A.shape[0]
-    B = np.random.default_rng(0).standard_normal((n, max(N_RHS)))
-    factor, solve = [], {r: [] for r in (1, *N_RHS)}
+    B = np.random.default_rng(0).standard_normal((n, N_MANY))
+    factor, solve = [], {r: [] for r in (1, *N_RHS, N_MANY)}
     residual = 0.0
-    for _ in range(repeats):
+    for rep in range(repeats):
         t0 = time.perf_counter()
         chol = CholeskyFactor(A, backend=backend)
         factor.append(time.perf_counter() - t0)
         for r in solve:
+            if r == N_MANY and rep > 0:
+                continue
             rhs = B[:, 0] if r == 1 else B[:, :r]
             t0 = time.perf_counter()
             X = chol.solve(rhs)
@@ -225,8 +230,9 @@ def table(rows: list[dict]) -> str:
     best = min(r["factor_seconds"] + r["solve_seconds"]["64"] for r in rows)
     lines = [
         "| backend | factor s | solve 1 RHS s | solve 30 RHS s | solve 64 RHS s "
-        "| ms / RHS (64) | factor + 64 RHS s | vs fastest | max rel. residual |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        f"| ms / RHS (64) | factor + 64 RHS s | vs fastest | solve {N_MANY} RHS s (once) "
+        f"| factor + {N_MANY} RHS s | max rel. residual |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         s = r["solve_seconds"]
@@ -234,6 +240,7 @@ def table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['label']} | {r['factor_seconds']:.3f} | {s['1']:.4f} | {s['30']:.3f} "
             f"| {s['64']:.3f} | {1000 * s['64'] / 64:.1f} | {total:.3f} | {total / best:.2f} "
+            f"| {s[str(N_MANY)]:.2f} | {r['factor_seconds'] + s[str(N_MANY)]:.2f} "
             f"| {r['max_relative_residual']:.1e} |"
         )
     return "\n".join(lines)

@@ -56,6 +56,9 @@ def test_closing_vertex_dropped():
     d = Domain([*SQUARE, SQUARE[0]])
     assert d.outer.shape == (4, 2)
     assert d == Domain(SQUARE)
+    # Only an exactly equal closing vertex is dropped; a nearly equal one is a repeated vertex.
+    with pytest.raises(InvalidDomainError, match=r"vertex 4 \(0, 1e-14\) repeats vertex 0"):
+        Domain([*SQUARE, (0.0, 1e-14)])
 
 
 def test_normalisation_is_invariant_to_rotation_reversal_and_hole_order():
@@ -126,6 +129,7 @@ def test_pickle_and_deepcopy(square_with_holes):
         ([(0, 0), (2, 0), (1, 1), (2, 0), (2, 2), (0, 2)], (), r"vertex 3 \(2, 0\) repeats"),
         ([(0, 0), (2, 2), (2, 0), (0, 2)], (), r"outer ring self-intersects at \(1, 1\)"),
         ([(0, 0), (2, 0), (2, 2), (1, 0), (0, 2)], (), r"self-intersects at \(1, 0\)"),
+        ([(0, 0), (2, 0), (2, 2), (1, 1e-13), (0, 2)], (), r"self-intersects at \(1, 1e-13\)"),
         (SQUARE, [[(5, 5), (6, 5), (6, 6)]], r"hole 0 lies outside the outer ring"),
         (SQUARE, [[(3, 1), (5, 1), (5, 2), (3, 2)]], r"hole 0 crosses the outer ring at \(4, "),
         (SQUARE, [[(0, 1), (1, 1), (1, 2)]], r"hole 0 touches the outer ring at \(0, 1\)"),
@@ -133,10 +137,13 @@ def test_pickle_and_deepcopy(square_with_holes):
         (SQUARE, [HOLE_A, [(1.5, 1.5), (3, 1.5), (3, 3)]], r"holes 0 and 1 cross at"),
         (
             SQUARE,
-            [[(1, 1), (2, 1), (2, 2)], [(0.5, 0.5), (3.5, 0.5), (3.5, 3.5)]],
-            r"hole 1 contains hole 0",
+            [
+                [(1.2, 1.2), (1.8, 1.2), (1.8, 1.8)],
+                [(0.5, 0.5), (3.5, 0.5), (3.5, 3.5), (0.5, 3.5)],
+            ],
+            r"^hole 1 contains hole 0$",
         ),
-        (SQUARE, [HOLE_A, [(1, 1), (2, 2), (1, 2)]], r"hole 0 contains hole 1"),
+        (SQUARE, [HOLE_A, [(1, 1), (2, 2), (1, 2)]], r"hole 0 contains hole 1 \(touching at"),
         (SQUARE, [HOLE_A, [(2, 1), (3, 1), (3, 2), (2, 2)]], r"holes 0 and 1 touch at \(2, "),
     ],
 )
@@ -176,6 +183,7 @@ def test_near_touching_hole_is_rejected_with_relative_tolerance():
             [(0, 0), (1e200, 0), (0, 1e200)],
             r"outer ring: vertex 1 \[1e\+200, 0.0\] exceeds 1e\+150",
         ),
+        ([(0, 0), (1e-300, 0), (0, 1e-300)], r"outer ring is too small"),
     ],
 )
 def test_not_array_shaped(outer, match):
@@ -225,6 +233,7 @@ def test_contains_inside_hole_boundary_outside(square_with_holes):
     np.testing.assert_array_equal(d.contains(pts), [True] + [False] * 7)
     assert d.contains((0.5, 0.5)) is True
     assert d.contains(np.empty((0, 2))).shape == (0,)
+    assert d.boundary_distance(np.empty((0, 2))).shape == (0,)
 
 
 def test_contains_with_tolerance(square_with_holes):
@@ -250,6 +259,8 @@ def test_boundary_distance(square_with_holes):
         ("ab", 0.0, ParameterError),
         ([(1.0, 1.0)], -1.0, ParameterError),
         ([(1.0, 1.0)], float("nan"), ParameterError),
+        ([(1.0, 1.0)], True, ParameterError),
+        ([(1.0, 1.0)], 1j, ParameterError),
         ([(1j, 1.0)], 0.0, ParameterError),
         ([(1e200, 1.0)], 0.0, ParameterError),
         ([[1.0], [1.0, 2.0]], 0.0, ParameterError),
@@ -429,6 +440,8 @@ def test_from_shapely_invalid(geom, match):
         ("POINT (1 2)", r"got a Point"),
         ("POLYGON ((0 0, 1 1, 0 0))", r"fewer than 3 distinct"),
         ("POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))", r"self-intersects at \(1, 1\)"),
+        ("POLYGON ((0 0, 1 nan, 0 1, 0 0))", r"vertex 1 \[1.0, nan\] is not finite"),
+        ("POLYGON EMPTY", r"the Polygon is empty"),
         (42, r"expected WKT text \(str\), got int"),
     ],
 )
@@ -508,6 +521,7 @@ def test_as_domain_dispatch(tmp_path, square_with_holes):
         (42, InvalidDomainError, r"cannot make a Domain from type int"),
         (b"POLYGON", InvalidDomainError, r"from type bytes"),
         (None, InvalidDomainError, r"from type NoneType"),
+        ("  ", InvalidDomainError, r"from an empty string"),
         (np.array(SQUARE), InvalidDomainError, r"from type ndarray"),
         ("LINESTRING (0 0, 1 1)", InvalidDomainError, r"got a LineString"),
         ("no_such_file.geojson", ModelFileError, r"no_such_file\.geojson"),

@@ -47,6 +47,18 @@ class Divergence:
     f0: float
     fstar0: float
     transform: str | None = None
+    fprime: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
+    #: ``term(y, z, z / y) = y f(z / y)`` in a form that does not overflow (chi2 squares the
+    #: ratio, which overflows for y at the 1e-300 floor although z^2 / y may be finite).
+    term: Callable | None = None
+
+    def derivative(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``f'(x)`` (analytic for the built-ins, a central difference for a custom f)."""
+        if self.fprime is not None:
+            return self.fprime(x)
+        h = 1e-6 * np.maximum(np.abs(x), 1e-12)
+        with np.errstate(all="ignore"):
+            return (self.f(x + h) - self.f(x - h)) / (2 * h)
 
     @property
     def is_divergence(self) -> bool:
@@ -72,13 +84,14 @@ def _chi2(x):
     return x * x - 1.0
 
 
-KL = Divergence("kl", _kl, np.inf, 0.0, "log")
-RKL = Divergence("rkl", _rkl, 0.0, np.inf, "phi")
-HELLINGER = Divergence("hellinger", _hellinger, 2.0, 0.0, "sqrt")
-CHI2 = Divergence("chi2", _chi2, -1.0, np.inf, "square")
+KL = Divergence("kl", _kl, np.inf, 0.0, "log", lambda x: -1.0 / x)
+RKL = Divergence("rkl", _rkl, 0.0, np.inf, "phi", lambda x: np.log(x) + 1.0)
+HELLINGER = Divergence("hellinger", _hellinger, 2.0, 0.0, "sqrt", lambda x: -1.0 / np.sqrt(x))
+CHI2 = Divergence("chi2", _chi2, -1.0, np.inf, "square", lambda x: 2.0 * x,
+                  lambda y, z, r: z * r - y)
 #: The L2 distance between the (reduced) Poisson kernels, Fig. 1 left; not a divergence, and
 #: trapped in local minima on complex domains.  See :func:`l2_distance`.
-L2 = Divergence("l2", lambda x: (x - 1.0) ** 2, 1.0, np.inf, "l2")
+L2 = Divergence("l2", lambda x: (x - 1.0) ** 2, 1.0, np.inf, "l2", lambda x: 2.0 * (x - 1.0))
 _BUILTIN = {d.name: d for d in (KL, RKL, HELLINGER, CHI2, L2)}
 ALIASES = {
     "kullback-leibler": "kl",
@@ -99,8 +112,10 @@ def custom(
 ) -> Divergence:
     """A user-supplied strictly convex ``f`` with ``f(1) = 0``.
 
-    ``f0`` defaults to ``f(0)`` when that is finite and to ``+inf`` otherwise; ``fstar0``
-    (``lim f(t)/t``) defaults to ``+inf`` unless ``f(t)/t`` has settled at t = 1e8 and 1e12.
+    ``f0`` defaults to ``f(0)``; where that is NaN (``0 log 0``) to the limit from the right
+    when ``f(1e-200)`` and ``f(1e-300)`` agree, and to ``+inf`` otherwise.  ``fstar0``
+    (``lim f(t)/t``) defaults to ``f(t)/t`` at t = 1e16 when it agrees with t = 1e12 (values
+    below 1e-9 are taken as 0), and to ``+inf`` otherwise.  Pass them for exact values.
     With ``check`` the function is probed on a grid: ``f(1) = 0`` and strict midpoint
     convexity must hold, otherwise :class:`ParameterError` says which failed.
     """
@@ -138,15 +153,19 @@ def custom(
                 )
         if f0 is None:
             v = float(np.asarray(f(np.array([0.0])), dtype=np.float64).ravel()[0])
+            if np.isnan(v):
+                # 0 log 0 and the like: take the limit from the right when it has settled.
+                u1, u2 = (float(np.asarray(f(np.array([t])), dtype=np.float64).ravel()[0])
+                          for t in (1e-200, 1e-300))
+                v = u2 if np.isfinite(u2) and abs(u1 - u2) <= 1e-6 * (1 + abs(u2)) else np.inf
             f0 = v if np.isfinite(v) else np.inf
         if fstar0 is None:
-            a = float(np.asarray(f(np.array([1e8])), dtype=np.float64)[0]) / 1e8
-            b = float(np.asarray(f(np.array([1e12])), dtype=np.float64)[0]) / 1e12
-            fstar0 = (
-                b
-                if np.isfinite(a) and np.isfinite(b) and abs(a - b) <= 1e-3 * (1 + abs(b))
-                else np.inf
-            )
+            a, b = (float(np.asarray(f(np.array([t])), dtype=np.float64).ravel()[0]) / t
+                    for t in (1e12, 1e16))
+            if np.isfinite(a) and np.isfinite(b) and abs(a - b) <= 1e-4 * (1 + abs(b)):
+                fstar0 = 0.0 if abs(b) < 1e-9 else b
+            else:
+                fstar0 = np.inf
     return Divergence(name, f, float(f0), float(fstar0), None)
 
 
@@ -170,7 +189,8 @@ def _terms(div: Divergence, y: NDArray[np.float64], Z: NDArray[np.float64]):
         yb = np.broadcast_to(y, Z.shape)
         both = (yb > 0) & (Z > 0)
         ratio = np.where(both, Z / np.where(yb > 0, yb, 1.0), 1.0)
-        T = np.where(both, yb * div.f(ratio), 0.0)
+        T = np.where(both, div.term(yb, Z, ratio) if div.term is not None else
+                     yb * div.f(ratio), 0.0)
         zy = (Z == 0) & (yb > 0)
         if np.any(zy):
             T = np.where(zy, yb * div.f0 if np.isfinite(div.f0) else np.inf, T)
@@ -231,6 +251,69 @@ def _l2_weights(segment_lengths, n):
     return s / s.sum()
 
 
+def affine_transform(div: Divergence, Phi: ArrayLike, segment_lengths: ArrayLike | None = None
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """The per-vertex transform ``T`` and row term ``r`` with ``d_f(y, x_i) = a + r_i + T_i . w``.
+
+    Strategy: every built-in divergence is affine in one transform of the coordinates:
+
+    ===========  ===========  ====================  ================  ===============
+    divergence   T            r_i                   w (from y)        a (from y)
+    ===========  ===========  ====================  ================  ===============
+    KL           log Phi      --                    -y                sum y log y
+    Hellinger    sqrt Phi     --                    -2 sqrt y         2 sum y
+    chi2         Phi^2        --                    1 / y             -sum y
+    reverse KL   Phi          sum_j Phi log Phi     -log y            0
+    L2           Phi/sqrt(s)  sum_j T_ij^2          -2 y / sqrt(s)    sum (y_j^2 / s_j)
+    ===========  ===========  ====================  ================  ===============
+
+    (s: the normalised segment lengths of :func:`l2_distance`.)  Exact zeros of Phi give
+    ``log 0 = -inf`` for KL, so those rows come out ``+inf`` (the ``f(0)`` term) whenever the
+    target's weight there is positive.  Returns float64 arrays; ``r`` is None where unused.
+    Raises ParameterError for a generic f, which has no such form.
+    """
+    Phi = np.asarray(Phi, dtype=np.float64)
+    kind = div.transform
+    row = None
+    with np.errstate(all="ignore"):
+        if kind == "log":
+            T = np.log(Phi)
+        elif kind == "sqrt":
+            T = np.sqrt(np.clip(Phi, 0, None))
+        elif kind == "square":
+            T = Phi * Phi
+        elif kind == "phi":
+            T = Phi
+            zero = Phi <= 0
+            row = np.where(zero, 0.0, Phi * np.log(np.where(zero, 1.0, Phi))).sum(axis=1)
+        elif kind == "l2":
+            T = Phi / np.sqrt(_l2_weights(segment_lengths, Phi.shape[1]))
+            row = (T * T).sum(axis=1)
+        else:
+            raise ParameterError(f"divergence {div.name!r} has no affine transform")
+    return T, row
+
+
+def affine_weights(div: Divergence, y: ArrayLike, segment_lengths: ArrayLike | None = None
+                   ) -> tuple[float, NDArray[np.float64]]:
+    """``(a, w)`` of :func:`affine_transform` for the target coordinates ``y`` (all > 0)."""
+    y = np.asarray(y, dtype=np.float64)
+    kind = div.transform
+    with np.errstate(all="ignore"):
+        if kind == "log":
+            return float(np.sum(y * np.log(y))), -y
+        if kind == "sqrt":
+            return 2.0 * float(y.sum()), -2.0 * np.sqrt(y)
+        if kind == "square":
+            return -float(y.sum()), 1.0 / y
+        if kind == "phi":
+            return 0.0, -np.log(y)
+        if kind == "l2":
+            ys = y / np.sqrt(_l2_weights(segment_lengths, y.shape[0]))
+            return float(ys @ ys), -2.0 * ys
+    raise ParameterError(f"divergence {div.name!r} has no affine transform")
+
+
 class FieldEvaluator:
     """Fast one-to-all distance fields from transformed coordinates stored once as float32.
 
@@ -242,51 +325,26 @@ class FieldEvaluator:
 
     Notes
     -----
-    Strategy: every built-in divergence is affine in one transform ``T(Phi)``:
-
-    * KL:        ``d = sum y log y - log(Phi) @ y``
-    * Hellinger: ``d = 2 sum y - 2 sqrt(Phi) @ sqrt(y)``
-    * chi2:      ``d = Phi^2 @ (1/y) - sum y``
-    * reverse KL: ``d = rowsum(Phi log Phi) - Phi @ log y``
-    * L2:        ``d = |T|^2 - 2 T @ (y / sqrt w) + |y / sqrt w|^2`` with ``T = Phi / sqrt w``
-
-    so a field is one float32 matrix-vector product.  T is stored column-major: BLAS sgemv
-    then streams the k x n matrix once, measured 5-10x faster than row-major for n ~ 30.
-    For KL, exact zeros of Phi are stored as ``log 0 = -inf`` and every positive target weight
-    is kept at least the smallest normal float32 (1.2e-38), so those rows come out ``+inf`` (the
-    ``f(0)`` term) and never NaN.  A generic f is evaluated elementwise in float64 chunks.
-    Float32 cannot separate neighbouring values next to the target; use
-    :func:`naive_distance` on the float64 coordinates for decisions there.
+    A field is ``a + r + T @ w`` (:func:`affine_transform`), one float32 matrix-vector
+    product.  T is stored column-major: BLAS sgemv then streams the k x n matrix once,
+    measured 5-10x faster than row-major for n ~ 30.  ``w`` is scaled by its largest entry
+    before the cast to float32 (chi2's ``1 / y`` can exceed the float32 range) and positive
+    entries are kept at least the smallest normal float32 (1.2e-38) so that ``0 * -inf``
+    cannot occur.  A generic f, or a target with zero coordinates (a boundary vertex), is
+    evaluated elementwise in float64.  Float32 cannot separate neighbouring values next to
+    the target; use :func:`naive_distance` on the float64 coordinates for decisions there.
     """
 
     def __init__(self, Phi: ArrayLike, div: Divergence | str = "kl", *,
                  segment_lengths: ArrayLike | None = None) -> None:
         self.div = get_divergence(div)
-        Phi = np.asarray(Phi, dtype=np.float64)
-        self.Phi = Phi
-        self.shape = Phi.shape
+        self.Phi = np.asarray(Phi, dtype=np.float64)
+        self.shape = self.Phi.shape
         self.segment_lengths = None if segment_lengths is None else np.asarray(segment_lengths)
         self.T: NDArray[np.float32] | None = None
         self.row: NDArray[np.float64] | None = None
-        kind = self.div.transform
-        with np.errstate(all="ignore"):
-            if kind == "log":
-                T = np.log(Phi)
-            elif kind == "sqrt":
-                T = np.sqrt(np.clip(Phi, 0, None))
-            elif kind == "square":
-                T = Phi * Phi
-            elif kind == "phi":
-                T = Phi
-                zero = Phi <= 0
-                self.row = np.where(zero, 0.0, Phi * np.log(np.where(zero, 1.0, Phi))).sum(1)
-            elif kind == "l2":
-                self._w = _l2_weights(self.segment_lengths, Phi.shape[1])
-                T = Phi / np.sqrt(self._w)
-                self.row = (T * T).sum(axis=1)
-            else:
-                T = None
-        if T is not None:
+        if self.div.transform is not None:
+            T, self.row = affine_transform(self.div, self.Phi, self.segment_lengths)
             self.T = np.asfortranarray(T, dtype=np.float32)
         self._out = None
 
@@ -297,13 +355,6 @@ class FieldEvaluator:
         total += 0 if self.row is None else self.row.nbytes
         return total
 
-    def _product(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
-        if self._out is None:
-            self._out = np.empty(self.shape[0], dtype=np.float32)
-        with _single_threaded_blas():
-            np.matmul(self.T, w.astype(np.float32), out=self._out)
-        return self._out.astype(np.float64)
-
     def field(self, y: ArrayLike) -> NDArray[np.float64]:
         """``d_f(y, x_i)`` for every vertex i, as float64 (computed in float32 for the
         built-in divergences)."""
@@ -311,27 +362,37 @@ class FieldEvaluator:
         if y.shape[0] != self.shape[1]:
             raise ParameterError(f"target coordinates must have length {self.shape[1]}, "
                                  f"got {y.shape[0]}")
-        div = self.div
-        if self.T is None or (np.any(y <= 0) and div.transform in ("log", "phi", "square")):
+        if self.T is None or np.any(y <= 0):
             # A generic f, or a target with zero coordinates (a boundary vertex): the product
             # forms would meet 0 * inf, so use the elementwise formula.
-            return naive_distance(div, y, self.Phi, self.segment_lengths)
-        with np.errstate(all="ignore"):
-            if div.transform == "log":
-                w = np.maximum(y, _F32_TINY)
-                return float(np.sum(y * np.log(y))) - self._product(w)
-            if div.transform == "sqrt":
-                return 2.0 * y.sum() - 2.0 * self._product(np.sqrt(y))
-            if div.transform == "square":
-                inv = 1.0 / y
-                # Scale into float32 range; the product is rescaled in float64.
-                M = float(inv.max())
-                return M * self._product(inv / M) - y.sum()
-            if div.transform == "phi":
-                return self.row - self._product(np.log(y))
-            ys = y / np.sqrt(self._w)
-            d = self.row - 2.0 * self._product(ys) + float(ys @ ys)
-            return np.maximum(d, 0.0)
+            return naive_distance(self.div, y, self.Phi, self.segment_lengths)
+        a, w = affine_weights(self.div, y, self.segment_lengths)
+        if self._out is None:
+            self._out = np.empty(self.shape[0], dtype=np.float32)
+        d = np.full(self.shape[0], a)
+        # Strategy: float32 holds 1e-38..3e38, so weights are summed in groups spanning at
+        # most 1e30, each scaled by its largest entry and rescaled in float64.  Targets with
+        # coordinates at the 1e-300 floor (chi2's 1/y ~ 1e300, KL's y ~ 1e-300) need two
+        # groups; the usual target needs one product.  Within a group no weight underflows,
+        # so KL's log 0 = -inf never meets a zero weight.
+        aw = np.abs(w)
+        remaining = aw > 0
+        while np.any(remaining):
+            M = float(aw[remaining].max())
+            group = remaining & (aw >= 1e-30 * M)
+            with _single_threaded_blas():
+                if group.all():
+                    np.matmul(self.T, (w / M).astype(np.float32), out=self._out)
+                    part = self._out
+                else:
+                    part = self.T[:, group] @ (w[group] / M).astype(np.float32)
+            d += M * part.astype(np.float64)
+            remaining &= ~group
+        if self.row is not None:
+            d += self.row
+        if self.div.name == "l2":
+            np.maximum(d, 0.0, out=d)
+        return d
 
     def __repr__(self) -> str:
         k, n = self.shape

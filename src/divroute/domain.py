@@ -60,9 +60,9 @@ def _as_xy(obj: Any, what: str, item: str, exc: type[Exception]) -> NDArray[np.f
 
 
 def _as_ring(obj: Any, where: str) -> NDArray[np.float64]:
-    """One ring as a (n, 2) float64 array, its closing vertex (if any) dropped."""
+    """One ring as a (n, 2) float64 array, its closing vertex (equal to the first) dropped."""
     P = _as_xy(obj, where, "vertex", InvalidDomainError)
-    return P[:-1] if len(P) >= 2 and np.linalg.norm(P[-1] - P[0]) <= _tol(P) else P
+    return P[:-1] if len(P) >= 2 and np.array_equal(P[-1], P[0]) else P
 
 
 def _check_ring(P: NDArray[np.float64], where: str) -> float:
@@ -70,6 +70,8 @@ def _check_ring(P: NDArray[np.float64], where: str) -> float:
     n = len(P)
     if len(np.unique(P, axis=0)) < 3:
         raise InvalidDomainError(f"{where} has fewer than 3 distinct vertices ({n} given)")
+    if np.ptp(P, axis=0).max() < 1 / _MAX_ABS:
+        raise InvalidDomainError(f"{where} is too small to compute with (extent below 1e-150)")
     tol, pts = _tol(P), shapely.points(P)
     i, j = shapely.STRtree(pts).query(pts, predicate="dwithin", distance=tol)
     if (i < j).any():
@@ -99,32 +101,55 @@ def _check_ring(P: NDArray[np.float64], where: str) -> float:
     return area
 
 
-def _contact(g1: Any, g2: Any, gap: float, tol: float) -> str:
-    at = _fmt(shapely.get_coordinates(shapely.shortest_line(g1, g2))[1])
-    return f"at {at}" + (f" (gap {gap:.3g} <= tolerance {tol:.3g})" if gap > 0 else "")
+def _segments(rings: Sequence[NDArray[np.float64]]) -> tuple[NDArray[Any], NDArray[np.intp]]:
+    """Every edge of every ring as a shapely LineString, and the index of its ring."""
+    P = np.concatenate(rings)
+    Q = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
+    owner = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    return shapely.linestrings(np.stack([P, Q], axis=1)), owner
 
 
 def _check_holes(O: NDArray[np.float64], H: list[NDArray[np.float64]], tol: float) -> None:
     """Holes must lie strictly inside the outer ring and strictly apart from each other."""
     if not H:
         return
-    shell, shell_ring = shapely.Polygon(O), shapely.LinearRing(O)
-    polys, rings = [shapely.Polygon(h) for h in H], [shapely.LinearRing(h) for h in H]
-    gaps = shapely.distance(shell_ring, rings)
-    for k in np.flatnonzero((gaps <= tol) | ~shapely.contains(shell, polys))[:1]:
-        if gaps[k] > tol:
-            raise InvalidDomainError(f"hole {k} lies outside the outer ring")
-        how = "crosses" if shapely.overlaps(shell, polys[k]) else "touches"
-        where = _contact(shell_ring, rings[k], gaps[k], tol)
-        raise InvalidDomainError(f"hole {k} {how} the outer ring {where}")
-    i, j = shapely.STRtree(polys).query(polys, predicate="dwithin", distance=tol)
-    for a, b in sorted((a, b) for a, b in zip(i.tolist(), j.tolist(), strict=True) if a < b)[:1]:
-        for big, small in ((a, b), (b, a)):
-            if shapely.contains(polys[big], polys[small]):
-                raise InvalidDomainError(f"hole {big} contains hole {small}")
-        how = "cross" if shapely.overlaps(polys[a], polys[b]) else "touch"
-        where = _contact(rings[a], rings[b], shapely.distance(rings[a], rings[b]), tol)
-        raise InvalidDomainError(f"holes {a} and {b} {how} {where}")
+    # Strategy: one STRtree over all edges finds every pair of edges of different rings that
+    # cross or come within tol, in O(E log E); only then is a contact point worked out.
+    segs, owner = _segments([O, *H])
+    a, b = shapely.STRtree(segs).query(segs, predicate="dwithin", distance=tol)
+    keep = owner[a] < owner[b]
+    if keep.any():
+        a, b = a[keep], b[keep]
+        ra, rb = min(zip(owner[a].tolist(), owner[b].tolist(), strict=True))
+        sel = (owner[a] == ra) & (owner[b] == rb)
+        gaps = shapely.distance(segs[a[sel]], segs[b[sel]])
+        k = int(np.argmin(gaps))
+        line = shapely.shortest_line(segs[a[sel][k]], segs[b[sel][k]])
+        at = _fmt(shapely.get_coordinates(line)[1])
+        if gaps[k] > 0:
+            at += f" (gap {gaps[k]:.3g} <= tolerance {tol:.3g})"
+        p, q = shapely.Polygon([O, *H][ra]), shapely.Polygon(H[rb - 1])
+        if ra == 0:
+            how = "crosses" if shapely.overlaps(p, q) else "touches"
+            raise InvalidDomainError(f"hole {rb - 1} {how} the outer ring at {at}")
+        if shapely.contains(p, q) or shapely.contains(q, p):
+            big, small = (ra - 1, rb - 1) if shapely.contains(p, q) else (rb - 1, ra - 1)
+            raise InvalidDomainError(f"hole {big} contains hole {small} (touching at {at})")
+        how = "cross" if shapely.overlaps(p, q) else "touch"
+        raise InvalidDomainError(f"holes {ra - 1} and {rb - 1} {how} at {at}")
+    # No boundaries meet, so one vertex of each hole decides containment.
+    first = np.array([h[0] for h in H])
+    outside = ~shapely.contains_xy(shapely.Polygon(O), first[:, 0], first[:, 1])
+    if outside.any():
+        raise InvalidDomainError(
+            f"hole {int(np.flatnonzero(outside)[0])} lies outside the outer ring"
+        )
+    inner, outer = shapely.STRtree([shapely.Polygon(h) for h in H]).query(
+        shapely.points(first), predicate="intersects"
+    )
+    for i, j in sorted(zip(outer.tolist(), inner.tolist(), strict=True)):
+        if i != j:
+            raise InvalidDomainError(f"hole {i} contains hole {j}")
 
 
 def _start_at_min(P: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -171,7 +196,7 @@ class Domain:
     Notes
     -----
     The start vertex of the outer ring is the deterministic starting point ``t_1`` of the
-    boundary partition into segments ``E_j = [t_j, t_{j+1}]`` (Section 3, eq. 3).
+    boundary partition into segments ``E_j = [t_j, t_{j+1}]`` (Section 4, eq. 3).
 
     Examples
     --------
@@ -183,7 +208,7 @@ class Domain:
     Domain(name='square', vertices=7, holes=1, area=0.96875)
     """
 
-    __slots__ = ("outer", "holes", "name", "_polygon", "_boundary", "_area", "_lengths")
+    __slots__ = ("outer", "holes", "name", "_polygon", "_tree", "_area", "_lengths")
 
     def __init__(self, outer: ArrayLike, holes: Any = (), *, name: str | None = None) -> None:
         if name is not None and not isinstance(name, str):
@@ -202,7 +227,7 @@ class Domain:
         lengths = [np.linalg.norm(np.roll(L, -1, axis=0) - L, axis=1).sum() for L in (O, *H)]
         for key, value in zip(
             self.__slots__,
-            (O, H, name, polygon, polygon.boundary, area, _readonly(lengths)),
+            (O, H, name, polygon, None, area, _readonly(lengths)),
             strict=True,
         ):
             object.__setattr__(self, key, value)
@@ -277,11 +302,14 @@ class Domain:
             False on the boundary, in a hole and outside.
         """
         P, single = _as_points(points)
-        if not (isinstance(tol, (int, float, np.number)) and 0 <= tol < np.inf):
+        numeric = isinstance(tol, (int, float, np.integer, np.floating))
+        if isinstance(tol, bool) or not (numeric and 0 <= tol < np.inf):
             raise ParameterError(f"tol must be a finite number >= 0, got {tol!r}")
         inside = shapely.contains_xy(self._polygon, P[:, 0], P[:, 1])
         if tol > 0 and inside.any():
-            inside[inside] = self.boundary_distance(P[inside]) > tol
+            idx = np.flatnonzero(inside)
+            near = self._edges().query(shapely.points(P[idx]), predicate="dwithin", distance=tol)
+            inside[idx[near[0]]] = False
         return bool(inside[0]) if single else inside
 
     def boundary_distance(self, points: ArrayLike) -> NDArray[np.float64] | float:
@@ -296,8 +324,17 @@ class Domain:
         dist : (N,) ndarray of float64, or float for a single point
         """
         P, single = _as_points(points)
-        dist = shapely.distance(self._boundary, shapely.points(P)).astype(np.float64)
+        (i, _), d = self._edges().query_nearest(
+            shapely.points(P), return_distance=True, all_matches=False
+        )
+        dist = np.empty(len(P))
+        dist[i] = d
         return float(dist[0]) if single else dist
+
+    def _edges(self) -> shapely.STRtree:
+        if self._tree is None:  # a cache built on first use, not observable state
+            object.__setattr__(self, "_tree", shapely.STRtree(_segments(self.loops)[0]))
+        return self._tree
 
     def to_shapely(self) -> shapely.Polygon:
         """shapely.Polygon: the same geometry (outer CCW, holes CW)."""
@@ -402,7 +439,8 @@ class Domain:
         if not text.strip():
             raise InvalidDomainError("WKT text is empty")
         try:
-            geom = shapely.from_wkt(text)
+            with np.errstate(all="ignore"):  # NaN coordinates: reported by Domain instead
+                geom = shapely.from_wkt(text)
         except shapely.errors.ShapelyError as err:
             raise InvalidDomainError(f"cannot parse WKT {text.strip()[:40]!r}: {err}") from None
         return cls.from_shapely(geom, component=component, name=name)
@@ -586,6 +624,8 @@ def as_domain(obj: Any, *, component: Any = None, name: str | None = None) -> Do
     if isinstance(obj, dict):
         return Domain.from_geojson(obj, component=component, name=name)
     if isinstance(obj, str):
+        if not obj.strip():
+            raise InvalidDomainError("cannot make a Domain from an empty string")
         head = obj.lstrip()[:20].upper()
         if head.startswith(_WKT_TYPES):
             return Domain.from_wkt(obj, component=component, name=name)

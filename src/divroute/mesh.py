@@ -444,6 +444,16 @@ def triangulate(
     )
     F[d < 0] = F[d < 0][:, [0, 2, 1]]
     sharp = _sharp_corners(Vin * scale + centre, Sin, min_angle)
+    # Renumber the vertices along a reverse Cuthill-McKee order: neighbours get nearby
+    # indices, so a walk over the mesh touches memory in few cache lines (measured 2-3x faster
+    # greedy walks at k = 200k than Triangle's own order).
+    perm = _locality_order(len(V), F)
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    V = V[perm]
+    F = inv[F]
+    loop_vertices = [inv[lv] for lv in loop_vertices]
+    sharp = inv[sharp]
     info = {
         "target_vertices": vertices,
         "spacing": spacing,
@@ -452,6 +462,15 @@ def triangulate(
         "sharp_corners": sharp,
     }
     return Mesh(V, F, tuple(loop_vertices), tuple(loop_arcs), loops, info)
+
+
+def _locality_order(k: int, F: NDArray[np.int64]) -> NDArray[np.int64]:
+    """A vertex order in which mesh neighbours have nearby indices (reverse Cuthill-McKee)."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    A = sp.csr_matrix((np.ones(len(E), dtype=np.int8), (E[:, 0], E[:, 1])), shape=(k, k))
+    return np.asarray(reverse_cuthill_mckee(A + A.T, symmetric_mode=True), dtype=np.int64)
 
 
 def _sharp_corners(Vin, Sin, min_angle):

@@ -243,11 +243,11 @@ class Planner:
         A single point ``(x, y)`` gives an (n,) vector.  Points outside the mesh raise
         :class:`OutsideDomainError`.
         """
-        P = np.asarray(points, dtype=np.float64) if not isinstance(points, np.ndarray) else points
+        P = np.asarray(points, dtype=np.float64)
         single = P.ndim == 1
-        M = self.mesh.interpolation_matrix(P)
-        out = M @ self.coordinates
-        out = np.maximum(out, 0.0)
+        tri, W = self.mesh.locate(P)
+        out = np.einsum("ij,ijk->ik", W, self.coordinates[self.mesh.triangles[tri]])
+        np.maximum(out, 0.0, out=out)
         return out[0] if single else out
 
     def target_coordinates(self, target) -> NDArray[np.float64]:
@@ -307,6 +307,79 @@ class Planner:
         pts = np.asarray(points)
         Z = self.coordinates[pts] if pts.dtype.kind in "iu" else self.coordinates_at(pts)
         return naive_distance(div, y, np.atleast_2d(Z), self.partition.segment_lengths)
+
+    # -- paths -------------------------------------------------------------------------
+    @cached_property
+    def _prepared_domain(self):
+        """The domain grown by 1e-9 of its diameter (rounding on the boundary is inside)."""
+        import shapely
+
+        poly = self.domain.to_shapely().buffer(1e-9 * self.domain.diameter)
+        shapely.prepare(poly)
+        return poly
+
+    def segment_inside(self, p, q) -> bool:
+        """Whether the straight segment pq stays inside the domain (to 1e-9 x diameter)."""
+        from shapely.geometry import LineString, Point
+
+        p, q = np.asarray(p, float), np.asarray(q, float)
+        geom = Point(p) if np.array_equal(p, q) else LineString([p, q])
+        return bool(self._prepared_domain.covers(geom))
+
+    @cached_property
+    def _descent(self):
+        from .descent import MeshDescent
+
+        return MeshDescent(self.mesh, self.coordinates, self.partition.segment_lengths)
+
+    def route(self, start, goal, *, method: str = "mesh", divergence=None, **options):
+        """Plan a path from ``start`` to ``goal``, both (x, y) points inside the domain.
+
+        Parameters
+        ----------
+        start, goal : (x, y)
+        method : {"mesh", "descent"}
+            ``"mesh"``: greedy descent on the mesh graph (with escapes from discrete local
+            minima); ``"descent"``: continuous gradient descent across triangles.
+        divergence : optional override of the planner's divergence
+
+        Returns
+        -------
+        PathResult
+
+        Raises
+        ------
+        OutsideDomainError
+            If a point is outside the domain, in a hole or on the boundary.
+        """
+        from .descent import ROUTE_METHODS
+
+        if method not in ROUTE_METHODS:
+            raise ParameterError(f"method must be one of {', '.join(ROUTE_METHODS)}, got "
+                                 f"{method!r}")
+        start = self._query_point(start, "start")
+        goal = self._query_point(goal, "goal")
+        div = self._divergence if divergence is None else get_divergence(divergence)
+        tri, W = self.mesh.locate(np.stack([start, goal]))
+        y = np.maximum(W[1] @ self.coordinates[self.mesh.triangles[tri[1]]], COORD_FLOOR)
+        engine = self._descent
+        if method == "mesh":
+            return engine.route_mesh(div, y, start, goal, int(tri[0]), int(tri[1]),
+                                     self.segment_inside)
+        return engine.route_descent(div, y, start, goal, int(tri[0]), int(tri[1]),
+                                    self.segment_inside, **options)
+
+    def _query_point(self, p, what: str) -> NDArray[np.float64]:
+        try:
+            P = np.asarray(p, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
+        if P.shape != (2,):
+            raise ParameterError(f"{what} must be an (x, y) point, got shape {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
+        self.check_inside(P, what=what)
+        return P
 
     # -- files -------------------------------------------------------------------------
     def save(self, path) -> Path:

@@ -37,10 +37,10 @@ fast, about 12 ms per right-hand side.  CHOLMOD solves run in column blocks of 1
 The two CHOLMOD wheels cannot live in one process: both are nanobind extensions of the
 same C++ class, so whichever is imported second fails (a ``RuntimeWarning`` "nanobind: type
 ... was already registered" and then an ``ImportError`` or a module without its solver
-class).  This module therefore never imports the second one: :func:`available_backends`
-reports at most one CHOLMOD backend, the one already loaded if any, and asking for the
-other raises :class:`~divroute.errors.ParameterError`.  Run it in a separate process
-instead, as the benchmark does.
+class).  This module therefore never imports the second one: once either is loaded,
+:func:`available_backends` stops listing the other and asking for it raises
+:class:`~divroute.errors.ParameterError`.  Run it in a separate process instead, as the
+benchmark does.
 
 BLAS threads: the CHOLMOD wheels link the single-threaded reference BLAS.  The scipy
 backend runs one solve per core in threads; ``threadpoolctl``, when installed, limits
@@ -120,21 +120,20 @@ def _installed(package: str) -> bool:
 
 
 def available_backends() -> tuple[str, ...]:
-    """The backends that can all be used together in this process, fastest first.
+    """The backends that can be used in this process now, fastest first.
 
     Returns
     -------
     names : tuple of str
-        A subset of :data:`BACKENDS`, always ending with ``"scipy"``.  At most one CHOLMOD
-        backend is listed: the one already imported in this process, or else the fastest
-        one installed.
+        A subset of :data:`BACKENDS`, always ending with ``"scipy"``.  Once a CHOLMOD
+        backend has been imported (by this module or anyone else), the other one is no
+        longer listed: the two wheels cannot share a process.
 
     Notes
     -----
-    Nothing is imported: a listed CHOLMOD backend was found by ``importlib.util.find_spec``
-    and may still fail to load, in which case ``backend="auto"`` moves on to the next.  A
-    CHOLMOD backend that is installed but not listed can still be requested explicitly as
-    long as neither has been loaded yet; from then on the other one is refused.
+    Nothing is imported: a CHOLMOD backend not yet loaded is listed when
+    ``importlib.util.find_spec`` finds it, and may still fail to import, in which case
+    ``backend="auto"`` moves on to the next one.
 
     Examples
     --------
@@ -144,10 +143,11 @@ def available_backends() -> tuple[str, ...]:
     loaded = _loaded_cholmod()
     if loaded is not None:
         return (loaded, "scipy")
-    for name in BACKENDS:
-        if name in _CHOLMOD_WHEELS and _installed(_CHOLMOD_WHEELS[name][0]):
-            return (name, "scipy")
-    return ("scipy",)
+    return tuple(
+        name
+        for name in BACKENDS
+        if name not in _CHOLMOD_WHEELS or _installed(_CHOLMOD_WHEELS[name][0])
+    )
 
 
 def _import_cholmod(name: str) -> Any:
@@ -312,14 +312,13 @@ class _SksparseBackend:
             self._factor = sksparse.SparseCholesky(C)
         except ValueError as exc:
             raise _not_spd(self.name, str(exc)) from None
-        core = getattr(self._factor, "_solver", None)
-        # CHOLMOD picks simplicial L D L' for small fill; that succeeds on indefinite
-        # matrices, so the pivots (solve_D(1) = 1 / D) are checked here.
-        if core is not None and not core.is_ll():
-            with np.errstate(divide="ignore", invalid="ignore"):
-                pivots = 1.0 / self._factor.solve_D(np.ones(n))
-            if not _pivots_ok(pivots):
-                raise _not_spd(self.name, "the L D L' factorization has non-positive pivots")
+        # CHOLMOD picks a simplicial L D L' for small fill, and that succeeds on indefinite
+        # matrices; solve_D(1) = 1 / D exposes its pivots (all ones for an LL' factor).
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pivots = 1.0 / self._factor.solve_D(np.ones(n))
+        if not _pivots_ok(pivots):
+            raise _not_spd(self.name, "the L D L' factorization has non-positive pivots")
+        core = getattr(self._factor, "_solver", None)  # private, hence the guard
         if core is not None and core.is_super():
             # Supernodal solves use the bundled reference BLAS: simplicial is ~2x faster.
             core.change_factor(True, False)
@@ -343,13 +342,25 @@ def _workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _blas_single_thread() -> Any:
-    """Limit BLAS to one thread if threadpoolctl is installed, else do nothing."""
+def _blas_limiter() -> Any:
+    """A factory of contexts confining BLAS to one thread, or None if that is impossible.
+
+    SuperLU's solve calls OpenBLAS, whose own threads fight the solve threads: 64
+    right-hand sides at 200k rows took 1.2-6 s with OpenBLAS threads and 0.7 s with one
+    BLAS thread and two solve threads.  threadpoolctl can switch them off at run time;
+    without it only ``OPENBLAS_NUM_THREADS=1`` (or ``OMP_NUM_THREADS=1``) set before
+    start-up does.
+    """
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
-        return nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+        pass
+    else:
+        # threadpool_limits acts when called, so it is called only inside ``with``.
+        return lambda: threadpool_limits(limits=1, user_api="blas")
+    if os.environ.get("OPENBLAS_NUM_THREADS", os.environ.get("OMP_NUM_THREADS")) == "1":
+        return nullcontext
+    return None
 
 
 class _ScipyBackend:
@@ -378,26 +389,29 @@ class _ScipyBackend:
         self.block = _block_size(n, _SCIPY_BLOCK)
         self.workers = _workers()
 
-    def _spans(self, r: int) -> list[tuple[int, int]]:
+    def _spans(self, r: int, workers: int) -> list[tuple[int, int]]:
         # At least one block per worker when there are enough columns.
-        size = max(1, min(self.block, -(-r // self.workers)))
+        size = max(1, min(self.block, -(-r // workers)))
         return [(j0, min(r, j0 + size)) for j0 in range(0, r, size)]
 
     def solve(self, B: NDArray[np.float64], out: NDArray[np.float64]) -> None:
         if B.ndim == 1:
             out[:] = self._lu.solve(B)
             return
-        spans = self._spans(B.shape[1])
+        limiter = _blas_limiter() if self.workers > 1 else None
+        # Without a BLAS thread limit, solve threads only add to the oversubscription.
+        workers = self.workers if limiter is not None else 1
+        spans = self._spans(B.shape[1], workers)
 
         def run(span: tuple[int, int]) -> None:
             j0, j1 = span
             out[:, j0:j1] = self._lu.solve(np.asfortranarray(B[:, j0:j1]))
 
-        if len(spans) == 1 or self.workers == 1:
+        if workers == 1 or len(spans) == 1:
             for span in spans:
                 run(span)
             return
-        with _blas_single_thread(), ThreadPoolExecutor(min(self.workers, len(spans))) as pool:
+        with limiter(), ThreadPoolExecutor(min(workers, len(spans))) as pool:
             # list() re-raises the first exception of any block.
             list(pool.map(run, spans))
 
