@@ -10,6 +10,11 @@ repeats.  Prints a markdown table and writes ``results/cholesky_backends.{json,m
 Usage::
 
     PYTHONPATH=src python benchmarks/cholesky_backends.py [--area 3e-6] [--repeats 5]
+
+The 10^6-row check quoted in ``divroute.solvers`` (about 4 minutes)::
+
+    PYTHONPATH=src python benchmarks/cholesky_backends.py --area 6e-7 --repeats 1 \
+        --skip-many --only-main --stem cholesky_backends_1M
 """
 
 from __future__ import annotations
@@ -37,12 +42,21 @@ N_RHS = (30, 64)
 # needs that many right-hand sides.  Timed once per backend (it takes seconds).
 N_MANY = 700
 
-# Each entry: label, backend name, extra environment.
+# Each entry: label, backend name, extra environment.  The scipy variants (which skip the
+# 700-RHS solve) show whether BLAS threads matter: without threadpoolctl the scipy backend
+# solves its column blocks one after the other, unless OPENBLAS_NUM_THREADS=1 says BLAS
+# threads are off.
+_NO_TPC = {"BENCH_HIDE_THREADPOOLCTL": "1"}
 RUNS = (
-    ("sksparse", "sksparse", {}),
     ("cholespy", "cholespy", {}),
+    ("sksparse", "sksparse", {}),
     ("scipy", "scipy", {}),
-    ("scipy, OPENBLAS_NUM_THREADS=1", "scipy", {"OPENBLAS_NUM_THREADS": "1"}),
+    ("scipy, no threadpoolctl", "scipy", _NO_TPC),
+    (
+        "scipy, no threadpoolctl, OPENBLAS_NUM_THREADS=1",
+        "scipy",
+        {**_NO_TPC, "OPENBLAS_NUM_THREADS": "1"},
+    ),
 )
 
 
@@ -95,14 +109,14 @@ def interior_laplacian(area: float) -> tuple[sp.csc_matrix, dict]:
 # ----------------------------------------------------------------------------- worker side
 
 
-def worker(backend: str, matrix: str, repeats: int) -> dict:
+def worker(backend: str, matrix: str, repeats: int, many: bool = True) -> dict:
     """Time one backend in this (fresh) process; the result as a JSON-able dict."""
     from divroute.solvers import CholeskyFactor
 
     A = sp.load_npz(matrix).tocsc()
     n = A.shape[0]
     B = np.random.default_rng(0).standard_normal((n, N_MANY))
-    factor, solve = [], {r: [] for r in (1, *N_RHS, N_MANY)}
+    factor, solve = [], {r: [] for r in (1, *N_RHS, *((N_MANY,) if many else ()))}
     residual = 0.0
     for rep in range(repeats):
         t0 = time.perf_counter()
@@ -218,7 +232,7 @@ def machine() -> dict:
         "cpu": cpu,
         "platform": platform.platform(),
         "python": platform.python_version(),
-        "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
         "versions": {
             d: _version(d)
             for d in ("numpy", "scipy", "triangle", "cholespy", "sksparse-minimal", "threadpoolctl")
@@ -237,10 +251,14 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         s = r["solve_seconds"]
         total = r["factor_seconds"] + s["64"]
+        many, many_total = "-", "-"
+        if str(N_MANY) in s:
+            many = f"{s[str(N_MANY)]:.2f}"
+            many_total = f"{r['factor_seconds'] + s[str(N_MANY)]:.2f}"
         lines.append(
             f"| {r['label']} | {r['factor_seconds']:.3f} | {s['1']:.4f} | {s['30']:.3f} "
             f"| {s['64']:.3f} | {1000 * s['64'] / 64:.1f} | {total:.3f} | {total / best:.2f} "
-            f"| {s[str(N_MANY)]:.2f} | {r['factor_seconds'] + s[str(N_MANY)]:.2f} "
+            f"| {many} | {many_total} "
             f"| {r['max_relative_residual']:.1e} |"
         )
     return "\n".join(lines)
@@ -285,10 +303,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--matrix", help=argparse.SUPPRESS)
     parser.add_argument("--probe-auto", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--skip-many", action="store_true", help=f"skip the {N_MANY}-RHS solve everywhere"
+    )
+    parser.add_argument(
+        "--only-main", action="store_true", help="only the three backends, no scipy variants"
+    )
+    parser.add_argument(
+        "--stem", default="cholesky_backends", help="results file name, without suffix"
+    )
     args = parser.parse_args(argv)
 
     if args.worker:
-        print(json.dumps(worker(args.worker, args.matrix, args.repeats)))
+        if os.environ.get("BENCH_HIDE_THREADPOOLCTL"):
+            sys.modules["threadpoolctl"] = None  # makes "import threadpoolctl" fail
+        print(json.dumps(worker(args.worker, args.matrix, args.repeats, not args.skip_many)))
         return
     if args.probe_auto:
         print(json.dumps(probe_auto()))
@@ -309,12 +338,13 @@ def main(argv: list[str] | None = None) -> None:
         path = os.path.join(tmp, "L_II.npz")
         sp.save_npz(path, L_II)
         for label, backend, env in RUNS:
+            if args.only_main and env:
+                continue
             if not installed[backend]:
                 print(f"{label}: not installed, skipped", flush=True)
                 continue
-            row = run_child(
-                ["--worker", backend, "--matrix", path, "--repeats", str(args.repeats)], env
-            )
+            child = ["--worker", backend, "--matrix", path, "--repeats", str(args.repeats)]
+            row = run_child(child + (["--skip-many"] if env or args.skip_many else []), env)
             row["label"] = label
             row["environment"] = env
             rows.append(row)
@@ -341,9 +371,10 @@ def main(argv: list[str] | None = None) -> None:
     report = markdown_report(result)
     print()
     print(report)
+    result["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "cholesky_backends.json").write_text(json.dumps(result, indent=2) + "\n")
-    (RESULTS / "cholesky_backends.md").write_text(report)
+    (RESULTS / f"{args.stem}.json").write_text(json.dumps(result, indent=2) + "\n")
+    (RESULTS / f"{args.stem}.md").write_text(report)
 
 
 if __name__ == "__main__":

@@ -13,13 +13,18 @@ import textwrap
 from pathlib import Path
 
 from . import __version__
-from .errors import DivrouteError
+from .errors import DivrouteError, ParameterError
+
+ROUTE_METHODS = ("mesh", "descent")
+DIVERGENCES = ["kl", "rkl", "hellinger", "chi2", "l2"]
 
 EPILOG = textwrap.dedent("""\
     examples:
       divroute gallery
       divroute build office --vertices 200000 --coords 30 -o office.npz
       divroute inspect office.npz --at 3.0 2.5 --json
+      divroute route office.npz --from 1 1 --to 18 10 --method descent
+      divroute plot office.npz --to 18 10 --from 1 1 -o paths.png
       divroute demo
     """)
 
@@ -244,6 +249,49 @@ def cmd_inspect(args) -> int:
     return 0
 
 
+def cmd_route(args) -> int:
+    from .planner import load
+
+    planner = load(args.model)
+    path = planner.route(tuple(args.start), tuple(args.goal), method=args.method,
+                         divergence=args.divergence)
+    fmt = "json" if args.json else args.format
+    if fmt == "json":
+        print(json.dumps(path.to_dict(), indent=2))
+    elif fmt == "geojson":
+        print(json.dumps(path.to_geojson(), indent=2))
+    else:
+        print(f"{path.method} path: length {path.length:.4g}, {path.hops} hops, "
+              f"{path.evaluated} evaluated, stuck {path.stuck}, "
+              f"{path.seconds * 1e3:.2f} ms, reached {path.reached}")
+    return 0
+
+
+def _check_figure_path(path: str) -> None:
+    if Path(path).suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise ParameterError(f"figure file must end in .png, .svg or .pdf, got {path}")
+
+
+def cmd_plot(args) -> int:
+    from .planner import load
+
+    _check_figure_path(args.output)
+    planner = load(args.model)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plotting import plot_paths, save_figure
+
+    fig, ax = plt.subplots(figsize=(9, 7))
+    paths = plot_paths(planner, tuple(args.goal), [tuple(s) for s in args.sources], ax,
+                       method=args.method, divergence=args.divergence, show_mesh=args.mesh)
+    save_figure(fig, args.output)
+    print(f"wrote {args.output} ({len(paths)} paths)")
+    return 0
+
+
 def cmd_gallery(args) -> int:
     from . import gallery
 
@@ -276,24 +324,42 @@ def cmd_demo(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_planner_field, save_figure
+    from .plotting import plot_paths, plot_planner_field, save_figure
 
-    target = gallery.points_inside(planner.domain, 1, seed=1)[0]
+    pts = gallery.points_inside(planner.domain, 7, seed=1)
+    target, sources = pts[0], pts[1:]
     fig, ax = plt.subplots(figsize=(9, 6))
     plot_planner_field(planner, target, ax)
-    ax.set_title(
-        f"{name}: KL distance to the red target, n = {planner.n_coords}, k = {planner.n_vertices:,}"
-    )
-    fig_path = out / "field.png"
-    save_figure(fig, fig_path)
+    ax.set_title(f"{name}: KL distance to the red target (n = {planner.n_coords}, "
+                 f"k = {planner.n_vertices:,})")
+    field_png = out / "field.png"
+    save_figure(fig, field_png)
+    fig, ax = plt.subplots(figsize=(9, 6))
+    paths = plot_paths(planner, target, sources, ax, method="descent")
+    ax.set_title("gradient-descent paths (black) from the green sources; saddles in magenta")
+    paths_png = out / "paths.png"
+    save_figure(fig, paths_png)
+    mesh_paths = [planner.route(s, target, method="mesh") for s in sources]
     planner.save(out / "model.npz")
+    lines = [f"# divroute demo: {name}", "", f"`{planner!r}`", "",
+             "| source | method | length | hops | evaluated | stuck | ms |",
+             "|---|---|---|---|---|---|---|"]
+    for s, pd, pm in zip(sources, paths, mesh_paths):
+        for p in (pd, pm):
+            lines.append(f"| ({s[0]:.2f}, {s[1]:.2f}) | {p.method} | {p.length:.3f} | "
+                         f"{p.hops} | {p.evaluated} | {p.stuck} | {p.seconds * 1e3:.2f} |")
+    lines += ["", "![field](field.png)", "", "![paths](paths.png)", ""]
+    report = out / "report.md"
+    from .modelfile import atomic_write
+
+    atomic_write(report, lambda fh: fh.write("\n".join(lines).encode()))
     t = planner.timings
     print(f"{planner!r}")
-    print(
-        f"  mesh {t.get('mesh', 0):.2f} s, factor {t.get('factor', 0):.2f} s, "
-        f"solve {t.get('solve', 0):.2f} s"
-    )
-    print(f"wrote {fig_path} and {out / 'model.npz'}")
+    print(f"  mesh {t.get('mesh', 0):.2f} s, factor {t.get('factor', 0):.2f} s, "
+          f"solve {t.get('solve', 0):.2f} s")
+    for p in paths + mesh_paths:
+        print(f"  {p!r}")
+    print(f"wrote {field_png}, {paths_png}, {report} and {out / 'model.npz'}")
     return 0
 
 

@@ -292,24 +292,40 @@ class MeshDescent:
         inner = V[~self.mesh.is_boundary[V]]
         if len(inner):
             return inner
-        ring = np.unique(np.concatenate([self.neighbours(v) for v in V]))
+        return self._ring_vertices(tri)
+
+    def _final_leg(self, v: int, goal_tri: int, goal_point, segment_inside) -> list:
+        """Points from vertex v (next to the goal's triangle) to the goal, inside the domain:
+        straight when that segment is inside, else through the nearest corner of the goal's
+        triangle that v is joined to (an edge), then straight across that triangle."""
+        V, F = self.mesh.vertices, self.mesh.triangles
+        goal = np.asarray(goal_point, float)[None]
+        if segment_inside(V[v], goal[0]):
+            return [goal]
+        corners = F[goal_tri]
+        linked = [c for c in corners if c == v or c in set(self.neighbours(v).tolist())]
+        c = min(linked, key=lambda c: np.linalg.norm(V[c] - V[v])) if linked else corners[0]
+        return [V[c][None], goal]
+
+    def _ring_vertices(self, tri: int) -> NDArray[np.int64]:
+        """Interior vertices adjacent to (or of) the triangle's corners."""
+        V = self.mesh.triangles[tri]
+        ring = np.unique(np.concatenate([V] + [self.neighbours(v) for v in V]))
         return ring[~self.mesh.is_boundary[ring]]
 
     def route_mesh(self, div: Divergence, y: NDArray[np.float64], start_point, goal_point,
                    start_tri: int, goal_tri: int, segment_inside) -> PathResult:
         t0 = time.perf_counter()
-        goals = self._end_vertices(goal_tri)
+        # The walk ends on any interior vertex of, or next to, the goal's triangle: the
+        # lowest vertex near the goal need not be a corner of its triangle.
+        goals = self._ring_vertices(goal_tri)
         verts, evaluated, stuck = self.walk(div, y, self._end_vertices(start_tri), goals)
         reached = bool(np.isin(verts[-1], goals))
         if not reached:
             raise NoPathError(f"no path on the mesh from {tuple(start_point)} to "
                               f"{tuple(goal_point)}: they are not connected")
         pts = [np.asarray(start_point, float)[None], self.mesh.vertices[verts]]
-        end = self.mesh.vertices[verts[-1]]
-        if not segment_inside(end, goal_point):
-            # The goal's triangle had only boundary vertices: go through its centroid.
-            pts.append(self.mesh.vertices[self.mesh.triangles[goal_tri]].mean(axis=0)[None])
-        pts.append(np.asarray(goal_point, float)[None])
+        pts += self._final_leg(verts[-1], goal_tri, goal_point, segment_inside)
         P = np.concatenate(pts)
         return PathResult(P, polyline_length(P), len(verts) - 1, evaluated, stuck,
                           time.perf_counter() - t0, reached, "mesh", verts)
@@ -334,162 +350,288 @@ class MeshDescent:
                       ) -> PathResult:
         """Continuous gradient descent from ``start_point`` (rules in the module docstring)."""
         t0 = time.perf_counter()
+        tracer = _Tracer(self, div, y)
         m = self.mesh
-        V, F, Phi = m.vertices, m.triangles, self.Phi
-        G, nbr, vt_ptr, vt_idx, h = self._triangle_data()
-        goal_zone = set(vt_idx[vt_ptr[v]:vt_ptr[v + 1]].tolist() for v in F[goal_tri]) \
-            if False else set(np.concatenate([vt_idx[vt_ptr[v]:vt_ptr[v + 1]]
-                                              for v in F[goal_tri]]).tolist())
-        max_steps = max_steps or 20 * int(np.sqrt(len(F))) + 1000
-        z = np.asarray(start_point, dtype=np.float64)
+        V, F = m.vertices, m.triangles
+        _, _, vt_ptr, vt_idx, _ = self._triangle_data()
         goal = np.asarray(goal_point, dtype=np.float64)
-        t = int(start_tri)
-        pts = [z.copy()]
-        evaluated = 0
-        saddle_steps = 0
-        stuck = 0
-        reached = False
-        at_vertex = -1
-        best_d, since_best = np.inf, 0
-        eps = 1e-9 * h
+        goal_corners = set(F[goal_tri].tolist())
+        goal_zone = set(np.concatenate([vt_idx[vt_ptr[v]:vt_ptr[v + 1]]
+                                        for v in F[goal_tri]]).tolist())
+        goal_ring = set(F[sorted(goal_zone)].ravel().tolist())
+        max_steps = max_steps or 20 * int(np.sqrt(len(F))) + 1000
+        state = ("tri", int(start_tri), np.asarray(start_point, dtype=np.float64))
+        pts = [state[2]]
+        reached, reason, last_tri = False, "max-steps", int(start_tri)
+        escapes = 0
         for _ in range(max_steps):
-            if at_vertex < 0 and (t == goal_tri or (t in goal_zone and segment_inside(z, goal))):
-                pts.append(goal)
-                reached = True
-                break
-            if at_vertex >= 0:
-                nxt = self._leave_vertex(div, y, at_vertex)
-                evaluated += nxt[2]
-                if nxt[0] == "triangle":
-                    t, at_vertex = nxt[1], -1
-                    continue
-                if nxt[0] == "vertex":
-                    at_vertex = nxt[1]
-                    z = V[at_vertex].copy()
-                    pts.append(z)
-                    saddle_steps += 1
-                    if at_vertex in set(F[goal_tri].tolist()):
-                        pts.append(goal)
-                        reached = True
-                        break
-                    continue
-                break  # a discrete local minimum: fall back to the greedy walk below
-            lam = _bary(V[F[t]], z)
-            Pt = Phi[F[t]]
-            phi = lam @ Pt
-            gphi = G[t].T @ Pt  # (2, n): constant gradients of the coordinates
-            d = float(np.sum(y * div.f(np.maximum(phi, 1e-300) / y))) if div.name != "l2" \
-                else 0.0
-            evaluated += 1
-            g = gphi @ self._coefficients(div, phi, y)
-            gn = float(np.hypot(g[0], g[1]))
-            if div.name != "l2":
-                if d < best_d * (1 - 1e-14):
-                    best_d, since_best = d, 0
-                else:
-                    since_best += 1
-            if not np.isfinite(gn) or gn <= 1e-12 * max(abs(d), 1e-300) / h or since_best > 50:
-                # Saddle or stall: one greedy step from the nearest vertex of this triangle.
-                v = int(F[t][int(np.argmax(lam))])
-                z = V[v].copy()
-                pts.append(z)
-                at_vertex = v
-                since_best = 0
+            kind = state[0]
+            if kind == "tri":
+                _, t, z = state
+                last_tri = t
+                if t == goal_tri or (t in goal_zone and segment_inside(z, goal)):
+                    reached = True
+                    break
+                state = tracer.triangle_step(t, z)
+            elif kind == "edge":
+                _, ea, eb, z = state
+                last_tri = int(tracer._edge_triangles(ea, eb)[0])
+                if (ea in goal_corners or eb in goal_corners) and segment_inside(z, goal):
+                    reached = True
+                    break
+                state = tracer.edge_step(ea, eb, z)
+            else:
+                v = state[1]
+                last_tri = int(vt_idx[vt_ptr[v]])
+                if v in goal_corners or (v in goal_ring and segment_inside(V[v], goal)):
+                    reached = True
+                    break
+                state = tracer.vertex_step(v)
+            if state[0] == "stuck":
+                # A discrete critical point (the continuous field has none but saddles):
+                # escape by best-first search to a strictly lower vertex, then go on.
+                z = pts[-1]
+                chain = tracer.escape(z, last_tri)
+                if chain is None:
+                    reason = state[1]
+                    break
+                escapes += 1
+                pts.extend(V[chain])
+                state = ("vertex", int(chain[-1]))
                 continue
-            direction = -g / gn
-            rate = G[t] @ direction
-            with np.errstate(divide="ignore", invalid="ignore"):
-                s_exit = np.where(rate < 0, -lam / rate, np.inf)
-            i = int(np.argmin(s_exit))
-            s = float(s_exit[i])
-            z_new = z + s * direction
-            # Did we leave through (near) a vertex?
-            lam_new = _bary(V[F[t]], z_new)
-            near = np.flatnonzero(lam_new > 1 - 1e-9)
-            if len(near):
-                v = int(F[t][near[0]])
-                z = V[v].copy()
-                pts.append(z)
-                at_vertex = v
-                continue
-            t_next = int(nbr[t, i])
-            a, b = F[t][(i + 1) % 3], F[t][(i + 2) % 3]
-            if t_next >= 0:
-                # Valley test: does the next triangle's direction point straight back?
-                phi2 = _bary(V[F[t_next]], z_new) @ Phi[F[t_next]]
-                g2 = (G[t_next].T @ Phi[F[t_next]]) @ self._coefficients(div, phi2, y)
-                evaluated += 1
-                back = _corner_opposite(F[t_next], a, b)
-                if G[t_next][back] @ (-g2) < 0 or s <= eps:
-                    if s > eps:
-                        z = z_new
-                        pts.append(z.copy())
-                    v = _slide(V, a, b, z, -(g + g2))
-                    z = V[v].copy()
-                    pts.append(z)
-                    at_vertex = v
-                    continue
-                z = z_new
-                pts.append(z.copy())
-                t = t_next
-                continue
-            # A boundary edge: slide along it to the downhill end.
-            z = z_new
-            pts.append(z.copy())
-            v = _slide(V, a, b, z, -g)
-            z = V[v].copy()
-            pts.append(z)
-            at_vertex = v
-        if not reached:
+            pts.append(state[-1] if state[0] != "vertex" else V[state[1]])
+        stuck = escapes
+        evaluated = tracer.evaluated
+        if reached:
+            pts.append(goal)
+        else:
             # Last resort: the greedy mesh walk from here (counted as stuck).
             stuck += 1
-            here = at_vertex if at_vertex >= 0 else int(F[t][int(np.argmax(_bary(V[F[t]], z)))])
-            starts = np.array([here]) if not m.is_boundary[here] else self._end_vertices(t)
-            if m.is_boundary[here]:
-                pts.append(V[starts].mean(axis=0))
-            verts, ev, st = self.walk(div, y, starts, self._end_vertices(goal_tri))
+            z = pts[-1]
+            starts = self._end_vertices(last_tri)
+            pts.append(V[starts[int(np.argmin(np.linalg.norm(V[starts] - z, axis=1)))]])
+            goals = self._ring_vertices(goal_tri)
+            verts, ev, st = self.walk(div, y, starts, goals)
             evaluated += ev
             stuck += st
             pts.extend(V[verts])
-            end = V[verts[-1]]
-            if not segment_inside(end, goal):
-                pts.append(V[F[goal_tri]].mean(axis=0))
-            pts.append(goal)
-            reached = bool(np.isin(verts[-1], self._end_vertices(goal_tri)))
+            pts.extend(p[0] for p in self._final_leg(verts[-1], goal_tri, goal, segment_inside))
+            reached = bool(np.isin(verts[-1], goals))
         P = _dedupe(np.asarray(pts))
         return PathResult(P, polyline_length(P), len(P) - 1, evaluated, stuck,
                           time.perf_counter() - t0, reached, "descent",
-                          info={"saddle_steps": saddle_steps})
+                          info={"edge_steps": tracer.edge_steps, "line_searches":
+                                tracer.line_searches, "escapes": escapes,
+                                "fallback": reason if stuck > escapes else ""})
 
-    def _leave_vertex(self, div, y, v: int):
-        """From vertex v: ("triangle", t, evals) entering t downhill, ("vertex", u, evals)
-        stepping to a lower neighbour, or ("stuck", v, evals)."""
-        G, nbr, vt_ptr, vt_idx, h = self._triangle_data()
-        F = self.mesh.triangles
+
+class _Tracer:
+    """The moves of continuous descent; each returns the next state.
+
+    States: ``("tri", t, z)`` at point z in triangle t, ``("edge", a, b, z)`` on edge ab,
+    ``("vertex", v)``, and ``("stuck", reason)``.  The coordinates are affine along any
+    segment inside a triangle or along an edge, so ``d_f`` is convex there and every move
+    is an exact convex line search: ``d_f`` strictly decreases and the trace cannot cycle.
+    """
+
+    def __init__(self, engine: MeshDescent, div: Divergence, y) -> None:
+        self.e = engine
+        self.div = div
+        self.y = y
+        self.G, self.nbr, self.vt_ptr, self.vt_idx, self.h = engine._triangle_data()
+        self.V = engine.mesh.vertices
+        self.F = engine.mesh.triangles
+        self.Phi = engine.Phi
+        self.evaluated = 0
+        self.edge_steps = 0
+        self.line_searches = 0
+        self.in_triangle = 0
+
+    def coef(self, phi):
+        self.evaluated += 1
+        return self.e._coefficients(self.div, phi, self.y)
+
+    def _search(self, phi0, r, s_max):
+        """Minimiser of the convex ``s -> d(phi0 + s r)`` on [0, s_max] (derivative bisection)."""
+        self.line_searches += 1
+        lo, hi = 0.0, s_max
+        for _ in range(48):
+            mid = 0.5 * (lo + hi)
+            if self.coef(phi0 + mid * r) @ r < 0:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-12 * s_max:
+                break
+        return lo
+
+    def _enters(self, t, z, back_corner):
+        """Descent direction of triangle t at z, if it points into t across the edge
+        opposite ``back_corner`` (else None)."""
+        Pt = self.Phi[self.F[t]]
+        phi = _bary(self.V[self.F[t]], z) @ Pt
+        g = (self.G[t].T @ Pt) @ self.coef(phi)
+        return g if self.G[t][back_corner] @ (-g) > 0 else None
+
+    def triangle_step(self, t, z):
+        V, F, G = self.V, self.F, self.G
+        Pt = self.Phi[F[t]]
+        lam = _bary(V[F[t]], z)
+        phi = lam @ Pt
+        gphi = G[t].T @ Pt
+        g = gphi @ self.coef(phi)
+        gn = float(np.hypot(g[0], g[1]))
+        if not (np.isfinite(gn) and gn > 0):
+            return ("stuck", "zero-gradient")
+        direction = -g / gn
+        rate = G[t] @ direction
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_exit = np.where(rate < 0, -lam / rate, np.inf)
+        i = int(np.argmin(s_exit))
+        s = float(s_exit[i])
+        r = gphi.T @ direction
+        if self.coef(np.maximum(phi + s * r, 0.0)) @ r < 0:
+            z_new = z + s * direction
+            self.in_triangle = 0
+            lam_new = _bary(V[F[t]], z_new)
+            close = np.flatnonzero(lam_new > 1 - 1e-9)
+            if len(close):
+                return ("vertex", int(F[t][close[0]]))
+            a, b = int(F[t][(i + 1) % 3]), int(F[t][(i + 2) % 3])
+            nb = int(self.nbr[t, i])
+            if nb >= 0 and self._enters(nb, z_new, _corner_opposite(F[nb], a, b)) is not None:
+                return ("tri", nb, z_new)
+            return ("edge", a, b, z_new)  # a valley along ab, or the domain's boundary
+        # The minimum along the ray is inside the triangle: stop there, turn, go on.
+        self.in_triangle += 1
+        if self.in_triangle > 6:
+            # Zig-zagging: settle where the triangle's minimum is (d is convex on it).
+            return self._triangle_minimum(t, z, phi)
+        s_star = self._search(phi, r, s)
+        z_new = z + s_star * direction
+        lam_new = _bary(V[F[t]], z_new)
+        i = int(np.argmin(lam_new))
+        if lam_new[i] < 1e-4:
+            # Converging onto an edge (a valley): slide along it instead of zig-zagging.
+            a, b = int(F[t][(i + 1) % 3]), int(F[t][(i + 2) % 3])
+            e = V[b] - V[a]
+            u = float(np.clip((z_new - V[a]) @ e / (e @ e), 0.0, 1.0))
+            return ("edge", a, b, V[a] + u * e)
+        return ("tri", t, z_new)
+
+    def value(self, phi):
+        """``d_f(y, .)`` at coordinates phi."""
+        self.evaluated += 1
+        with np.errstate(all="ignore"):
+            if self.div.name == "l2":
+                return float(naive_distance(self.div, self.y, phi[None],
+                                            self.e.segment_lengths)[0])
+            return float(np.sum(self.y * self.div.f(np.maximum(phi, 1e-300) / self.y)))
+
+    def _triangle_minimum(self, t, z, phi):
+        """Where d_f is least on triangle t: an edge point (slide there) or the interior
+        point z reached by the zig-zag (a discrete critical point: stuck)."""
+        V, F = self.V, self.F
+        best, best_d = None, self.value(phi)
+        for i in range(3):
+            a, b = int(F[t][(i + 1) % 3]), int(F[t][(i + 2) % 3])
+            L = float(np.hypot(*(V[b] - V[a])))
+            r = (self.Phi[b] - self.Phi[a]) / L
+            s = self._search(self.Phi[a], r, L)
+            d = self.value(self.Phi[a] + s * r)
+            if d < best_d:
+                best, best_d = (a, b, V[a] + (s / L) * (V[b] - V[a])), d
+        self.in_triangle = 0
+        if best is None:
+            return ("stuck", "triangle-minimum")
+        return ("edge", *best)
+
+    def edge_step(self, a, b, z):
+        """Slide along edge ab from z, downhill, to an end or to the minimum on the edge."""
+        V = self.V
+        self.edge_steps += 1
+        e = V[b] - V[a]
+        L = float(np.hypot(*e))
+        u = float(np.clip((z - V[a]) @ e / (L * L), 0.0, 1.0))
+        phi = (1 - u) * self.Phi[a] + u * self.Phi[b]
+        r = (self.Phi[b] - self.Phi[a]) / L
+        D = self.coef(phi) @ r
+        if D < 0:
+            end, s_max, direction = b, (1 - u) * L, e / L
+        elif D > 0:
+            end, s_max, direction, r = a, u * L, -e / L, -r
+        else:
+            return ("stuck", "edge-minimum")
+        if s_max <= 0:
+            return ("vertex", int(end))
+        if self.coef(np.maximum(phi + s_max * r, 0.0)) @ r < 0:
+            return ("vertex", int(end))
+        s_star = self._search(phi, r, s_max)
+        z_new = z + s_star * direction
+        for t in self._edge_triangles(a, b):
+            if self._enters(t, z_new, _corner_opposite(self.F[t], a, b)) is not None:
+                return ("tri", t, z_new)
+        return ("stuck", "edge-minimum")
+
+    def _edge_triangles(self, a, b):
+        ta = self.vt_idx[self.vt_ptr[a]:self.vt_ptr[a + 1]]
+        tb = self.vt_idx[self.vt_ptr[b]:self.vt_ptr[b + 1]]
+        return np.intersect1d(ta, tb)
+
+    def escape(self, z, t):
+        """Vertices from triangle t's corners to the nearest (by best-first order on d_f)
+        interior vertex strictly lower than d_f at z; None if there is none."""
+        e, F = self.e, self.F
+        is_b = e.mesh.is_boundary
+        Pt = self.Phi[F[t]]
+        d0 = self.value(_bary(self.V[F[t]], z) @ Pt)
+        heap, parent = [], {}
+        for v in F[t]:
+            v = int(v)
+            parent[v] = -1
+            if not is_b[v]:
+                heapq.heappush(heap, (float(e.vertex_distance(self.div, self.y, v)[0]), v))
+                self.evaluated += 1
+        while heap:
+            dv, v = heapq.heappop(heap)
+            if dv < d0:
+                chain = [v]
+                while parent[chain[-1]] >= 0:
+                    chain.append(parent[chain[-1]])
+                return np.asarray(chain[::-1], dtype=np.int64)
+            nb = [int(u) for u in e.neighbours(v) if int(u) not in parent]
+            if nb:
+                dn = e.vertex_distance(self.div, self.y, nb)
+                self.evaluated += len(nb)
+                for u, du in zip(nb, dn):
+                    parent[u] = v
+                    if not is_b[u] and np.isfinite(du):
+                        heapq.heappush(heap, (float(du), u))
+        return None
+
+    def vertex_step(self, v):
+        """Leave vertex v into the triangle whose own descent direction points into it, or
+        along the steepest descending edge."""
+        F, G = self.F, self.G
         phi = self.Phi[v]
+        c = self.coef(phi)
         best, best_norm = -1, 0.0
-        evals = 0
-        if not self.mesh.is_boundary[v]:
-            c = self._coefficients(div, phi, y)
-            for t in vt_idx[vt_ptr[v]:vt_ptr[v + 1]]:
-                g = (G[t].T @ self.Phi[F[t]]) @ c
-                evals += 1
-                direction = -g
-                corner = int(np.flatnonzero(F[t] == v)[0])
-                others = [(corner + 1) % 3, (corner + 2) % 3]
-                rates = G[t][others] @ direction
-                gn = float(np.hypot(*g))
-                if np.all(rates > 0) and gn > best_norm:
-                    best, best_norm = int(t), gn
+        for t in self.vt_idx[self.vt_ptr[v]:self.vt_ptr[v + 1]]:
+            g = (G[t].T @ self.Phi[F[t]]) @ c
+            corner = int(np.flatnonzero(F[t] == v)[0])
+            rates = G[t][[(corner + 1) % 3, (corner + 2) % 3]] @ (-g)
+            gn = float(np.hypot(g[0], g[1]))
+            if np.all(rates > 0) and gn > best_norm:
+                best, best_norm = int(t), gn
         if best >= 0:
-            return ("triangle", best, evals)
-        nb = self.neighbours(v)
-        d = self.vertex_distance(div, y, np.r_[v, nb])
-        evals += len(nb) + 1
-        j = int(np.argmin(d[1:]))
-        if d[1 + j] < d[0]:
-            return ("vertex", int(nb[j]), evals)
-        return ("stuck", v, evals)
+            return ("tri", best, self.V[v].copy())
+        nb = self.e.neighbours(v)
+        lengths = np.linalg.norm(self.V[nb] - self.V[v], axis=1)
+        D = ((self.Phi[nb] - phi) / lengths[:, None]) @ c
+        j = int(np.argmin(D))
+        if D[j] < 0:
+            return ("edge", int(v), int(nb[j]), self.V[v].copy())
+        return ("stuck", "vertex-minimum")
 
 
 def _bary(T, z):

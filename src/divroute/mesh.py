@@ -348,7 +348,8 @@ def triangulate(
 
     Notes
     -----
-    Uses Shewchuk's Triangle (switches ``p q a``).  Coordinates are shifted and scaled to the
+    Uses Shewchuk's Triangle (switches ``p q a D``: a conforming Delaunay quality mesh, so
+    every cotangent weight is non-negative and the discrete maximum principle holds).  Coordinates are shifted and scaled to the
     unit box before meshing, so domains of any size and offset mesh alike.
     """
     import triangle as tr
@@ -407,7 +408,10 @@ def triangulate(
     max_area = _VERTICES_PER_AREA_UNIT * area / vertices / scale**2
     result = None
     for _ in range(max_iterations):
-        flags = f"pq{min_angle:g}a{format_area(max_area)}Q"
+        # D: conforming Delaunay, so no angle opposite a boundary edge is obtuse and every
+        # cotangent weight is non-negative (without it, ~1 % of boundary edges at k = 200k
+        # came out negative on the office domain); same vertex count and speed.
+        flags = f"pq{min_angle:g}a{format_area(max_area)}DQ"
         result = tr.triangulate(A, flags)
         got = len(result["vertices"])
         if abs(got - vertices) <= 0.5 * tolerance * vertices:

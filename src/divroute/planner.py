@@ -369,6 +369,20 @@ class Planner:
         return engine.route_descent(div, y, start, goal, int(tri[0]), int(tri[1]),
                                     self.segment_inside, **options)
 
+    def critical_points(self, target, *, divergence=None):
+        """Local minima and saddles of ``d_f(target, .)`` on the mesh (float64 field).
+
+        Returns
+        -------
+        divroute.critical.CriticalPoints
+            ``.minima`` should hold only the vertex nearest the target (Theorem 1 and its
+            discrete counterpart); ``.saddles`` typically one per hole (Fig. 4).
+        """
+        from .critical import critical_points
+
+        return critical_points(self.mesh, self.distance_field(target, divergence=divergence,
+                                                              exact=True))
+
     def _query_point(self, p, what: str) -> NDArray[np.float64]:
         try:
             P = np.asarray(p, dtype=np.float64)

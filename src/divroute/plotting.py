@@ -61,22 +61,15 @@ def plot_mesh(mesh, ax=None, *, color="0.6", linewidth=0.2, **kwargs):
     return ax.triplot(V[:, 0], V[:, 1], F, color=color, linewidth=linewidth, **kwargs)
 
 
-def plot_field(
-    mesh,
-    values,
-    ax=None,
-    *,
-    isolines: int = 20,
-    cmap="viridis",
-    log: bool = True,
-    colorbar: bool = False,
-    **kwargs,
-):
+def plot_field(mesh, values, ax=None, *, isolines: int = 20, cmap="viridis",
+               scale: str = "rank", colorbar: bool = False, **kwargs):
     """A scalar field on the mesh, colour-coded, with isolines.
 
-    ``values`` may hold ``+inf`` (boundary vertices for KL): those are drawn at the largest
-    finite value.  With ``log`` the colour follows ``log(1 + value / median)`` so the field's
-    structure near the target stays visible.
+    ``values`` may hold ``+inf`` (boundary vertices for KL): those take the largest finite
+    value.  ``scale="rank"`` colours by the empirical distribution of the finite values, so
+    the colours and the isolines are spread evenly over the domain however skewed the field
+    is (a divergence spans many orders of magnitude); ``"log"`` uses ``log10`` and ``"linear"``
+    the values themselves.
     """
     ax = _axis(ax)
     V, F = mesh.vertices, mesh.triangles
@@ -84,16 +77,21 @@ def plot_field(
     finite = np.isfinite(v)
     top = v[finite].max() if np.any(finite) else 1.0
     v = np.where(finite, v, top)
-    if log:
-        scale = np.median(v[v > 0]) if np.any(v > 0) else 1.0
-        v = np.log1p(np.clip(v, 0, None) / scale)
+    if scale == "rank":
+        order = np.argsort(v, kind="stable")
+        r = np.empty(len(v))
+        r[order] = np.linspace(0.0, 1.0, len(v))
+        v = r
+    elif scale == "log":
+        pos = v[v > 0]
+        v = np.log10(np.clip(v, pos.min() if len(pos) else 1e-300, None))
     art = ax.tripcolor(V[:, 0], V[:, 1], F, v, shading="gouraud", cmap=cmap, **kwargs)
     if isolines:
-        ax.tricontour(
-            V[:, 0], V[:, 1], F, v, levels=isolines, colors="white", linewidths=0.4, alpha=0.7
-        )
+        ax.tricontour(V[:, 0], V[:, 1], F, v, levels=isolines, colors="white",
+                      linewidths=0.4, alpha=0.6)
     if colorbar:
-        ax.figure.colorbar(art, ax=ax, shrink=0.7, label="log(1 + d / median d)" if log else "d")
+        label = {"rank": "quantile of d", "log": "log10 d", "linear": "d"}.get(scale, scale)
+        ax.figure.colorbar(art, ax=ax, shrink=0.7, label=label)
     return art
 
 
@@ -121,17 +119,8 @@ def plot_path(points, ax=None, *, color="black", linewidth=1.6, **kwargs):
     return line
 
 
-def plot_planner_field(
-    planner,
-    target,
-    ax=None,
-    *,
-    sources=(),
-    show_mesh=False,
-    show_partition=True,
-    divergence=None,
-    **kwargs,
-):
+def plot_planner_field(planner, target, ax=None, *, sources=(), show_mesh=False,
+                       show_partition=True, divergence=None, **kwargs):
     """The distance field to ``target`` over the domain, with the target (red), optional
     sources (green) and the partition points (blue)."""
     ax = _axis(ax)
@@ -147,6 +136,34 @@ def plot_planner_field(
     for s in sources:
         plot_points(s, ax, color=SOURCE_COLOR, size=40, zorder=6)
     return art
+
+
+def plot_paths(planner, target, sources, ax=None, *, method="descent", divergence=None,
+               show_field=True, show_saddles=True, show_mesh=False, **kwargs):
+    """Fig. 2-4: paths from several sources (green) to one target (red) over the field,
+    with the partition points (blue) and the saddles of the field (magenta).
+
+    Returns the list of :class:`~divroute.path.PathResult` drawn.
+    """
+    ax = _axis(ax)
+    if show_field:
+        plot_planner_field(planner, target, ax, sources=sources, show_mesh=show_mesh,
+                           divergence=divergence, **kwargs)
+    else:
+        plot_domain(planner.domain, ax)
+        plot_points(planner.partition_points, ax)
+        plot_points(target, ax, color=TARGET_COLOR, size=60, zorder=7)
+        for s in sources:
+            plot_points(s, ax, color=SOURCE_COLOR, size=40, zorder=6)
+    paths = [planner.route(s, target, method=method, divergence=divergence) for s in sources]
+    for p in paths:
+        plot_path(p.points, ax)
+    if show_saddles:
+        crit = planner.critical_points(target, divergence=divergence)
+        if len(crit.saddles):
+            plot_points(crit.positions["saddles"], ax, color=SADDLE_COLOR, size=45, zorder=8,
+                        marker="D")
+    return paths
 
 
 def save_figure(fig, path, *, dpi: int = 150) -> None:

@@ -5,47 +5,56 @@ cotangent Laplacian ``L_II`` (up to about 10^6 rows), so the matrix is factored 
 every right-hand side costs only two triangular solves.  :class:`CholeskyFactor` hides
 three backends behind one ``.solve(B)``:
 
-``"sksparse"``
-    ``sksparse_minimal.SparseCholesky`` (CHOLMOD, supernodal numeric factorization, METIS /
-    AMD ordering).  The supernodal factor is then converted in place to a simplicial LL'
-    factor, because CHOLMOD's supernodal solve runs on the reference BLAS these wheels
-    bundle and was about twice as slow as the simplicial solve.
 ``"cholespy"``
-    ``cholespy.CholeskySolverD`` (CHOLMOD, simplicial LL').
+    ``cholespy.CholeskySolverD`` (CHOLMOD, simplicial LL').  A required dependency.
+``"sksparse"``
+    ``sksparse_minimal.SparseCholesky`` (CHOLMOD, supernodal LL').  The supernodal factor
+    is then converted in place to a simplicial one, because the supernodal solve runs on
+    the reference BLAS that these wheels bundle and was twice as slow (1.36 s against
+    0.74 s for 64 right-hand sides at 200k rows).
 ``"scipy"``
     ``scipy.sparse.linalg.splu`` with the symmetric minimum-degree ordering
-    ``MMD_AT_PLUS_A``, ``diag_pivot_thresh=0`` and ``SymmetricMode`` (so the LU is an
-    L D L' without pivoting), solving column blocks on a thread pool, since SuperLU's
-    solve releases the GIL.  Always available.
+    ``MMD_AT_PLUS_A``, ``diag_pivot_thresh=0`` and ``SymmetricMode``, so the LU is an
+    L D L' without pivoting; column blocks are solved on one thread per core (SuperLU
+    releases the GIL).  Always available.
 
-What was measured (``benchmarks/cholesky_backends.py``, results in
-``benchmarks/results/cholesky_backends.md``): a 202,136-row ``L_II`` of a square with four
-square holes (triangle ``pq25``), 2 cores, Python 3.11, each backend in its own process,
-medians of 5 repeats::
+What was measured (``benchmarks/cholesky_backends.py``; ``benchmarks/results/``): the
+202,136-row ``L_II`` of a square with four square holes (triangle ``pq25a3e-6``), 2 cores
+shared with other jobs, Python 3.11, each backend in its own process, medians of 5 repeats
+(700 right-hand sides: one run)::
 
-    backend    factor s   solve 30 RHS s   solve 64 RHS s   factor + 64 RHS s
-    sksparse      0.68        0.36             0.75               1.43
-    cholespy      1.92        0.35             0.75               2.67
-    scipy         2.02        0.52             1.10               3.12
+    backend    factor s   solve 30 RHS s   solve 64 RHS s   factor + 64 s   factor + 700 s
+    cholespy      1.72         0.33             0.75            2.47            11.8
+    sksparse      0.78         0.44             0.94            1.72            12.8
+    scipy         2.08         0.61             1.52            3.60            11.9
 
-Hence ``backend="auto"`` tries ``sksparse``, then ``cholespy``, then ``scipy``: the
-sksparse factorization was about 2.8 times faster and both CHOLMOD solves were equally
-fast, about 12 ms per right-hand side.  CHOLMOD solves run in column blocks of 16 columns
-(8 to 16 measured fastest; 64 at once was 40 % slower) and never more than about
-256 MB of scratch per block.
+and once at 1,016,622 rows (see ``cholesky_backends_1M.md``): cholespy factored in
+15.4 s and solved 64 right-hand sides in 6.0 s, sksparse took 12.1 s and 10.5 s.
 
-The two CHOLMOD wheels cannot live in one process: both are nanobind extensions of the
-same C++ class, so whichever is imported second fails (a ``RuntimeWarning`` "nanobind: type
-... was already registered" and then an ``ImportError`` or a module without its solver
-class).  This module therefore never imports the second one: once either is loaded,
-:func:`available_backends` stops listing the other and asking for it raises
-:class:`~divroute.errors.ParameterError`.  Run it in a separate process instead, as the
-benchmark does.
+Why ``backend="auto"`` tries cholespy, then sksparse, then scipy: sksparse factors about
+twice as fast, but cholespy's factor is sparser, so each solve is cheaper (11 against
+15 ms per right-hand side at 200k rows, 94 against 163 ms at 10^6).  The factorization
+happens once and the solves scale with the number of right-hand sides (up to thousands
+for the full Poisson kernel), so cholespy loses at most about a second on small
+problems and wins on large ones; it is also the required dependency and is driven through
+its public API only, while sksparse's simplicial conversion uses a private attribute.
+Reorder :data:`BACKENDS` to change the preference.  CHOLMOD solves run 16 columns at a
+time (8 to 16 were fastest; 64 in one call was 40 % slower), and no block takes more than
+about 256 MB of scratch.
 
-BLAS threads: the CHOLMOD wheels link the single-threaded reference BLAS.  The scipy
-backend runs one solve per core in threads; ``threadpoolctl``, when installed, limits
-OpenBLAS to one thread meanwhile to avoid oversubscription.  Without it, set
-``OPENBLAS_NUM_THREADS=1`` if the solve seems oversubscribed.
+The two CHOLMOD wheels cannot live in one process: both are nanobind builds of the same
+C++ class, so whichever is imported second fails (``RuntimeWarning: nanobind: type ...
+was already registered``, then ``ImportError``).  This module therefore never imports the
+second one: once either is loaded, :func:`available_backends` stops listing the other and
+asking for it raises :class:`~divroute.errors.ParameterError`.  Other modules should reach
+CHOLMOD through this module only, not import either wheel themselves.
+
+BLAS threads: the CHOLMOD wheels use their own single-threaded reference BLAS.  SuperLU's
+solve calls OpenBLAS, whose threads fight the solve threads: two solve threads with
+OpenBLAS threads on took 1.2 to 7.8 s for 64 right-hand sides instead of 0.7 s.  So the
+scipy backend uses two solve threads only while ``threadpoolctl`` (if installed) holds
+OpenBLAS to one thread, or when ``OPENBLAS_NUM_THREADS=1`` / ``OMP_NUM_THREADS=1`` is set;
+otherwise it solves its blocks one after another.
 """
 
 from __future__ import annotations
@@ -69,13 +78,13 @@ from divroute.errors import ParameterError
 
 #: Every backend name this module knows, in the order ``"auto"`` tries them (fastest first,
 #: as measured by ``benchmarks/cholesky_backends.py``).
-BACKENDS: tuple[str, ...] = ("sksparse", "cholespy", "scipy")
+BACKENDS: tuple[str, ...] = ("cholespy", "sksparse", "scipy")
 
 # Package, the module that holds the solver class once loaded, and that class: a wheel
 # imported second is in sys.modules but lacks its class.
 _CHOLMOD_WHEELS: dict[str, tuple[str, str, str]] = {
-    "sksparse": ("sksparse_minimal", "sksparse_minimal._cholespy_core", "CholeskySolver"),
     "cholespy": ("cholespy", "cholespy", "CholeskySolverD"),
+    "sksparse": ("sksparse_minimal", "sksparse_minimal._cholespy_core", "CholeskySolver"),
 }
 
 # Right-hand sides per CHOLMOD call: 8-16 were fastest at 200k rows (cache reuse versus
@@ -417,8 +426,8 @@ class _ScipyBackend:
 
 
 _BACKEND_CLASSES = {
-    "sksparse": _SksparseBackend,
     "cholespy": _CholespyBackend,
+    "sksparse": _SksparseBackend,
     "scipy": _ScipyBackend,
 }
 
@@ -462,7 +471,7 @@ class CholeskyFactor:
         Symmetric positive definite, CSC or CSR (other formats are converted), such as the
         Dirichlet-restricted cotangent Laplacian ``L_II`` of
         :func:`divroute.laplacian.dirichlet_split`.
-    backend : {"auto", "sksparse", "cholespy", "scipy"}, keyword-only
+    backend : {"auto", "cholespy", "sksparse", "scipy"}, keyword-only
         ``"auto"`` takes the fastest of :func:`available_backends` that loads; see the
         module docstring for the measurements behind that order.
 
