@@ -4,8 +4,9 @@ Builds a constrained Delaunay quality mesh of the unit square with four square h
 (``triangle.triangulate``, flags ``pq25a<area>``), its cotangent Laplacian and the interior
 block ``L_II``, then times every installed backend of :mod:`divroute.solvers`, each in a
 separate subprocess (the cholespy and sksparse_minimal wheels cannot be imported in one
-process): factorization, and solves for 1, 30 and 64 right-hand sides, medians of several
-repeats.  Prints a markdown table and writes ``results/cholesky_backends.{json,md}``.
+process): factorization, and solves for 1, 30 and 64 right-hand sides (medians of several
+repeats) and for 700 (once).  Prints a markdown table and writes
+``results/cholesky_backends.{json,md}``.
 
 Usage::
 
@@ -48,8 +49,8 @@ N_MANY = 700
 # threads are off.
 _NO_TPC = {"BENCH_HIDE_THREADPOOLCTL": "1"}
 RUNS = (
-    ("cholespy", "cholespy", {}),
     ("sksparse", "sksparse", {}),
+    ("cholespy", "cholespy", {}),
     ("scipy", "scipy", {}),
     ("scipy, no threadpoolctl", "scipy", _NO_TPC),
     (
@@ -109,7 +110,7 @@ def interior_laplacian(area: float) -> tuple[sp.csc_matrix, dict]:
 # ----------------------------------------------------------------------------- worker side
 
 
-def worker(backend: str, matrix: str, repeats: int, many: bool = True) -> dict:
+def worker(backend: str, matrix: str, repeats: int, many: bool = False) -> dict:
     """Time one backend in this (fresh) process; the result as a JSON-able dict."""
     from divroute.solvers import CholeskyFactor
 
@@ -266,6 +267,8 @@ def table(rows: list[dict]) -> str:
 
 def markdown_report(result: dict) -> str:
     m, mesh = result["machine"], result["mesh"]
+    timed_many = any(str(N_MANY) in r["solve_seconds"] for r in result["rows"])
+    once = f", except the {N_MANY}-RHS solve, timed once" if timed_many else ""
     versions = ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v)
     conflict = "\n".join(
         f"- import `{order}`: {c['outcome']}"
@@ -277,8 +280,8 @@ def markdown_report(result: dict) -> str:
 Matrix: `L_II` of the cotangent Laplacian of a quality CDT of the {mesh["domain"]}
 (triangle `{mesh["triangle_flags"]}`): {mesh["vertices"]} vertices, {mesh["boundary_vertices"]}
 on the boundary, {mesh["rows"]} rows, {mesh["nnz"]} stored entries.  Each backend runs in
-its own process; times are medians of {result["repeats"]} repeats (factor time includes
-the input checks and the condition estimate of `CholeskyFactor`).
+its own process; times are medians of {result["repeats"]} repeat(s){once} (factor time
+includes the input checks and the condition estimate of `CholeskyFactor`).
 
 Machine: {m["cores"]} cores ({m["cpu"]}), {m["platform"]}, Python {m["python"]};
 {versions}.  Load average at start: {m["load_average_at_start"]}.  The machine is shared
@@ -303,6 +306,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--matrix", help=argparse.SUPPRESS)
     parser.add_argument("--probe-auto", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--many", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument(
         "--skip-many", action="store_true", help=f"skip the {N_MANY}-RHS solve everywhere"
     )
@@ -317,7 +321,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.worker:
         if os.environ.get("BENCH_HIDE_THREADPOOLCTL"):
             sys.modules["threadpoolctl"] = None  # makes "import threadpoolctl" fail
-        print(json.dumps(worker(args.worker, args.matrix, args.repeats, not args.skip_many)))
+        print(json.dumps(worker(args.worker, args.matrix, args.repeats, args.many)))
         return
     if args.probe_auto:
         print(json.dumps(probe_auto()))
@@ -344,7 +348,8 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"{label}: not installed, skipped", flush=True)
                 continue
             child = ["--worker", backend, "--matrix", path, "--repeats", str(args.repeats)]
-            row = run_child(child + (["--skip-many"] if env or args.skip_many else []), env)
+            # The worker times N_MANY right-hand sides only when asked (table1.py reuses it).
+            row = run_child(child + ([] if env or args.skip_many else ["--many"]), env)
             row["label"] = label
             row["environment"] = env
             rows.append(row)

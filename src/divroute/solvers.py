@@ -5,13 +5,13 @@ cotangent Laplacian ``L_II`` (up to about 10^6 rows), so the matrix is factored 
 every right-hand side costs only two triangular solves.  :class:`CholeskyFactor` hides
 three backends behind one ``.solve(B)``:
 
-``"cholespy"``
-    ``cholespy.CholeskySolverD`` (CHOLMOD, simplicial LL').  A required dependency.
 ``"sksparse"``
     ``sksparse_minimal.SparseCholesky`` (CHOLMOD, supernodal LL').  The supernodal factor
-    is then converted in place to a simplicial one, because the supernodal solve runs on
-    the reference BLAS that these wheels bundle and was twice as slow (1.36 s against
-    0.74 s for 64 right-hand sides at 200k rows).
+    is then converted in place to a simplicial one: the supernodal solve runs on the
+    reference BLAS these wheels bundle and was twice as slow (1.36 s against 0.74 s for 64
+    right-hand sides at 200k rows, in a side measurement).
+``"cholespy"``
+    ``cholespy.CholeskySolverD`` (CHOLMOD, simplicial LL').  A required dependency.
 ``"scipy"``
     ``scipy.sparse.linalg.splu`` with the symmetric minimum-degree ordering
     ``MMD_AT_PLUS_A``, ``diag_pivot_thresh=0`` and ``SymmetricMode``, so the LU is an
@@ -19,28 +19,27 @@ three backends behind one ``.solve(B)``:
     releases the GIL).  Always available.
 
 What was measured (``benchmarks/cholesky_backends.py``; ``benchmarks/results/``): the
-202,136-row ``L_II`` of a square with four square holes (triangle ``pq25a3e-6``), 2 cores
-shared with other jobs, Python 3.11, each backend in its own process, medians of 5 repeats
-(700 right-hand sides: one run)::
+202,136-row ``L_II`` of a square with four square holes (triangle ``pq25a3e-6``), on 2
+cores shared with other jobs (load average about 2), Python 3.11, each backend in its own
+process, medians of 5 repeats (700 right-hand sides: one run)::
 
     backend    factor s   solve 30 RHS s   solve 64 RHS s   factor + 64 s   factor + 700 s
-    cholespy      1.72         0.33             0.75            2.47            11.8
-    sksparse      0.78         0.44             0.94            1.72            12.8
-    scipy         2.08         0.61             1.52            3.60            11.9
+    sksparse      1.12         0.63             1.30            2.42            15.1
+    cholespy      2.25         0.49             1.01            3.26            14.2
+    scipy         2.43         0.63             1.26            3.69            29.6
 
-and once at 1,016,622 rows (see ``cholesky_backends_1M.md``): cholespy factored in
-15.4 s and solved 64 right-hand sides in 6.0 s, sksparse took 12.1 s and 10.5 s.
+and once at 1,016,622 rows (``cholesky_backends_1M.md``): factor 10.5 / 17.4 / 27.8 s,
+64 right-hand sides 6.9 / 6.1 / 14.2 s (sksparse / cholespy / scipy).  Earlier runs on a
+quieter machine gave the same ranking (sksparse factor 0.78 s, cholespy 1.72 s).
 
-Why ``backend="auto"`` tries cholespy, then sksparse, then scipy: sksparse factors about
-twice as fast, but cholespy's factor is sparser, so each solve is cheaper (11 against
-15 ms per right-hand side at 200k rows, 94 against 163 ms at 10^6).  The factorization
-happens once and the solves scale with the number of right-hand sides (up to thousands
-for the full Poisson kernel), so cholespy loses at most about a second on small
-problems and wins on large ones; it is also the required dependency and is driven through
-its public API only, while sksparse's simplicial conversion uses a private attribute.
-Reorder :data:`BACKENDS` to change the preference.  CHOLMOD solves run 16 columns at a
-time (8 to 16 were fastest; 64 in one call was 40 % slower), and no block takes more than
-about 256 MB of scratch.
+Hence ``backend="auto"`` tries sksparse, then cholespy, then scipy: for the paper's
+workload (one factorization, n = 10 to 64 right-hand sides) sksparse was the fastest,
+1.3 to 1.4 times faster than cholespy at both sizes, because it factors about twice as
+fast.  cholespy's sparser factor makes each solve 10 to 25 % cheaper, so it catches up
+near 250 (200k rows) to 550 (10^6 rows) right-hand sides and is ahead for the thousands of
+the full Poisson kernel.  Reorder :data:`BACKENDS` to change the preference.  CHOLMOD
+solves run 16 columns at a time (8 to 16 were fastest; 64 in one call was 40 % slower), and
+no block takes more than about 256 MB of scratch.
 
 The two CHOLMOD wheels cannot live in one process: both are nanobind builds of the same
 C++ class, so whichever is imported second fails (``RuntimeWarning: nanobind: type ...
@@ -76,15 +75,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from divroute.errors import ParameterError
 
-#: Every backend name this module knows, in the order ``"auto"`` tries them (fastest first,
-#: as measured by ``benchmarks/cholesky_backends.py``).
-BACKENDS: tuple[str, ...] = ("cholespy", "sksparse", "scipy")
+#: Every backend name this module knows, in the order ``"auto"`` tries them (see the
+#: module docstring for the measurements behind it).
+BACKENDS: tuple[str, ...] = ("sksparse", "cholespy", "scipy")
 
 # Package, the module that holds the solver class once loaded, and that class: a wheel
 # imported second is in sys.modules but lacks its class.
 _CHOLMOD_WHEELS: dict[str, tuple[str, str, str]] = {
-    "cholespy": ("cholespy", "cholespy", "CholeskySolverD"),
     "sksparse": ("sksparse_minimal", "sksparse_minimal._cholespy_core", "CholeskySolver"),
+    "cholespy": ("cholespy", "cholespy", "CholeskySolverD"),
 }
 
 # Right-hand sides per CHOLMOD call: 8-16 were fastest at 200k rows (cache reuse versus
@@ -129,7 +128,7 @@ def _installed(package: str) -> bool:
 
 
 def available_backends() -> tuple[str, ...]:
-    """The backends that can be used in this process now, fastest first.
+    """The backends that can be used in this process now, in the order ``"auto"`` tries them.
 
     Returns
     -------
@@ -194,7 +193,7 @@ def _as_square_csc(A: Any) -> sp.csc_matrix:
         raise ParameterError(f"A must be square, got shape {A.shape}")
     if A.shape[0] == 0:
         raise ParameterError("A must have at least one row, got shape (0, 0)")
-    if np.iscomplexobj(A.data) or not np.issubdtype(A.dtype, np.number):
+    if not (np.issubdtype(A.dtype, np.floating) or np.issubdtype(A.dtype, np.integer)):
         raise ParameterError(f"A must be real, got dtype {A.dtype}")
     if A.shape[0] >= 2**31 - 1 or A.nnz >= 2**31 - 1:
         raise ParameterError(f"A is too large for 32-bit indices: shape {A.shape}, nnz {A.nnz}")
@@ -426,8 +425,8 @@ class _ScipyBackend:
 
 
 _BACKEND_CLASSES = {
-    "cholespy": _CholespyBackend,
     "sksparse": _SksparseBackend,
+    "cholespy": _CholespyBackend,
     "scipy": _ScipyBackend,
 }
 
@@ -471,7 +470,7 @@ class CholeskyFactor:
         Symmetric positive definite, CSC or CSR (other formats are converted), such as the
         Dirichlet-restricted cotangent Laplacian ``L_II`` of
         :func:`divroute.laplacian.dirichlet_split`.
-    backend : {"auto", "cholespy", "sksparse", "scipy"}, keyword-only
+    backend : {"auto", "sksparse", "cholespy", "scipy"}, keyword-only
         ``"auto"`` takes the fastest of :func:`available_backends` that loads; see the
         module docstring for the measurements behind that order.
 

@@ -1,0 +1,253 @@
+"""Paths on the dense mesh: greedy walks and continuous descent (issue: paths)."""
+
+import numpy as np
+import pytest
+import shapely
+
+import divroute
+from divroute import gallery
+from divroute.analytic import disk_harmonic_measure, disk_harmonic_measure_gradient
+from divroute.descent import MeshDescent, _Tracer, greedy_walk_reference
+from divroute.divergence import get_divergence, naive_distance
+from divroute.errors import OutsideDomainError, ParameterError
+from divroute.path import polyline_length
+
+PAIRS = 100
+
+
+@pytest.fixture(scope="module", params=gallery.names())
+def planner(request):
+    return divroute.build(request.param, vertices=5000, coords=20)
+
+
+def _pairs(planner, count=PAIRS, seed=11):
+    pts = gallery.points_inside(planner.domain, 2 * count, seed=seed)
+    return pts[0::2], pts[1::2]
+
+
+@pytest.mark.parametrize("method", ["mesh", "descent"])
+@pytest.mark.parametrize("divergence", ["kl", "hellinger"])
+def test_every_path_arrives_inside_with_right_endpoints(planner, method, divergence):
+    poly = planner.domain.to_shapely().buffer(1e-9 * planner.domain.diameter)
+    shapely.prepare(poly)
+    starts, goals = _pairs(planner)
+    for s, g in zip(starts, goals):
+        r = planner.route(s, g, method=method, divergence=divergence)
+        assert r.reached
+        assert r.method == method
+        np.testing.assert_array_equal(r.points[0], s)
+        np.testing.assert_array_equal(r.points[-1], g)
+        assert poly.covers(shapely.LineString(r.points)), f"path leaves the domain: {s}->{g}"
+        assert r.length == pytest.approx(polyline_length(r.points), rel=1e-12)
+        assert r.length >= np.linalg.norm(g - s) * (1 - 1e-12)
+        assert r.hops >= 0 and r.evaluated >= 1 and r.seconds >= 0
+        assert r.hops == len(r.points) - 1 or method == "mesh"
+
+
+@pytest.mark.parametrize("divergence", ["kl", "hellinger"])
+def test_mesh_walk_matches_plain_reference(planner, divergence):
+    """The numba walk against the plain-Python walk: same vertices, same N, same stuck."""
+    div = get_divergence(divergence)
+    engine = planner._descent
+    starts, goals = _pairs(planner, 30, seed=5)
+    tri, W = planner.mesh.locate(np.concatenate([starts, goals]))
+    F = planner.mesh.triangles
+    for i in range(30):
+        y = np.maximum(W[30 + i] @ planner.coordinates[F[tri[30 + i]]], 1e-300)
+        s_cand = engine._end_vertices(tri[i])
+        g_set = engine._ring_vertices(tri[30 + i])
+        path, ev, stuck = engine.walk(div, y, s_cand, g_set)
+        calls = set()
+
+        def dist(v, y=y):
+            calls.add(v)
+            return naive_distance(div, y, planner.coordinates[[v]])[0]
+
+        ref_path, ref_ev, ref_stuck = greedy_walk_reference(
+            lambda v: engine.neighbours(v).tolist(), dist, s_cand, g_set)
+        if path.tolist() != ref_path:
+            # Only a rounding tie may tell them apart: the fast kernel sums the affine form
+            # T . w, the reference the plain formula (4).
+            i = next(j for j, (a, b) in enumerate(zip(path.tolist(), ref_path)) if a != b)
+            da, db = naive_distance(div, y, planner.coordinates[[path[i], ref_path[i]]])
+            assert abs(da - db) <= 1e-12 * abs(db), (i, da, db)
+            continue
+        assert ev == ref_ev == len(calls)
+        assert stuck == ref_stuck
+        # Greedy steps strictly lower d_f, except inside the recorded escapes.
+        d = naive_distance(div, y, planner.coordinates[path])
+        assert np.count_nonzero(np.diff(d) >= 0) <= 50 * stuck
+        assert len(set(path.tolist())) == len(path) or stuck > 0
+
+
+def test_route_result_evaluated_is_independent_count():
+    p = divroute.build("holes3", vertices=5000, coords=20)
+    starts, goals = _pairs(p, 20, seed=2)
+    engine = p._descent
+    for s, g in zip(starts, goals):
+        r = p.route(s, g, method="mesh")
+        tri, W = p.mesh.locate(np.stack([s, g]))
+        y = np.maximum(W[1] @ p.coordinates[p.mesh.triangles[tri[1]]], 1e-300)
+        seen = set()
+
+        def dist(v, y=y):
+            seen.add(v)
+            return naive_distance("kl", y, p.coordinates[[v]])[0]
+
+        path, _, _ = greedy_walk_reference(lambda v: engine.neighbours(v).tolist(), dist,
+                                           engine._end_vertices(tri[0]),
+                                           engine._ring_vertices(tri[1]))
+        assert r.evaluated == len(seen)
+        assert r.vertices.tolist() == path
+
+
+def test_descent_evaluated_counts_every_evaluation(monkeypatch):
+    p = divroute.build("office", vertices=5000, coords=20)
+    counts = {"n": 0}
+    orig_coef, orig_value = _Tracer.coef, _Tracer.value
+    orig_vd, orig_walk = MeshDescent.vertex_distance, MeshDescent.walk
+
+    def coef(self, phi):
+        counts["n"] += 1
+        return orig_coef(self, phi)
+
+    def value(self, phi):
+        counts["n"] += 1
+        return orig_value(self, phi)
+
+    def vd(self, div, y, v):
+        out = orig_vd(self, div, y, v)
+        counts["n"] += len(out)
+        return out
+
+    def walk(self, *a):
+        out = orig_walk(self, *a)
+        counts["n"] += out[1]
+        return out
+
+    starts, goals = _pairs(p, 15, seed=9)
+    for s, g in zip(starts, goals):
+        counts["n"] = 0
+        monkeypatch.setattr(_Tracer, "coef", coef)
+        monkeypatch.setattr(_Tracer, "value", value)
+        monkeypatch.setattr(MeshDescent, "vertex_distance", vd)
+        monkeypatch.setattr(MeshDescent, "walk", walk)
+        r = p.route(s, g, method="descent")
+        monkeypatch.undo()
+        # Every gradient/value evaluation, every vertex distance and the walk's own count.
+        assert r.evaluated == counts["n"]
+
+
+def test_no_stall_next_to_target():
+    """Decisions in float64: walks end at the target even when neighbouring distances differ
+    by less than float32 resolution, and never cycle."""
+    p = divroute.build("disk", vertices=20000, coords=12)
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        g = rng.uniform(-0.5, 0.5, 2)
+        s = g + rng.normal(scale=0.02, size=2)
+        r = p.route(s, g, method="mesh")
+        assert r.reached and len(set(r.vertices.tolist())) == len(r.vertices)
+        d32 = p.distance_field(g)[r.vertices]
+        d64 = naive_distance("kl", p.coordinates_at(g), p.coordinates[r.vertices])
+        assert np.all(np.diff(d64) < 0) or r.stuck
+        del d32
+
+
+def test_l2_is_trapped_on_the_spiral_and_kl_is_not():
+    p = divroute.build("spiral", vertices=5000, coords=30)
+    pts = gallery.points_inside(p.domain, 201, seed=3)
+    target, sources = pts[0], pts[1:]
+    trapped = {div: sum(p.route(s, target, method="descent", divergence=div).stuck > 0
+                        for s in sources) for div in ("kl", "l2")}
+    assert trapped["kl"] == 0
+    assert trapped["l2"] > 20
+    # The L2 field has genuine local minima away from the target; KL has its one minimum
+    # near the target (plus discrete ones along the corridor's valley).
+    crit = p.critical_points(target, divergence="l2")
+    far = np.linalg.norm(crit.positions["minima"] - target, axis=1) > 1.0
+    assert far.any()
+
+
+def test_disk_descent_matches_closed_form_path():
+    """On the unit disk with few coordinates, the descent path against the same path
+    integrated from the closed-form coordinates of Appendix A (RK4 on -grad d_f)."""
+    p = divroute.build("disk", vertices=40000, coords=5)
+    th = np.arctan2(p.partition_points[:, 1], p.partition_points[:, 0])
+    order = np.argsort(th)
+    theta = th[order]
+    fprime = get_divergence("kl").derivative
+    for start, goal in [((-0.6, 0.3), (0.4, -0.2)), ((0.5, 0.5), (-0.3, -0.4))]:
+        goal_c = complex(*goal)
+        y = disk_harmonic_measure(goal_c, theta)
+        r = p.route(start, goal, method="descent")
+
+        def grad(z):
+            phi = disk_harmonic_measure(z, theta)
+            g = disk_harmonic_measure_gradient(z, theta)
+            return np.sum(fprime(phi / y) * g)
+
+        z = complex(*start)
+        ref = [z]
+        ds = 2e-3
+        for _ in range(5000):
+            if abs(z - goal_c) < 2 * ds:
+                break
+            k1 = grad(z)
+            k1 = -k1 / abs(k1)
+            k2 = grad(z + ds / 2 * k1)
+            k2 = -k2 / abs(k2)
+            k3 = grad(z + ds / 2 * k2)
+            k3 = -k3 / abs(k3)
+            k4 = grad(z + ds * k3)
+            k4 = -k4 / abs(k4)
+            z = z + ds / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            ref.append(z)
+        ref = np.array([[c.real, c.imag] for c in ref] + [list(goal)])
+        hd = shapely.hausdorff_distance(shapely.LineString(r.points), shapely.LineString(ref))
+        assert hd < 0.03, hd
+
+
+def test_critical_points_one_minimum_and_a_saddle_per_hole():
+    for name in ("holes3", "holes5"):
+        p = divroute.build(name, vertices=8000, coords=30)
+        t = gallery.points_inside(p.domain, 1, seed=5)[0]
+        c = p.critical_points(t)
+        assert len(c.minima) == 1
+        assert np.linalg.norm(c.positions["minima"][0] - t) < 0.2
+        # Euler: minima - saddles (with multiplicity) = 1 - holes on a field with no maxima.
+        assert len(c.maxima) == 0
+        assert len(c.minima) - c.multiplicity.sum() == 1 - p.domain.n_holes
+
+
+def test_critical_points_on_a_known_field():
+    p = divroute.build("disk", vertices=3000, coords=8)
+    from divroute.critical import critical_points
+
+    x, y = p.mesh.vertices.T
+    c = critical_points(p.mesh, x**2 - y**2)  # one saddle at the origin
+    assert len(c.saddles) == 1 and np.linalg.norm(c.positions["saddles"][0]) < 0.1
+    c = critical_points(p.mesh, (x - 0.3) ** 2 + y**2)
+    assert len(c.minima) == 1 and len(c.saddles) == 0 and len(c.maxima) == 0
+
+
+def test_bad_queries(disk_planner):
+    with pytest.raises(OutsideDomainError, match=r"start \(2, 0\) is outside"):
+        disk_planner.route((2.0, 0.0), (0.1, 0.1))
+    with pytest.raises(OutsideDomainError, match=r"goal \(-1, 0\) is on the boundary"):
+        disk_planner.route((0.1, 0.1), (-1.0, 0.0))
+    with pytest.raises(ParameterError, match="method"):
+        disk_planner.route((0.1, 0.1), (0.2, 0.2), method="teleport")
+    with pytest.raises(OutsideDomainError, match="finite"):
+        disk_planner.route((np.nan, 0.1), (0.2, 0.2))
+    with pytest.raises(ParameterError, match="shape"):
+        disk_planner.route((0.1, 0.1, 0.3), (0.2, 0.2))
+
+
+def test_path_geojson(disk_planner):
+    r = disk_planner.route((0.1, 0.1), (-0.3, 0.2), method="descent")
+    gj = r.to_geojson()
+    assert gj["type"] == "Feature" and gj["geometry"]["type"] == "LineString"
+    assert gj["geometry"]["coordinates"][0] == [0.1, 0.1]
+    for key in ("length", "hops", "evaluated", "stuck", "seconds", "reached", "method"):
+        assert key in gj["properties"]
