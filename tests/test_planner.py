@@ -148,3 +148,16 @@ def test_custom_divergence_field(disk_planner):
     ref = naive_distance("hellinger", y, disk_planner.coordinates)
     fin = np.isfinite(ref)
     np.testing.assert_allclose(d[fin], ref[fin], atol=1e-9)
+
+
+def test_negative_weight_report_matches_independent_count():
+    from divroute.laplacian import cotangent_laplacian
+
+    for name in ("office", "holes5"):
+        p = divroute.build(name, vertices=8000, coords=20)
+        L = cotangent_laplacian(p.mesh.vertices, p.mesh.triangles).tocoo()
+        off = L.row < L.col
+        negative = int(np.count_nonzero(L.data[off] > 1e-12))  # L_ij = -w_ij
+        assert p.mesh.info["negative_cotangent_weights"] == negative
+        if p.mesh.info["conforming_delaunay"]:
+            assert negative == 0

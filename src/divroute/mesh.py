@@ -234,23 +234,10 @@ class Mesh:
         )
 
     def min_angle(self, *, exclude_input_corners: bool = True) -> float:
-        """Smallest triangle angle in degrees (optionally ignoring angles at sharp input corners,
-        which no triangulation can raise)."""
-        P = self.vertices[self.triangles]
-        ang = np.empty(self.triangles.shape)
-        for i in range(3):
-            a = P[:, (i + 1) % 3] - P[:, i]
-            b = P[:, (i + 2) % 3] - P[:, i]
-            cosv = np.einsum("ij,ij->i", a, b) / (
-                np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
-            )
-            ang[:, i] = np.degrees(np.arccos(np.clip(cosv, -1, 1)))
-        if exclude_input_corners:
-            sharp = self.info.get("sharp_corners")
-            if sharp is not None and len(sharp):
-                at_corner = np.isin(self.triangles, sharp)
-                ang = np.where(at_corner, np.inf, ang)
-        return float(ang.min())
+        """Smallest triangle angle in degrees (optionally ignoring angles at sharp input
+        corners, which no triangulation can raise)."""
+        sharp = self.info.get("sharp_corners") if exclude_input_corners else None
+        return _min_angle(self.vertices, self.triangles, sharp)
 
     def __repr__(self) -> str:
         return (
@@ -407,12 +394,20 @@ def triangulate(
 
     max_area = _VERTICES_PER_AREA_UNIT * area / vertices / scale**2
     result = None
+    sharp_in = _sharp_corners(Vin, Sin, min_angle)
+    conforming = True
     for _ in range(max_iterations):
         # D: conforming Delaunay, so no angle opposite a boundary edge is obtuse and every
         # cotangent weight is non-negative (without it, ~1 % of boundary edges at k = 200k
-        # came out negative on the office domain); same vertex count and speed.
-        flags = f"pq{min_angle:g}a{format_area(max_area)}DQ"
+        # came out negative on the office domain); same vertex count and speed.  In a few
+        # meshes D leaves one triangle below the angle bound (20-23 degrees seen); those are
+        # meshed again without D, and their negative weights are reported instead.
+        flags = f"pq{min_angle:g}a{format_area(max_area)}{'D' if conforming else ''}Q"
         result = tr.triangulate(A, flags)
+        if conforming and _min_angle(result["vertices"], result["triangles"],
+                                     sharp_in) < min_angle - 1e-6:
+            conforming = False
+            result = tr.triangulate(A, flags.replace("D", ""))
         got = len(result["vertices"])
         if abs(got - vertices) <= 0.5 * tolerance * vertices:
             break
@@ -458,7 +453,7 @@ def triangulate(
     F = inv[F]
     loop_vertices = [inv[lv] for lv in loop_vertices]
     sharp = inv[sharp]
-    info = {
+    info = {"conforming_delaunay": conforming,
         "target_vertices": vertices,
         "spacing": spacing,
         "max_area": max_area * scale**2,
@@ -475,6 +470,20 @@ def _locality_order(k: int, F: NDArray[np.int64]) -> NDArray[np.int64]:
     E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     A = sp.csr_matrix((np.ones(len(E), dtype=np.int8), (E[:, 0], E[:, 1])), shape=(k, k))
     return np.asarray(reverse_cuthill_mckee(A + A.T, symmetric_mode=True), dtype=np.int64)
+
+
+def _min_angle(V, F, sharp=None) -> float:
+    """Smallest angle (degrees) of the triangles F, ignoring angles at the vertices ``sharp``."""
+    P = np.asarray(V, dtype=np.float64)[np.asarray(F)]
+    ang = np.empty(P.shape[:2])
+    for i in range(3):
+        a = P[:, (i + 1) % 3] - P[:, i]
+        b = P[:, (i + 2) % 3] - P[:, i]
+        cosv = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        ang[:, i] = np.degrees(np.arccos(np.clip(cosv, -1, 1)))
+    if sharp is not None and len(sharp):
+        ang = np.where(np.isin(np.asarray(F), sharp), np.inf, ang)
+    return float(ang.min())
 
 
 def _sharp_corners(Vin, Sin, min_angle):
