@@ -151,6 +151,22 @@ def convergence(name, k, ns, sources_count=6, seed=3):
     return rows
 
 
+def trapped(name, k, n, sources=200, seed=3):
+    """Fig. 1: sources whose continuous descent is trapped (needs an escape), per distance."""
+    p = divroute.build(name, vertices=k, coords=n)
+    pts = gallery.points_inside(p.domain, sources + 1, seed=seed)
+    target, src = pts[0], pts[1:]
+    out = {"domain": name, "k": p.n_vertices, "n": n, "sources": sources}
+    for div in ("kl", "hellinger", "l2"):
+        out[div] = int(sum(p.route(s, target, method="descent", divergence=div).stuck > 0
+                           for s in src))
+        minima = p.critical_points(target, divergence=div).minima
+        out[f"{div}_far_minima"] = int(np.count_nonzero(
+            np.linalg.norm(p.mesh.vertices[minima] - target, axis=1) > 0.1 * p.domain.width))
+    print(f"trapped: {out}", flush=True)
+    return out
+
+
 def markdown(result):
     m = result["machine"]
     out = ["# Paths on the dense mesh", "",
@@ -191,6 +207,17 @@ def markdown(result):
             out.append(f"| {r['domain']} | {r['divergence']} | {r['n']} | {r['full_n']} | "
                        f"{r['hausdorff_median']:.4f} | {r['hausdorff_max']:.4f} | "
                        f"{r['relative_to_width']:.2%} |")
+    if result.get("trapped"):
+        out += ["", "## Trapped sources (Fig. 1): L2 against the f-divergences", "",
+                "Sources (of 200) whose continuous descent to one target meets a local "
+                "minimum and needs an escape; and the field's local minima farther than 10 % of "
+                "the domain's width from the target.", "",
+                "| domain | k | n | KL trapped | Hellinger trapped | L2 trapped | "
+                "far minima KL / H / L2 |", "|---|---|---|---|---|---|---|"]
+        for r in result["trapped"]:
+            out.append(f"| {r['domain']} | {r['k']:,} | {r['n']} | {r['kl']} | "
+                       f"{r['hellinger']} | {r['l2']} | {r['kl_far_minima']} / "
+                       f"{r['hellinger_far_minima']} / {r['l2_far_minima']} |")
     t = result["targets"]
     out += ["", "## Targets", "",
             f"* mesh query touches N <= 2 % of the vertices (median): {t['N']}",
@@ -225,6 +252,7 @@ def main(argv=None):
     conv_k = 20_000 if not args.quick else 5_000
     result["convergence"] = convergence("nonconvex", conv_k, (5, 10, 20, 40)) + \
         convergence("disk", conv_k, (5, 10, 20, 40))
+    result["trapped"] = [trapped("spiral", 20_000 if not args.quick else 5_000, 30)]
     rows = result["domains"]
     result["targets"] = {
         "N": ", ".join(f"{r['domain']} {r['mesh']['N_fraction_median']:.2%}" for r in rows),

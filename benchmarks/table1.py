@@ -128,7 +128,8 @@ def full_row(planner, repeats, limit):
         np.log(K, out=K)
     L = np.asfortranarray(K)
     del K
-    c = [float(np.sum(y * np.log(y))) for y in Y]
+    with np.errstate(all="ignore"):
+        c = [float(np.sum(y[y > 0] * np.log(y[y > 0]))) for y in Y]
     row["online_fast_s"] = statistics.median(
         median_time(lambda y=y, cc=cc: cc - L @ y.astype(np.float32), repeats)
         for y, cc in zip(Y, c))
@@ -230,7 +231,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--no-full", action="store_true")
     ap.add_argument("--no-backends", action="store_true")
-    ap.add_argument("--full-limit-gib", type=float, default=6.0)
+    ap.add_argument("--full-limit-gib", type=float, default=9.0)
     args = ap.parse_args(argv)
     result = {"machine": machine(), "vertices": args.vertices, "reduced": [], "full": [],
               "backends": []}

@@ -100,6 +100,55 @@ def test_demo_small(tmp_path, capsys):
     code, out, _ = run(["demo", "--vertices", "3000", "--out", str(tmp_path / "d"), "--quiet"],
                        capsys)
     assert code == 0
-    png = tmp_path / "d" / "field.png"
-    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert str(png) in out
+    for name in ("field.png", "paths.png"):
+        png = tmp_path / "d" / name
+        assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert str(png) in out
+    report = (tmp_path / "d" / "report.md").read_text()
+    assert "| descent |" in report and "| mesh |" in report
+    assert "reached=True" in out and "reached=False" not in out
+
+
+def test_route_json_has_path_fields(disk_model, capsys):
+    code, out, _ = run(["route", str(disk_model), "--from", "-0.5", "0.1", "--to", "0.4", "-0.3",
+                        "--method", "descent", "--json"], capsys)
+    assert code == 0
+    info = json.loads(out)
+    for key in ("points", "length", "hops", "evaluated", "stuck", "seconds", "reached",
+                "method"):
+        assert key in info
+    P = np.array(info["points"])
+    assert info["reached"] and info["method"] == "descent"
+    np.testing.assert_allclose(P[0], [-0.5, 0.1])
+    np.testing.assert_allclose(P[-1], [0.4, -0.3])
+    assert info["length"] == pytest.approx(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+    code, out, _ = run(["route", str(disk_model), "--from", "-0.5", "0.1", "--to", "0.4", "-0.3",
+                        "--format", "geojson"], capsys)
+    gj = json.loads(out)
+    assert gj["geometry"]["type"] == "LineString" and gj["properties"]["method"] == "mesh"
+
+
+def test_route_outside_point_exit_1(disk_model, capsys):
+    code, _, err = run(["route", str(disk_model), "--from", "5", "5", "--to", "0", "0"], capsys)
+    assert code == 1 and "start (5, 5) is outside" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("suffix", ["png", "svg"])
+def test_plot_writes_figure(disk_model, tmp_path, capsys, suffix):
+    out = tmp_path / f"fig.{suffix}"
+    code, text, _ = run(["plot", str(disk_model), "--to", "0.3", "0.2", "--from", "-0.5", "0",
+                         "--from", "0", "-0.6", "-o", str(out)], capsys)
+    assert code == 0 and "2 paths" in text
+    data = out.read_bytes()
+    if suffix == "png":
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    else:
+        assert b"<svg" in data[:1000] and b"</svg>" in data[-100:]
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_plot_bad_suffix(disk_model, tmp_path, capsys):
+    code, _, err = run(["plot", str(disk_model), "--to", "0.3", "0.2", "-o",
+                        str(tmp_path / "fig.bmp")], capsys)
+    assert code == 1 and ".png, .svg or .pdf" in err
+    assert not (tmp_path / "fig.bmp").exists()

@@ -90,6 +90,7 @@ class HarmonicSolver:
         dtype : output dtype (float64, or float32 for the full kernel)
         block : int, optional
             Solve in blocks of this many columns (bounds the float64 working memory).
+        order : "C" or "F", the memory layout of the result (column blocks fill "F" fastest)
 
         Returns
         -------
@@ -102,7 +103,7 @@ class HarmonicSolver:
             else np.asarray(G)[np.argsort(self._perm)]
         )
         r = Gs.shape[1]
-        U = np.empty((k, r), dtype=dtype)
+        U = np.empty((k, r), dtype=dtype, order=order)
         block = r if block is None else max(1, int(block))
         t0 = time.perf_counter()
         for a in range(0, r, block):
@@ -156,7 +157,10 @@ def full_poisson_kernel(
         )
     b = len(solver.boundary_order)
     G = sp.identity(b, format="csr")
-    return solver.extend(G, floor=COORD_FLOOR, dtype=np.float32, block=block, progress=progress)
+    # float32 cannot hold the 1e-300 floor: interior values are kept at least the smallest
+    # normal float32 (1.2e-38), so they stay positive and their logarithms finite (>= -87.3).
+    return solver.extend(G, floor=float(np.finfo(np.float32).tiny), dtype=np.float32,
+                         block=block, progress=progress, order="F")
 
 
 def check_coordinates(Phi: NDArray, *, atol: float = 1e-9) -> float:

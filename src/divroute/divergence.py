@@ -370,24 +370,36 @@ class FieldEvaluator:
         if self._out is None:
             self._out = np.empty(self.shape[0], dtype=np.float32)
         d = np.full(self.shape[0], a)
-        # Strategy: float32 holds 1e-38..3e38, so weights are summed in groups spanning at
-        # most 1e30, each scaled by its largest entry and rescaled in float64.  Targets with
-        # coordinates at the 1e-300 floor (chi2's 1/y ~ 1e300, KL's y ~ 1e-300) need two
-        # groups; the usual target needs one product.  Within a group no weight underflows,
-        # so KL's log 0 = -inf never meets a zero weight.
         aw = np.abs(w)
-        remaining = aw > 0
-        while np.any(remaining):
-            M = float(aw[remaining].max())
-            group = remaining & (aw >= 1e-30 * M)
+        if self.div.transform != "square":
+            # One product: weights are scaled by the largest and kept at least the smallest
+            # normal float32, so no positive weight vanishes (KL's log 0 = -inf rows stay
+            # +inf, never NaN).  A weight raised to that floor contributes at most
+            # 1.2e-38 x max|w| x |T| <= 1e-35 max|w|: far below float32 resolution.
+            M = float(aw.max()) or 1.0
+            v = w / M
+            v = np.where(v > 0, np.maximum(v, _F32_TINY), np.where(v < 0, np.minimum(
+                v, -_F32_TINY), 0.0))
             with _single_threaded_blas():
-                if group.all():
-                    np.matmul(self.T, (w / M).astype(np.float32), out=self._out)
-                    part = self._out
-                else:
-                    part = self.T[:, group] @ (w[group] / M).astype(np.float32)
-            d += M * part.astype(np.float64)
-            remaining &= ~group
+                np.matmul(self.T, v.astype(np.float32), out=self._out)
+            d += M * self._out.astype(np.float64)
+        else:
+            # chi2's weights 1/y span up to 300 orders of magnitude when the target has
+            # coordinates at the 1e-300 floor, and each term can dominate some row: sum in
+            # groups spanning at most 1e30 (float32 holds 1e-38..3e38), each scaled by its
+            # largest weight and rescaled in float64.  The usual target needs one group.
+            remaining = aw > 0
+            while np.any(remaining):
+                M = float(aw[remaining].max())
+                group = remaining & (aw >= 1e-30 * M)
+                with _single_threaded_blas():
+                    if group.all():
+                        np.matmul(self.T, (w / M).astype(np.float32), out=self._out)
+                        part = self._out
+                    else:
+                        part = self.T[:, group] @ (w[group] / M).astype(np.float32)
+                d += M * part.astype(np.float64)
+                remaining &= ~group
         if self.row is not None:
             d += self.row
         if self.div.name == "l2":
