@@ -79,6 +79,7 @@ class HarmonicSolver:
         dtype=np.float64,
         block: int | None = None,
         progress=None,
+        order: str = "C",
     ) -> NDArray:
         """Harmonic extension of boundary data.
 
