@@ -46,6 +46,7 @@ __all__ = [
     "Planner",
     "build",
     "load",
+    "load_table",
     "gallery",
     "DivrouteError",
     "InvalidDomainError",

@@ -53,6 +53,8 @@ def build(
     max_segment_length: float | None = None,
     min_angle: float = 25.0,
     backend: str = "auto",
+    sites=None,
+    site_method: str = "fps",
     progress=False,
 ) -> Planner:
     """Build a planner: mesh, factor, solve the reduced coordinates.
@@ -78,6 +80,10 @@ def build(
         deterministic.
     backend : str
         Sparse Cholesky backend, ``"auto"`` for the fastest available.
+    sites : int or (m, 2) array, optional
+        Also build the greedy routing graph (:meth:`Planner.build_graph`) on this many sites
+        (chosen by ``site_method``: ``"fps"`` even coverage, ``"random"`` seeded), or on
+        these points.
     progress : bool
         Progress bars on stderr.
 
@@ -160,6 +166,9 @@ def build(
     }
     planner = Planner(dom, mesh, part, Phi, params=params, timings=timings)
     planner._divergence = div
+    if sites is not None:
+        with prog.step("routing graph"):
+            planner.build_graph(sites, method=site_method, seed=seed)
     return planner
 
 
@@ -360,6 +369,11 @@ class Planner:
         start = self._query_point(start, "start")
         goal = self._query_point(goal, "goal")
         div = self._divergence if divergence is None else get_divergence(divergence)
+        if method == "graph":
+            from .routing import route_points
+
+            return route_points(self._require_graph(), self.mesh, start, goal,
+                                self.segments_inside)
         tri, W = self.mesh.locate(np.stack([start, goal]))
         y = np.maximum(W[1] @ self.coordinates[self.mesh.triangles[tri[1]]], COORD_FLOOR)
         engine = self._descent
@@ -394,6 +408,80 @@ class Planner:
             raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
         self.check_inside(P, what=what)
         return P
+
+    # -- the routing graph -------------------------------------------------------------
+    graph = None
+
+    def segments_inside(self, P, Q) -> NDArray[np.bool_]:
+        """Vectorised :meth:`segment_inside` for segments P[i] Q[i]."""
+        import shapely
+
+        P, Q = np.asarray(P, float).reshape(-1, 2), np.asarray(Q, float).reshape(-1, 2)
+        lines = shapely.linestrings(np.stack([P, Q], axis=1))
+        return np.asarray(shapely.covers(self._prepared_domain, lines), dtype=bool)
+
+    def build_graph(self, sites=400, *, method: str = "fps", seed: int | None = None,
+                    divergence=None):
+        """Build the augmented Delaunay routing graph (paper section 7) and keep it.
+
+        Parameters
+        ----------
+        sites : int or (m, 2) array
+            A number of sites, chosen by ``method`` ("fps": farthest-point, even coverage;
+            "random": seeded), or the sites themselves (inside the domain, distinct, >= 2).
+        seed : int, optional (default: the build's seed)
+        divergence : optional override of the planner's divergence
+
+        Returns
+        -------
+        divroute.sitegraph.SiteGraph
+        """
+        from .routing import make_site_graph
+
+        div = self._divergence if divergence is None else get_divergence(divergence)
+        seed = self.params.get("seed", 0) if seed is None else seed
+        self.graph = make_site_graph(self.mesh, self.domain, self.coordinates, div, sites,
+                                     method=method, seed=seed,
+                                     segments_inside=self.segments_inside,
+                                     coordinates_at=self.coordinates_at)
+        self.params["sites"] = int(self.graph.m)
+        self.params["site_method"] = method if not hasattr(sites, "__len__") else "points"
+        return self.graph
+
+    def _require_graph(self):
+        if self.graph is None:
+            raise ParameterError("this model has no routing graph: build it with "
+                                 "planner.build_graph(m) or `divroute build ... --sites M`")
+        return self.graph
+
+    def check_greedy(self, **options) -> dict:
+        """Exhaustive check of property (7) and greedy routing of all pairs (m <= 1000) or a
+        seeded sample; see :func:`divroute.routing.check_greedy`."""
+        from .routing import check_greedy
+
+        return check_greedy(self._require_graph(), **options)
+
+    def routing_tree(self, target) -> NDArray[np.int64]:
+        """Every site's greedy next hop towards ``target`` (a site index, or a point: its
+        nearest site); -1 at the target (Fig. 9)."""
+        g = self._require_graph()
+        t = self._nearest_site(target)
+        return g.next_hops(t)
+
+    def _nearest_site(self, p) -> int:
+        g = self._require_graph()
+        if isinstance(p, (int, np.integer)) and not isinstance(p, bool):
+            if not 0 <= int(p) < g.m:
+                raise ParameterError(f"site index {p} is out of range 0..{g.m - 1}")
+            return int(p)
+        return int(np.argmin(np.linalg.norm(g.points - np.asarray(p, float), axis=1)))
+
+    def export_table(self, path) -> Path:
+        """Write the compact routing table (sites, float32 coordinates, CSR adjacency, edge
+        polylines): :func:`divroute.load_table` routes with it, without the mesh."""
+        from .routing import table_from_graph
+
+        return table_from_graph(self._require_graph()).save(path)
 
     # -- files -------------------------------------------------------------------------
     def save(self, path) -> Path:
@@ -431,6 +519,16 @@ class Planner:
             "partition_loop_lengths": p.loop_lengths,
             "coordinates": self.coordinates,
         }
+        if self.graph is not None:
+            g = self.graph
+            poly, poly_off = pack_list([np.asarray(q) for q in g.polylines])
+            arrays.update({"graph_points": g.points, "graph_coords": g.coords,
+                           "graph_edges": g.edges, "graph_augmented": g.augmented,
+                           "graph_polylines": np.asarray(poly, float).reshape(-1, 2),
+                           "graph_polyline_offsets": poly_off,
+                           "graph_vertices": g.vertices if g.vertices is not None else
+                           np.zeros(0, np.int64)})
+            meta["graph"] = {"divergence": g.divergence.name, "stats": g.stats}
         return save_npz(path, MODEL_KIND, MODEL_VERSION, meta, arrays)
 
 
@@ -514,9 +612,26 @@ def load(path) -> Planner:
         raise
     except (DivrouteError, ValueError, IndexError, TypeError, KeyError) as exc:
         raise ModelFileError(f"{path}: corrupt model ({exc})") from exc
-    return Planner(
+    planner = Planner(
         domain, mesh, part, Phi, params=header.get("params", {}), timings=header.get("timings", {})
     )
+    if "graph_points" in a:
+        from .divergence import distance_matrix
+        from .sitegraph import SiteGraph
+
+        try:
+            gdiv = get_divergence(header.get("graph", {}).get("divergence", "kl"))
+            C = np.asarray(a["graph_coords"], np.float32)
+            verts = a["graph_vertices"].astype(np.int64)
+            planner.graph = SiteGraph(
+                np.asarray(a["graph_points"], np.float64), C,
+                distance_matrix(gdiv, C.astype(np.float64)), a["graph_edges"].astype(np.int64),
+                a["graph_augmented"].astype(bool),
+                unpack_list(a["graph_polylines"], a["graph_polyline_offsets"]), gdiv,
+                verts if len(verts) else None, header.get("graph", {}).get("stats", {}))
+        except (DivrouteError, ValueError, IndexError, KeyError, TypeError) as exc:
+            raise ModelFileError(f"{path}: corrupt routing graph ({exc})") from exc
+    return planner
 
 
 __all__ = ["build", "load", "Planner", "OutsideDomainError"]

@@ -1,0 +1,348 @@
+"""The discrete routing graph (paper section 7): sites, their constrained Delaunay graph, and
+its augmentation until greedy routing on ``d_f`` reaches every target (Definitions 3 and 4).
+
+Rules, each deliberate:
+
+* **Sites** are interior mesh vertices: farthest-point sampling (even coverage; the default)
+  among the vertices at least a quarter of the site spacing ``sqrt(area / m)`` from the
+  boundary, started at the vertex nearest the domain's centroid; or seeded random vertices;
+  or user points, which get their coordinates by barycentric interpolation.
+* **Coordinates of sites** are rounded to float32 once, and every distance between sites is
+  computed in float64 from those values.  The compact routing table stores exactly these
+  float32 numbers, so a robot that loads it makes bit-for-bit the decisions verified here.
+* **Initial graph**: the Delaunay triangulation of the sites, keeping the edges whose straight
+  segment lies inside the domain (no edge leaves the domain or crosses a hole).
+* **Augmentation** (Definition 4): for every site s and every target t != s there must be a
+  neighbour r of s with ``d_f(t, r) < d_f(t, s)``.  For each s, candidate sites are tried in
+  order of increasing Euclidean distance, and a candidate is added when it mends at least one
+  violating target.  A candidate whose straight segment leaves the domain is skipped; when no
+  straight candidate mends the remaining violations, the violating target itself is joined
+  by its **geodesic**: the shortest path between the two sites in the dense mesh graph, a
+  polyline inside the domain.  Either way every edge the robot follows lies in the domain,
+  and since ``d_f(t, t) = 0 < d_f(t, s)`` the property holds when the loop ends.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from .divergence import Divergence, distance_matrix
+from .errors import NoPathError, OutsideDomainError, ParameterError
+
+SITE_METHODS = ("fps", "random")
+
+
+# --------------------------------------------------------------------------- sites
+
+def farthest_point_sites(mesh, domain, m: int) -> NDArray[np.int64]:
+    """m interior vertices spread evenly (farthest-point sampling, deterministic)."""
+    V = mesh.vertices
+    cand = np.flatnonzero(~mesh.is_boundary)
+    spacing = np.sqrt(domain.area / m)
+    far = domain.boundary_distance(V[cand]) >= 0.25 * spacing
+    if far.sum() >= m:
+        cand = cand[far]
+    if len(cand) < m:
+        raise ParameterError(f"sites: {m} sites need at least {m} interior mesh vertices, the "
+                             f"mesh has {len(cand)}")
+    P = V[cand]
+    c = np.asarray(domain.to_shapely().centroid.coords)[0]
+    first = int(np.argmin(np.linalg.norm(P - c, axis=1)))
+    chosen = np.empty(m, dtype=np.int64)
+    chosen[0] = first
+    dmin = np.linalg.norm(P - P[first], axis=1)
+    # Strategy: one vectorised distance update per new site, O(m k) in all.
+    for i in range(1, m):
+        nxt = int(np.argmax(dmin))
+        chosen[i] = nxt
+        np.minimum(dmin, np.linalg.norm(P - P[nxt], axis=1), out=dmin)
+    return cand[chosen]
+
+
+def random_sites(mesh, m: int, seed: int = 0) -> NDArray[np.int64]:
+    cand = np.flatnonzero(~mesh.is_boundary)
+    if len(cand) < m:
+        raise ParameterError(f"sites: {m} sites need at least {m} interior mesh vertices, the "
+                             f"mesh has {len(cand)}")
+    return np.sort(np.random.default_rng(seed).choice(cand, size=m, replace=False))
+
+
+# --------------------------------------------------------------------------- the graph
+
+@dataclass
+class SiteGraph:
+    """A greedy routing graph on m sites.
+
+    Attributes
+    ----------
+    points : (m, 2) site positions
+    coords : (m, n) float32 coordinates (the values every decision uses)
+    D : (m, m) float64, ``D[t, s] = d_f(t, s)`` (target first, eq. 7)
+    indptr, indices : CSR adjacency (symmetric)
+    edge_index : per CSR entry, the index of its undirected edge in ``edges``
+    edges : (e, 2) site pairs, smaller first
+    augmented : (e,) bool, added by augmentation (not Delaunay)
+    polylines : list of (p_i, 2) arrays, the path each edge follows (2 points if straight)
+    divergence : Divergence
+    stats : dict of timings and counts
+    """
+
+    points: NDArray[np.float64]
+    coords: NDArray[np.float32]
+    D: NDArray[np.float64]
+    edges: NDArray[np.int64]
+    augmented: NDArray[np.bool_]
+    polylines: list
+    divergence: Divergence
+    vertices: NDArray[np.int64] | None = None
+    stats: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._build_csr()
+
+    def _build_csr(self) -> None:
+        m = len(self.points)
+        E = self.edges
+        rows = np.r_[E[:, 0], E[:, 1]]
+        cols = np.r_[E[:, 1], E[:, 0]]
+        eid = np.r_[np.arange(len(E)), np.arange(len(E))]
+        order = np.lexsort((cols, rows))
+        self.indices = cols[order].astype(np.int64)
+        self.edge_index = eid[order].astype(np.int64)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=m))])
+
+    @property
+    def m(self) -> int:
+        return len(self.points)
+
+    def neighbours(self, s: int) -> NDArray[np.int64]:
+        return self.indices[self.indptr[s]:self.indptr[s + 1]]
+
+    @property
+    def degree(self) -> NDArray[np.int64]:
+        return np.diff(self.indptr)
+
+    def adjacency(self, weights: str = "length") -> sp.csr_matrix:
+        """(m, m) CSR matrix of edge lengths (the polylines' lengths)."""
+        lengths = np.array([_polyline_length(p) for p in self.polylines])
+        return sp.csr_matrix((lengths[self.edge_index], self.indices, self.indptr),
+                             shape=(self.m, self.m))
+
+    def edge_polyline(self, a: int, b: int) -> NDArray[np.float64]:
+        """The polyline of edge ab, oriented from a to b."""
+        nb = self.neighbours(a)
+        pos = np.searchsorted(nb, b)
+        if pos >= len(nb) or nb[pos] != b:
+            raise ParameterError(f"sites {a} and {b} are not joined")
+        e = int(self.edge_index[self.indptr[a] + pos])
+        P = self.polylines[e]
+        return P if self.edges[e, 0] == a else P[::-1]
+
+    # -- the property ---------------------------------------------------------------------
+    def violations(self) -> NDArray[np.int64]:
+        """All ordered pairs (s, t), t != s, where no neighbour of s is closer to t than s:
+        property (7) fails there.  Vectorised over t for each s."""
+        bad = []
+        D = self.D
+        for s in range(self.m):
+            nb = self.neighbours(s)
+            best = D[:, nb].min(axis=1) if len(nb) else np.full(self.m, np.inf)
+            v = np.flatnonzero(best >= D[:, s])
+            v = v[v != s]
+            if len(v):
+                bad.append(np.stack([np.full(len(v), s), v], axis=1))
+        return np.concatenate(bad) if bad else np.zeros((0, 2), dtype=np.int64)
+
+    def next_hops(self, t: int) -> NDArray[np.int64]:
+        """The routing tree of target t (Fig. 9): every site's greedy next hop (-1 at t)."""
+        Dt = self.D[t]
+        vals = Dt[self.indices]
+        # Strategy: segment-wise argmin over the CSR rows.
+        m = self.m
+        rows = np.repeat(np.arange(m), self.degree)
+        order = np.lexsort((vals, rows))
+        first = self.indptr[:-1]
+        has = self.degree > 0
+        nxt = np.full(m, -1, dtype=np.int64)
+        nxt[has] = self.indices[order[first[has]]]
+        ok = Dt[np.maximum(nxt, 0)] < Dt
+        nxt[~ok | ~has] = -1
+        nxt[t] = -1
+        return nxt
+
+    def greedy_route(self, s: int, t: int) -> NDArray[np.int64]:
+        """Sites visited from s to t: always to the neighbour closest to t in d_f, with no
+        priority queue and no visited set.  Raises NoPathError if a site has no closer
+        neighbour (impossible once the graph is greedy)."""
+        return _route(self.indptr, self.indices, self.D, int(s), int(t))
+
+    def __repr__(self) -> str:
+        return (f"SiteGraph(m={self.m}, edges={len(self.edges)}, augmented="
+                f"{int(self.augmented.sum())}, max degree={int(self.degree.max(initial=0))})")
+
+
+def _polyline_length(P) -> float:
+    P = np.asarray(P, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
+
+
+def _route(indptr, indices, D, s, t):
+    path = [s]
+    cur = s
+    Dt = D[t]
+    limit = len(Dt)
+    while cur != t:
+        nb = indices[indptr[cur]:indptr[cur + 1]]
+        if len(nb) == 0:
+            raise NoPathError(f"site {cur} has no neighbours")
+        j = nb[int(np.argmin(Dt[nb]))]
+        if not Dt[j] < Dt[cur]:
+            raise NoPathError(f"greedy routing is stuck at site {cur} on the way to site {t}")
+        path.append(int(j))
+        cur = int(j)
+        if len(path) > limit:  # pragma: no cover - d_f strictly decreases
+            raise NoPathError("greedy routing did not terminate")
+    return np.asarray(path, dtype=np.int64)
+
+
+def delaunay_edges(points: NDArray[np.float64], inside) -> NDArray[np.int64]:
+    """Edges of the Delaunay triangulation of the points whose segment lies in the domain."""
+    from scipy.spatial import Delaunay
+
+    if len(points) == 2:
+        E = np.array([[0, 1]])
+    else:
+        tri = Delaunay(points, qhull_options="QJ")
+        F = tri.simplices
+        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        E.sort(axis=1)
+        E = np.unique(E, axis=0)
+    keep = inside(points[E[:, 0]], points[E[:, 1]])
+    return E[keep]
+
+
+def build_site_graph(points, coords, div: Divergence, *, inside, geodesic,
+                     vertices=None, progress=None) -> SiteGraph:
+    """Initial constrained Delaunay graph plus augmentation (module docstring rules).
+
+    Parameters
+    ----------
+    points : (m, 2) site positions
+    coords : (m, n) coordinates (rounded to float32 here)
+    div : the divergence
+    inside : callable(P, Q) -> bool array, whether segments P[i]Q[i] lie in the domain
+    geodesic : callable(a, b) -> (p, 2) polyline inside the domain from site a to site b
+    """
+    points = np.asarray(points, dtype=np.float64)
+    m = len(points)
+    C32 = np.asarray(coords, dtype=np.float32)
+    t0 = time.perf_counter()
+    D = distance_matrix(div, C32.astype(np.float64))
+    t_dist = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    E0 = delaunay_edges(points, inside)
+    t_delaunay = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    nbrs = [set() for _ in range(m)]
+    for a, b in E0:
+        nbrs[a].add(int(b))
+        nbrs[b].add(int(a))
+    added: list[tuple[int, int, bool]] = []  # (a, b, straight)
+    # Strategy: for each s, the violating targets V and, per candidate r, the targets it
+    # mends, D[V, r] < D[V, s]; all vectorised over targets.
+    geodesic_edges = 0
+    for s in range(m):
+        nb = np.fromiter(nbrs[s], dtype=np.int64) if nbrs[s] else np.zeros(0, np.int64)
+        best = D[:, nb].min(axis=1) if len(nb) else np.full(m, np.inf)
+        V = np.flatnonzero(best >= D[:, s])
+        V = V[V != s]
+        if not len(V):
+            continue
+        order = np.argsort(np.linalg.norm(points - points[s], axis=1), kind="stable")
+        order = order[(order != s)]
+        order = order[~np.isin(order, nb)]
+        for r in order:
+            if not len(V):
+                break
+            mend = D[V, r] < D[V, s]
+            if not mend.any():
+                continue
+            if not inside(points[[s]], points[[r]])[0]:
+                continue
+            nbrs[s].add(int(r))
+            nbrs[r].add(int(s))
+            added.append((s, int(r), True))
+            V = V[~mend]
+        for t in V:  # no straight candidate mends these: join them along the geodesic
+            t = int(t)
+            if t in nbrs[s]:
+                continue
+            nbrs[s].add(t)
+            nbrs[t].add(s)
+            added.append((s, t, False))
+            geodesic_edges += 1
+    t_aug = time.perf_counter() - t0
+    E_aug = np.array([[min(a, b), max(a, b)] for a, b, _ in added], dtype=np.int64).reshape(-1, 2)
+    straight = {(min(a, b), max(a, b)): st for a, b, st in added}
+    edges = np.concatenate([E0, E_aug]) if len(E_aug) else E0
+    augmented = np.r_[np.zeros(len(E0), bool), np.ones(len(E_aug), bool)]
+    edges, first = np.unique(edges, axis=0, return_index=True)
+    augmented = augmented[first]
+    polylines = []
+    for a, b in edges:
+        if straight.get((int(a), int(b)), True):
+            polylines.append(np.stack([points[a], points[b]]))
+        else:
+            polylines.append(np.asarray(geodesic(int(a), int(b)), dtype=np.float64))
+    g = SiteGraph(points, C32, D, edges, augmented, polylines, div,
+                  None if vertices is None else np.asarray(vertices, dtype=np.int64))
+    g.stats = {"distance_seconds": t_dist, "delaunay_seconds": t_delaunay,
+               "augment_seconds": t_aug, "delaunay_edges": int(len(E0)),
+               "augmented_edges": int(augmented.sum()), "geodesic_edges": int(geodesic_edges),
+               "max_degree": int(g.degree.max(initial=0)), "m": m}
+    return g
+
+
+def edge_crossings(graph: SiteGraph) -> int:
+    """Pairs of straight edges that cross (share no endpoint): how far from planar."""
+    import shapely
+
+    straight = np.flatnonzero([len(p) == 2 for p in graph.polylines])
+    lines = shapely.linestrings([graph.polylines[i] for i in straight])
+    tree = shapely.STRtree(lines)
+    a, b = tree.query(lines, predicate="crosses")
+    keep = a < b
+    a, b = a[keep], b[keep]
+    Ea, Eb = graph.edges[straight[a]], graph.edges[straight[b]]
+    share = (Ea[:, :1] == Eb).any(axis=1) | (Ea[:, 1:] == Eb).any(axis=1)
+    return int(np.count_nonzero(~share))
+
+
+def check_sites(points, domain) -> NDArray[np.float64]:
+    """Validate user-supplied sites: inside, distinct, at least 2."""
+    try:
+        P = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"sites must be an (m, 2) array of numbers: {exc}") from exc
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise ParameterError(f"sites must have shape (m, 2), got {P.shape}")
+    if len(P) < 2:
+        raise ParameterError(f"a routing graph needs at least 2 sites, got {len(P)}")
+    if not np.all(np.isfinite(P)):
+        raise ParameterError("sites must be finite numbers")
+    inside = domain.contains(P)
+    if not np.all(inside):
+        i = int(np.flatnonzero(~inside)[0])
+        raise OutsideDomainError(f"site {i} ({P[i, 0]:.6g}, {P[i, 1]:.6g}) is outside the "
+                                 "domain, in a hole or on the boundary")
+    u, inv, cnt = np.unique(P, axis=0, return_inverse=True, return_counts=True)
+    if np.any(cnt > 1):
+        dup = np.flatnonzero(cnt[inv.ravel()] > 1)[:2]
+        raise ParameterError(f"sites {dup[0]} and {dup[1]} are the same point "
+                             f"({P[dup[0], 0]:.6g}, {P[dup[0], 1]:.6g})")
+    return P
