@@ -97,15 +97,16 @@ def test_version_and_help(capsys):
 
 
 def test_demo_small(tmp_path, capsys):
-    code, out, _ = run(["demo", "--vertices", "3000", "--out", str(tmp_path / "d"), "--quiet"],
-                       capsys)
+    code, out, _ = run(["demo", "--vertices", "3000", "--sites", "60", "--out",
+                        str(tmp_path / "d"), "--quiet"], capsys)
     assert code == 0
-    for name in ("field.png", "paths.png"):
+    for name in ("field.png", "paths.png", "graph.png", "tree.png"):
         png = tmp_path / "d" / name
         assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert str(png) in out
     report = (tmp_path / "d" / "report.md").read_text()
-    assert "| descent |" in report and "| mesh |" in report
+    assert "| descent |" in report and "| mesh |" in report and "| graph |" in report
+    assert "0 violations" in report
     assert "reached=True" in out and "reached=False" not in out
 
 
@@ -152,3 +153,58 @@ def test_plot_bad_suffix(disk_model, tmp_path, capsys):
                         str(tmp_path / "fig.bmp")], capsys)
     assert code == 1 and ".png, .svg or .pdf" in err
     assert not (tmp_path / "fig.bmp").exists()
+
+
+@pytest.fixture(scope="module")
+def graph_model(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli-graph") / "holes.npz"
+    assert cli.main(["build", "holes3", "--vertices", "5000", "--coords", "20", "--sites", "120",
+                     "-o", str(path), "--quiet"]) == 0
+    return path
+
+
+def test_check_export_and_graph_route(graph_model, tmp_path, capsys):
+    code, out, _ = run(["check", str(graph_model)], capsys)
+    assert code == 0 and "0 violations" in out and "0 failures" in out
+    code, out, _ = run(["check", str(graph_model), "--json"], capsys)
+    rep = json.loads(out)
+    assert rep["ok"] and rep["pairs_checked"] == 120 * 119
+    table = tmp_path / "t.npz"
+    code, out, _ = run(["export", str(graph_model), "-o", str(table)], capsys)
+    assert code == 0 and table.exists() and "120 sites" in out
+    from divroute.routing import load_table
+
+    assert load_table(table).m == 120
+    code, out, _ = run(["route", str(graph_model), "--from", "1", "1", "--to", "10", "7",
+                        "--method", "graph", "--json"], capsys)
+    assert code == 0 and json.loads(out)["method"] == "graph"
+
+
+def test_check_fails_with_exit_1_on_a_broken_graph(graph_model, tmp_path, capsys):
+    import divroute
+
+    p = divroute.load(graph_model)
+    keep = ~p.graph.augmented
+    from divroute.sitegraph import SiteGraph
+
+    g = p.graph
+    p.graph = SiteGraph(g.points, g.coords, g.D, g.edges[keep], g.augmented[keep],
+                        [q for q, k in zip(g.polylines, keep) if k], g.divergence, g.vertices)
+    if not len(p.graph.violations()):
+        pytest.skip("this Delaunay graph happens to be greedy already")
+    broken = p.save(tmp_path / "broken.npz")
+    code, out, _ = run(["check", str(broken)], capsys)
+    assert code == 1 and "site" in out and "-> target" in out
+
+
+def test_check_without_graph_is_an_error(disk_model, capsys):
+    code, _, err = run(["check", str(disk_model)], capsys)
+    assert code == 1 and "no routing graph" in err
+
+
+def test_plot_graph_and_tree(graph_model, tmp_path, capsys):
+    for args, what in ((["--graph"], "graph"), (["--graph", "--to", "10", "7"], "routing tree")):
+        out_png = tmp_path / f"{what.replace(' ', '_')}.png"
+        code, out, _ = run(["plot", str(graph_model), *args, "-o", str(out_png)], capsys)
+        assert code == 0 and what in out
+        assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -15,7 +15,7 @@ from pathlib import Path
 from . import __version__
 from .errors import DivrouteError, ParameterError
 
-ROUTE_METHODS = ("mesh", "descent")
+ROUTE_METHODS = ("mesh", "descent", "graph")
 DIVERGENCES = ["kl", "rkl", "hellinger", "chi2", "l2"]
 
 EPILOG = textwrap.dedent("""\
@@ -65,6 +65,7 @@ def _parser() -> argparse.ArgumentParser:
                              divroute build disk --vertices 50000 --coords 12 -o disk.npz
                              divroute build my_floor.geojson --partition edges -o floor.npz
                              divroute build spiral --basis tent --divergence hellinger -o s.npz
+                             divroute build office --sites 400 -o office.npz
                            """),
     )
     b.add_argument(
@@ -106,6 +107,10 @@ def _parser() -> argparse.ArgumentParser:
         help="default divergence of queries (default kl)",
     )
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--sites", type=int, default=None, metavar="M",
+                   help="also build the greedy routing graph on M sites")
+    b.add_argument("--site-method", choices=["fps", "random"], default="fps",
+                   help="site choice: fps (even coverage, default) or random (seeded)")
     b.set_defaults(func=cmd_build)
 
     i = sub.add_parser(
@@ -140,11 +145,75 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true")
     g.set_defaults(func=cmd_gallery)
 
+    r = sub.add_parser("route", parents=[common], formatter_class=_formatter,
+                       help="plan a path between two points",
+                       epilog=textwrap.dedent("""\
+                           examples:
+                             divroute route office.npz --from 1 1 --to 18 10
+                             divroute route office.npz --from 1 1 --to 18 10 --method descent --json
+                             divroute route office.npz --from 1 1 --to 18 10 --method graph
+                             divroute route disk.npz --from -0.5 0 --to 0.5 0.2 --format geojson
+                           """))
+    r.add_argument("model", metavar="MODEL")
+    r.add_argument("--from", dest="start", nargs=2, type=float, required=True,
+                   metavar=("X", "Y"), help="start point")
+    r.add_argument("--to", dest="goal", nargs=2, type=float, required=True, metavar=("X", "Y"),
+                   help="goal point")
+    r.add_argument("--method", choices=list(ROUTE_METHODS), default="mesh")
+    r.add_argument("--divergence", choices=DIVERGENCES, default=None,
+                   help="override the model's divergence")
+    r.add_argument("--json", action="store_true", help="same as --format json")
+    r.add_argument("--format", choices=["text", "json", "geojson"], default="text")
+    r.set_defaults(func=cmd_route)
+
+    pl = sub.add_parser("plot", parents=[common], formatter_class=_formatter,
+                        help="draw the field to a target with paths, or the routing graph",
+                        epilog=textwrap.dedent("""\
+                            examples:
+                              divroute plot office.npz --to 18 10 -o field.png
+                              divroute plot office.npz --to 18 10 --from 1 1 --from 3 9 -o p.svg
+                              divroute plot office.npz --graph -o graph.png
+                              divroute plot office.npz --graph --to 18 10 -o tree.png
+                            """))
+    pl.add_argument("model", metavar="MODEL")
+    pl.add_argument("--to", dest="goal", nargs=2, type=float, metavar=("X", "Y"),
+                    help="target point (field and paths)")
+    pl.add_argument("--from", dest="sources", nargs=2, type=float, action="append", default=[],
+                    metavar=("X", "Y"), help="a source (repeat for several)")
+    pl.add_argument("--method", choices=list(ROUTE_METHODS), default="descent")
+    pl.add_argument("--divergence", choices=DIVERGENCES, default=None)
+    pl.add_argument("--mesh", action="store_true", help="draw the mesh too")
+    pl.add_argument("--graph", action="store_true",
+                    help="draw the routing graph (Delaunay black, augmented red); with --to, "
+                    "the routing tree of the site nearest the target")
+    pl.add_argument("-o", "--output", required=True, metavar="FIG",
+                    help="figure file (.png, .svg or .pdf)")
+    pl.set_defaults(func=cmd_plot)
+
+    c = sub.add_parser("check", parents=[common], formatter_class=_formatter,
+                       help="verify the greedy routing property of a model's graph",
+                       epilog=textwrap.dedent("""\
+                           examples:
+                             divroute check office.npz
+                             divroute check office.npz --json
+                           exits 1, listing the violating pairs, if property (7) fails
+                           """))
+    c.add_argument("model", metavar="MODEL")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_check)
+
+    e = sub.add_parser("export", parents=[common], formatter_class=_formatter,
+                       help="write the compact routing table of a model's graph",
+                       epilog="examples:\n  divroute export office.npz -o office-table.npz\n")
+    e.add_argument("model", metavar="MODEL")
+    e.add_argument("-o", "--output", required=True, metavar="TABLE")
+    e.set_defaults(func=cmd_export)
+
     d = sub.add_parser(
         "demo",
         parents=[common],
         formatter_class=_formatter,
-        help="build the default domain and draw its distance field",
+        help="build the default domain, plan routes and draw them",
         epilog=textwrap.dedent("""\
                            examples:
                              divroute demo
@@ -154,6 +223,8 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--domain", default=None, help="gallery name (default: office)")
     d.add_argument("--vertices", type=int, default=200_000, metavar="K")
     d.add_argument("--coords", type=int, default=30, metavar="N")
+    d.add_argument("--sites", type=int, default=400, metavar="M",
+                   help="sites of the routing graph (default 400)")
     d.add_argument("--out", default="divroute-demo", help="output folder (default ./divroute-demo)")
     d.set_defaults(func=cmd_demo)
     return p
@@ -183,9 +254,16 @@ def cmd_build(args) -> int:
         divergence=args.divergence,
         seed=args.seed,
         max_segment_length=args.max_segment_length,
+        sites=args.sites,
+        site_method=args.site_method,
         progress=not args.quiet,
     )
     planner.save(args.output)
+    if planner.graph is not None:
+        st = planner.graph.stats
+        print(f"routing graph: {st['m']} sites, {st['delaunay_edges']} Delaunay + "
+              f"{st['augmented_edges']} augmented edges ({st['geodesic_edges']} geodesic), "
+              f"max degree {st['max_degree']}")
     t = planner.timings
     print(
         f"wrote {args.output}: {planner.n_vertices:,} vertices, {planner.n_coords} coords, "
@@ -276,19 +354,61 @@ def cmd_plot(args) -> int:
     from .planner import load
 
     _check_figure_path(args.output)
+    if args.goal is None and not args.graph:
+        raise ParameterError("plot needs --to X Y (a field and paths) or --graph")
     planner = load(args.model)
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_paths, save_figure
+    from .plotting import plot_domain, plot_graph, plot_paths, plot_routing_tree, save_figure
 
     fig, ax = plt.subplots(figsize=(9, 7))
-    paths = plot_paths(planner, tuple(args.goal), [tuple(s) for s in args.sources], ax,
-                       method=args.method, divergence=args.divergence, show_mesh=args.mesh)
+    what = ""
+    if args.graph:
+        planner._require_graph()
+        if args.goal is not None:
+            plot_routing_tree(planner, tuple(args.goal), ax, divergence=args.divergence)
+            what = "routing tree"
+        else:
+            plot_domain(planner.domain, ax)
+            plot_graph(planner.graph, ax)
+            what = "graph"
+    else:
+        paths = plot_paths(planner, tuple(args.goal), [tuple(s) for s in args.sources], ax,
+                           method=args.method, divergence=args.divergence,
+                           show_mesh=args.mesh)
+        what = f"{len(paths)} paths"
     save_figure(fig, args.output)
-    print(f"wrote {args.output} ({len(paths)} paths)")
+    print(f"wrote {args.output} ({what})")
+    return 0
+
+
+def cmd_check(args) -> int:
+    from .planner import load
+
+    planner = load(args.model)
+    rep = planner.check_greedy()
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        print(f"{rep['m']} sites: {rep['pairs_checked']:,} ordered pairs checked for property "
+              f"(7), {len(rep['violations'])} violations; {rep['pairs_routed']:,} pairs routed "
+              f"greedily, {len(rep['routing_failures'])} failures (max {rep['max_hops']} hops)")
+        for s, t in (rep["violations"] + rep["routing_failures"])[:50]:
+            print(f"  site {s} -> target {t}")
+    return 0 if rep["ok"] else 1
+
+
+def cmd_export(args) -> int:
+    from .planner import load
+
+    planner = load(args.model)
+    path = planner.export_table(args.output)
+    g = planner.graph
+    print(f"wrote {path}: {g.m} sites x {g.coords.shape[1]} coords, {len(g.edges)} edges "
+          f"({g.coords.size + g.points.size:,} real values)")
     return 0
 
 
@@ -318,13 +438,21 @@ def cmd_demo(args) -> int:
     name = args.domain or gallery.DEFAULT
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    planner = build(name, vertices=args.vertices, coords=args.coords, progress=not args.quiet)
+    planner = build(name, vertices=args.vertices, coords=args.coords, sites=args.sites,
+                    progress=not args.quiet)
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_paths, plot_planner_field, save_figure
+    from .plotting import (
+        plot_domain,
+        plot_graph,
+        plot_paths,
+        plot_planner_field,
+        plot_routing_tree,
+        save_figure,
+    )
 
     pts = gallery.points_inside(planner.domain, 7, seed=1)
     target, sources = pts[0], pts[1:]
@@ -339,16 +467,36 @@ def cmd_demo(args) -> int:
     ax.set_title("gradient-descent paths (black) from the green sources; saddles in magenta")
     paths_png = out / "paths.png"
     save_figure(fig, paths_png)
+    fig, ax = plt.subplots(figsize=(9, 6))
+    plot_domain(planner.domain, ax)
+    plot_graph(planner.graph, ax)
+    st = planner.graph.stats
+    ax.set_title(f"greedy routing graph: {st['m']} sites, Delaunay edges black, "
+                 f"{st['augmented_edges']} augmented edges red")
+    graph_png = out / "graph.png"
+    save_figure(fig, graph_png)
+    fig, ax = plt.subplots(figsize=(9, 6))
+    plot_routing_tree(planner, target, ax)
+    ax.set_title("routing tree of the red site over its KL field")
+    tree_png = out / "tree.png"
+    save_figure(fig, tree_png)
     mesh_paths = [planner.route(s, target, method="mesh") for s in sources]
+    graph_paths = [planner.route(s, target, method="graph") for s in sources]
+    check = planner.check_greedy()
     planner.save(out / "model.npz")
     lines = [f"# divroute demo: {name}", "", f"`{planner!r}`", "",
              "| source | method | length | hops | evaluated | stuck | ms |",
              "|---|---|---|---|---|---|---|"]
-    for s, pd, pm in zip(sources, paths, mesh_paths):
-        for p in (pd, pm):
+    for s, pd, pm, pg in zip(sources, paths, mesh_paths, graph_paths):
+        for p in (pd, pm, pg):
             lines.append(f"| ({s[0]:.2f}, {s[1]:.2f}) | {p.method} | {p.length:.3f} | "
                          f"{p.hops} | {p.evaluated} | {p.stuck} | {p.seconds * 1e3:.2f} |")
-    lines += ["", "![field](field.png)", "", "![paths](paths.png)", ""]
+    lines += ["", f"Routing graph: {st['m']} sites, {st['delaunay_edges']} Delaunay and "
+              f"{st['augmented_edges']} augmented edges; greedy check over "
+              f"{check['pairs_checked']:,} ordered pairs: {len(check['violations'])} "
+              f"violations, {len(check['routing_failures'])} routing failures.", "",
+              "![field](field.png)", "", "![paths](paths.png)", "", "![graph](graph.png)", "",
+              "![tree](tree.png)", ""]
     report = out / "report.md"
     from .modelfile import atomic_write
 
@@ -357,9 +505,12 @@ def cmd_demo(args) -> int:
     print(f"{planner!r}")
     print(f"  mesh {t.get('mesh', 0):.2f} s, factor {t.get('factor', 0):.2f} s, "
           f"solve {t.get('solve', 0):.2f} s")
-    for p in paths + mesh_paths:
+    for p in paths + mesh_paths + graph_paths:
         print(f"  {p!r}")
-    print(f"wrote {field_png}, {paths_png}, {report} and {out / 'model.npz'}")
+    print(f"  greedy check: {check['pairs_checked']:,} pairs, {len(check['violations'])} "
+          f"violations")
+    print(f"wrote {field_png}, {paths_png}, {graph_png}, {tree_png}, {report} and "
+          f"{out / 'model.npz'}")
     return 0
 
 

@@ -616,8 +616,7 @@ def load(path) -> Planner:
         domain, mesh, part, Phi, params=header.get("params", {}), timings=header.get("timings", {})
     )
     if "graph_points" in a:
-        from .divergence import distance_matrix
-        from .sitegraph import SiteGraph
+        from .sitegraph import SiteGraph, site_distances
 
         try:
             gdiv = get_divergence(header.get("graph", {}).get("divergence", "kl"))
@@ -625,7 +624,7 @@ def load(path) -> Planner:
             verts = a["graph_vertices"].astype(np.int64)
             planner.graph = SiteGraph(
                 np.asarray(a["graph_points"], np.float64), C,
-                distance_matrix(gdiv, C.astype(np.float64)), a["graph_edges"].astype(np.int64),
+                site_distances(gdiv, C), a["graph_edges"].astype(np.int64),
                 a["graph_augmented"].astype(bool),
                 unpack_list(a["graph_polylines"], a["graph_polyline_offsets"]), gdiv,
                 verts if len(verts) else None, header.get("graph", {}).get("stats", {}))

@@ -177,3 +177,74 @@ def save_figure(fig, path, *, dpi: int = 150) -> None:
         raise ParameterError(f"figure file must end in .png, .svg or .pdf, got {path}")
     atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight"))
     plt.close(fig)
+
+
+DELAUNAY_COLOR = "black"
+AUGMENTED_COLOR = "#d7191c"
+CELL_COLOR = "#a6cee3"
+
+
+def plot_graph(graph, ax=None, *, linewidth=0.6, site_size=6, **kwargs):
+    """The routing graph: Delaunay edges black, augmented edges red (geodesic ones along their
+    polylines), sites as dots.  Returns the two LineCollections."""
+    from matplotlib.collections import LineCollection
+
+    ax = _axis(ax)
+    base = [p for p, a in zip(graph.polylines, graph.augmented) if not a]
+    aug = [p for p, a in zip(graph.polylines, graph.augmented) if a]
+    lc1 = LineCollection(base, colors=DELAUNAY_COLOR, linewidths=linewidth, zorder=4, **kwargs)
+    lc2 = LineCollection(aug, colors=AUGMENTED_COLOR, linewidths=linewidth * 1.5, zorder=5)
+    ax.add_collection(lc1)
+    ax.add_collection(lc2)
+    ax.scatter(graph.points[:, 0], graph.points[:, 1], s=site_size, c="black", zorder=6)
+    return lc1, lc2
+
+
+def local_voronoi_cell(planner, site: int, *, chunk: int = 50_000):
+    """Mesh vertices z of the local Voronoi cell of a site (Definition 3):
+    ``d_f(z, s) < d_f(z, r)`` for every neighbour r of s (z is the first argument)."""
+    from .divergence import distance_matrix
+
+    g = planner.graph
+    cols = np.r_[site, g.neighbours(site)]
+    Z = g.coords[cols].astype(np.float64)
+    Phi = np.maximum(planner.coordinates, np.finfo(np.float32).tiny)
+    inside = np.zeros(planner.n_vertices, dtype=bool)
+    for a in range(0, planner.n_vertices, chunk):
+        D = distance_matrix(g.divergence, Phi[a:a + chunk], Z)
+        inside[a:a + chunk] = np.all(D[:, :1] < D[:, 1:], axis=1)
+    return inside
+
+
+def plot_local_voronoi(planner, site: int, ax=None, *, color=CELL_COLOR, **kwargs):
+    """A site's local Voronoi cell in light blue (Fig. 5), with the site in red."""
+    from matplotlib.colors import ListedColormap
+
+    ax = _axis(ax)
+    inside = local_voronoi_cell(planner, site).astype(float)
+    V, F = planner.mesh.vertices, planner.mesh.triangles
+    art = ax.tripcolor(V[:, 0], V[:, 1], F, inside, cmap=ListedColormap(["none", color]),
+                       vmin=0, vmax=1, shading="flat", zorder=2, **kwargs)
+    plot_points(planner.graph.points[site], ax, color=TARGET_COLOR, size=50, zorder=8)
+    return art
+
+
+def plot_routing_tree(planner, target, ax=None, *, divergence=None, field=True, linewidth=2.0):
+    """Fig. 9: the routing tree of a target site (every site's greedy next hop, thick black)
+    over the colour-coded field of that site."""
+    from matplotlib.collections import LineCollection
+
+    ax = _axis(ax)
+    g = planner.graph
+    t = planner._nearest_site(target)
+    if field:
+        plot_planner_field(planner, g.points[t], ax, show_partition=False,
+                           divergence=divergence)
+    else:
+        plot_domain(planner.domain, ax)
+    nxt = planner.routing_tree(t)
+    segs = [g.edge_polyline(int(s), int(r)) for s, r in enumerate(nxt) if r >= 0]
+    lc = LineCollection(segs, colors="black", linewidths=linewidth, zorder=5)
+    ax.add_collection(lc)
+    plot_points(g.points[t], ax, color=TARGET_COLOR, size=70, zorder=8)
+    return lc

@@ -9,11 +9,11 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from .divergence import distance_matrix, get_divergence
+from .divergence import get_divergence
 from .errors import ModelFileError, NoPathError, ParameterError
 from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
 from .path import PathResult, polyline_length
-from .sitegraph import SiteGraph
+from .sitegraph import SiteGraph, site_distances
 
 TABLE_KIND = "routing-table"
 TABLE_VERSION = 1
@@ -134,7 +134,7 @@ class RoutingTable:
         self.points = np.asarray(points, dtype=np.float64)
         self.coords = np.asarray(coords, dtype=np.float32)
         self.divergence = get_divergence(divergence)
-        self.D = distance_matrix(self.divergence, self.coords.astype(np.float64))
+        self.D = site_distances(self.divergence, self.coords)
         self.graph = SiteGraph(self.points, self.coords, self.D, np.asarray(edges, np.int64),
                                np.zeros(len(edges), bool) if augmented is None else
                                np.asarray(augmented, bool), list(polylines), self.divergence)

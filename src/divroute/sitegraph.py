@@ -186,6 +186,22 @@ class SiteGraph:
                 f"{int(self.augmented.sum())}, max degree={int(self.degree.max(initial=0))})")
 
 
+def site_distances(div: Divergence, coords) -> NDArray[np.float64]:
+    """``D[t, s] = d_f(t, s)`` between sites, from their float32 coordinates.
+
+    The float32 values are cast to float64 and renormalised to sum to one: float32 rounding
+    leaves row sums off by ~1e-8, and KL between vectors whose sums differ can come out
+    negative (-1.6e-8 was seen between two nearby sites).  Rounding residues below zero are
+    set to 0 and the diagonal is exactly 0.
+    """
+    C = np.asarray(coords, dtype=np.float32).astype(np.float64)
+    C /= C.sum(axis=1, keepdims=True)
+    D = distance_matrix(div, C)
+    np.maximum(D, 0.0, out=D)
+    np.fill_diagonal(D, 0.0)
+    return D
+
+
 def _polyline_length(P) -> float:
     P = np.asarray(P, dtype=np.float64)
     return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
@@ -242,8 +258,14 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesic,
     m = len(points)
     C32 = np.asarray(coords, dtype=np.float32)
     t0 = time.perf_counter()
-    D = distance_matrix(div, C32.astype(np.float64))
+    D = site_distances(div, C32)
     t_dist = time.perf_counter() - t0
+    off = D + np.eye(m)
+    if np.any(off <= 0):
+        a, b = np.argwhere(off <= 0)[0]
+        raise ParameterError(
+            f"sites {a} and {b} have the same coordinates to float32 precision, so no graph "
+            "can route greedily between them; use more coordinates or fewer sites")
     t0 = time.perf_counter()
     E0 = delaunay_edges(points, inside)
     t_delaunay = time.perf_counter() - t0

@@ -1,0 +1,172 @@
+"""The discrete routing graph: sites, augmentation, greedy routing, routing tables."""
+
+import numpy as np
+import pytest
+import shapely
+
+import divroute
+from divroute import gallery
+from divroute.divergence import naive_distance
+from divroute.errors import ModelFileError, OutsideDomainError, ParameterError
+from divroute.routing import load_table
+
+
+@pytest.fixture(scope="module", params=gallery.names())
+def base(request):
+    return {n: divroute.build(request.param, vertices=5000, coords=n) for n in (10, 30)}
+
+
+def plain_violations(graph):
+    """Property (7) checked the slow, obvious way."""
+    bad = []
+    for s in range(graph.m):
+        nb = graph.neighbours(s).tolist()
+        for t in range(graph.m):
+            if t != s and not any(graph.D[t, r] < graph.D[t, s] for r in nb):
+                bad.append((s, t))
+    return bad
+
+
+@pytest.mark.parametrize("n", [10, 30])
+@pytest.mark.parametrize("m", [50, 200])
+def test_greedy_property_routes_and_edges(base, n, m):
+    p = base[n]
+    g = p.build_graph(m, method="random", seed=m + n)
+    rep = p.check_greedy()
+    assert rep["ok"] and rep["violations"] == [] and rep["routing_failures"] == []
+    assert rep["pairs_routed"] == m * (m - 1)
+    if m == 50:
+        assert plain_violations(g) == []
+    # The distances are those of eq. (4) on the stored float32 coordinates (renormalised).
+    C = g.coords.astype(np.float64)
+    C /= C.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(g.D[3], np.maximum(naive_distance(g.divergence, C[3], C), 0),
+                               rtol=1e-9, atol=1e-12)
+    assert g.D.min() >= 0 and np.all(np.diag(g.D) == 0)
+    # Every ordered pair routes greedily without revisiting a site.
+    rng = np.random.default_rng(0)
+    for s, t in rng.integers(0, m, (300, 2)):
+        path = g.greedy_route(int(s), int(t))
+        assert path[0] == s and path[-1] == t
+        assert len(set(path.tolist())) == len(path)
+        assert np.all(np.diff(g.D[t, path]) < 0)
+    # Every edge lies inside the domain.
+    poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
+    assert all(poly.covers(shapely.LineString(q)) for q in g.polylines)
+    np.testing.assert_array_equal(g.edges[:, 0] < g.edges[:, 1], True)
+
+
+def test_augmentation_fixes_a_non_greedy_delaunay_graph():
+    p = divroute.build("spiral", vertices=8000, coords=10)
+    g = p.build_graph(200, method="random", seed=1)
+    assert g.stats["augmented_edges"] > 0
+    # The plain constrained Delaunay graph alone is not greedy ...
+    from divroute.sitegraph import SiteGraph
+
+    plain = SiteGraph(g.points, g.coords, g.D, g.edges[~g.augmented],
+                      np.zeros(int((~g.augmented).sum()), bool),
+                      [q for q, a in zip(g.polylines, g.augmented) if not a], g.divergence)
+    assert len(plain.violations()) > 0
+    # ... and the augmented one is.
+    assert len(g.violations()) == 0
+
+
+def test_export_load_route_identical(tmp_path):
+    p = divroute.build("holes5", vertices=6000, coords=20, sites=150)
+    path = p.export_table(tmp_path / "table.npz")
+    table = load_table(path)
+    assert table.m == 150 and table.n_values == 150 * 20 + 150 * 2
+    for s, t in np.random.default_rng(2).integers(0, 150, (100, 2)):
+        a = p.graph.greedy_route(int(s), int(t))
+        b = table.route(int(s), int(t))
+        assert b.vertices.tolist() == a.tolist()
+    np.testing.assert_array_equal(table.D, p.graph.D)
+    pts = gallery.points_inside(p.domain, 2, seed=4)
+    r = table.route(pts[0], pts[1])
+    np.testing.assert_array_equal(r.points[0], pts[0])
+    np.testing.assert_array_equal(r.points[-1], pts[1])
+    with pytest.raises(ModelFileError):
+        load_table(tmp_path / "nope.npz")
+    p.save(tmp_path / "model.npz")
+    with pytest.raises(ModelFileError, match="not a divroute routing-table"):
+        load_table(tmp_path / "model.npz")
+
+
+def test_graph_saved_with_the_model(tmp_path):
+    p = divroute.build("office", vertices=6000, coords=20, sites=100)
+    q = divroute.load(p.save(tmp_path / "m.npz"))
+    assert q.graph is not None
+    np.testing.assert_array_equal(q.graph.edges, p.graph.edges)
+    np.testing.assert_array_equal(q.graph.D, p.graph.D)
+    assert q.check_greedy()["ok"]
+
+
+def test_route_between_points_through_the_graph():
+    p = divroute.build("office", vertices=6000, coords=30, sites=200)
+    poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
+    pts = gallery.points_inside(p.domain, 60, seed=8)
+    for s, t in zip(pts[0::2], pts[1::2]):
+        r = p.route(s, t, method="graph")
+        assert r.reached and r.method == "graph"
+        np.testing.assert_array_equal(r.points[0], s)
+        np.testing.assert_array_equal(r.points[-1], t)
+        assert poly.covers(shapely.LineString(r.points))
+
+
+def test_routing_tree_is_greedy_next_hop():
+    p = divroute.build("holes3", vertices=5000, coords=20, sites=120)
+    g = p.graph
+    nxt = p.routing_tree(7)
+    assert nxt[7] == -1 and np.all(nxt[np.arange(g.m) != 7] >= 0)
+    for s in range(g.m):
+        if s != 7:
+            nb = g.neighbours(s)
+            assert nxt[s] == nb[np.argmin(g.D[7, nb])]
+            assert g.D[7, nxt[s]] < g.D[7, s]
+
+
+def test_fps_sites_cover_evenly_and_user_sites():
+    p = divroute.build("holes3", vertices=6000, coords=20)
+    g = p.build_graph(100)
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(g.points).query(g.points, k=2)
+    spacing = np.sqrt(p.domain.area / 100)
+    assert d[:, 1].min() > 0.3 * spacing  # no two sites crowd together
+    pts = gallery.points_inside(p.domain, 30, seed=3)
+    g2 = p.build_graph(pts)
+    np.testing.assert_array_equal(g2.points, pts)
+    assert p.check_greedy()["ok"]
+    np.testing.assert_allclose(g2.coords, np.maximum(p.coordinates_at(pts), 1.2e-38)
+                               .astype(np.float32))
+
+
+def test_bad_sites():
+    p = divroute.build("disk", vertices=3000, coords=8)
+    with pytest.raises(OutsideDomainError, match=r"site 1 \(2, 0\)"):
+        p.build_graph([(0.1, 0.1), (2.0, 0.0)])
+    with pytest.raises(ParameterError, match="same point"):
+        p.build_graph([(0.1, 0.1), (0.2, 0.2), (0.1, 0.1)])
+    with pytest.raises(ParameterError, match="at least 2"):
+        p.build_graph([(0.1, 0.1)])
+    with pytest.raises(ParameterError, match="at least 2"):
+        p.build_graph(1)
+    with pytest.raises(ParameterError, match="exceed"):
+        p.build_graph(10**6)
+    with pytest.raises(ParameterError, match="no routing graph"):
+        p.route((0.1, 0.1), (0.2, 0.2), method="graph")
+
+
+def test_statistics_and_crossings():
+    from divroute.sitegraph import edge_crossings
+
+    p = divroute.build("nonconvex", vertices=6000, coords=30, sites=150)
+    st = p.graph.stats
+    assert st["delaunay_edges"] + st["augmented_edges"] == len(p.graph.edges)
+    assert st["max_degree"] == p.graph.degree.max()
+    plain = p.graph.edges[~p.graph.augmented]
+    del plain
+    crossings = edge_crossings(p.graph)
+    assert crossings >= 0
+    if st["augmented_edges"] == 0:
+        assert crossings == 0  # a Delaunay graph is planar
