@@ -322,7 +322,7 @@ class MeshDescent:
         # lowest vertex near the goal need not be a corner of its triangle.
         goals = self._ring_vertices(goal_tri)
         verts, evaluated, stuck = self.walk(div, y, self._end_vertices(start_tri), goals)
-        reached = bool(np.isin(verts[-1], goals))
+        reached = int(verts[-1]) in set(goals.tolist())
         if not reached:
             raise NoPathError(f"no path on the mesh from {tuple(start_point)} to "
                               f"{tuple(goal_point)}: they are not connected")
@@ -418,7 +418,7 @@ class MeshDescent:
             stuck += st
             pts.extend(V[verts])
             pts.extend(p[0] for p in self._final_leg(verts[-1], goal_tri, goal, segment_inside))
-            reached = bool(np.isin(verts[-1], goals))
+            reached = int(verts[-1]) in set(goals.tolist())
         P = _dedupe(np.asarray(pts))
         return PathResult(P, polyline_length(P), len(P) - 1, evaluated, stuck,
                           time.perf_counter() - t0, reached, "descent",

@@ -275,12 +275,17 @@ class Planner:
         y = self.coordinates_at(P)
         return np.maximum(y, COORD_FLOOR)
 
-    def check_inside(self, point: ArrayLike, *, what: str = "point") -> None:
-        """Raise OutsideDomainError unless the point is strictly inside the domain."""
+    def check_inside(self, point: ArrayLike, *, what="point") -> None:
+        """Raise OutsideDomainError unless the points are strictly inside the domain.
+
+        ``what`` names the point in the message (a string, or one name per point).
+        """
         P = np.asarray(point, dtype=np.float64).reshape(-1, 2)
         inside = self.domain.contains(P)
         if not np.all(inside):
-            x, y = P[int(np.flatnonzero(~inside)[0])]
+            i = int(np.flatnonzero(~inside)[0])
+            x, y = P[i]
+            name = what if isinstance(what, str) else what[i]
             where = (
                 "on the boundary of"
                 if self.domain.boundary_distance(np.array([[x, y]]))[0]
@@ -288,7 +293,7 @@ class Planner:
                 else "outside"
             )
             raise OutsideDomainError(
-                f"{what} ({x:.6g}, {y:.6g}) is {where} the domain (or in a hole)"
+                f"{name} ({x:.6g}, {y:.6g}) is {where} the domain (or in a hole)"
             )
 
     def distance_field(
@@ -366,8 +371,9 @@ class Planner:
         if method not in ROUTE_METHODS:
             raise ParameterError(f"method must be one of {', '.join(ROUTE_METHODS)}, got "
                                  f"{method!r}")
-        start = self._query_point(start, "start")
-        goal = self._query_point(goal, "goal")
+        start = self._query_point(start, "start", check=False)
+        goal = self._query_point(goal, "goal", check=False)
+        self.check_inside(np.stack([start, goal]), what=("start", "goal"))
         div = self._divergence if divergence is None else get_divergence(divergence)
         if method == "graph":
             from .routing import route_points
@@ -397,7 +403,7 @@ class Planner:
         return critical_points(self.mesh, self.distance_field(target, divergence=divergence,
                                                               exact=True))
 
-    def _query_point(self, p, what: str) -> NDArray[np.float64]:
+    def _query_point(self, p, what: str, *, check: bool = True) -> NDArray[np.float64]:
         try:
             P = np.asarray(p, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -406,7 +412,8 @@ class Planner:
             raise ParameterError(f"{what} must be an (x, y) point, got shape {P.shape}")
         if not np.all(np.isfinite(P)):
             raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
-        self.check_inside(P, what=what)
+        if check:
+            self.check_inside(P, what=what)
         return P
 
     # -- the routing graph -------------------------------------------------------------
