@@ -170,3 +170,46 @@ def test_statistics_and_crossings():
     assert crossings >= 0
     if st["augmented_edges"] == 0:
         assert crossings == 0  # a Delaunay graph is planar
+
+
+def test_local_voronoi_cell_matches_definition_3():
+    from divroute.plotting import local_voronoi_cell
+
+    p = divroute.build("holes3", vertices=5000, coords=20, sites=80)
+    g = p.graph
+    s = 11
+    cell = local_voronoi_cell(p, s)
+    # Plain check on a sample of vertices: d(z, s) < d(z, r) for all neighbours r.
+    rng = np.random.default_rng(0)
+    Phi = np.maximum(p.coordinates, 1.2e-38)
+    for z in rng.choice(p.n_vertices, 300, replace=False):
+        d_s = naive_distance(g.divergence, Phi[z], g.coords[[s]].astype(np.float64))[0]
+        d_r = naive_distance(g.divergence, Phi[z], g.coords[g.neighbours(s)].astype(np.float64))
+        assert cell[z] == bool(np.all(d_s < d_r))
+    # The cell holds no other site (Definition 4) ...
+    V = p.mesh.vertices
+    others = np.delete(np.arange(g.m), s)
+    near = np.argmin(np.linalg.norm(V[:, None] - g.points[others][None], axis=2), axis=0)
+    assert not np.any(cell[near] & np.all(V[near] == g.points[others], axis=1))
+    # ... and contains the site itself.
+    assert cell[g.vertices[s]]
+
+
+def test_hellinger_graph_and_tree_figure(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from divroute.plotting import plot_graph, plot_local_voronoi, plot_routing_tree, save_figure
+
+    p = divroute.build("holes5", vertices=5000, coords=20)
+    g = p.build_graph(100, divergence="hellinger")
+    assert g.divergence.name == "hellinger" and p.check_greedy()["ok"]
+    fig, ax = plt.subplots()
+    lc = plot_routing_tree(p, 5, ax, divergence="hellinger")
+    assert len(lc.get_segments()) == g.m - 1
+    plot_graph(g, ax)
+    plot_local_voronoi(p, 5, ax)
+    save_figure(fig, tmp_path / "tree.png")
+    assert (tmp_path / "tree.png").read_bytes()[:4] == b"\x89PNG"

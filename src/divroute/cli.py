@@ -456,6 +456,8 @@ def cmd_demo(args) -> int:
 
     pts = gallery.points_inside(planner.domain, 7, seed=1)
     target, sources = pts[0], pts[1:]
+    for method in ("mesh", "descent", "graph"):  # load the compiled kernels, untimed
+        planner.route(sources[0], target, method=method)
     fig, ax = plt.subplots(figsize=(9, 6))
     plot_planner_field(planner, target, ax)
     ax.set_title(f"{name}: KL distance to the red target (n = {planner.n_coords}, "

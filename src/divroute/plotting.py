@@ -132,7 +132,7 @@ def plot_planner_field(planner, target, ax=None, *, sources=(), show_mesh=False,
     if show_partition:
         plot_points(planner.partition_points, ax)
     t = planner.mesh.vertices[target] if np.ndim(target) == 0 else np.asarray(target)
-    plot_points(t, ax, color=TARGET_COLOR, size=60, zorder=7)
+    plot_points(t, ax, color=TARGET_COLOR, size=60, zorder=9)
     for s in sources:
         plot_points(s, ax, color=SOURCE_COLOR, size=40, zorder=6)
     return art
