@@ -352,9 +352,12 @@ class Planner:
         Parameters
         ----------
         start, goal : (x, y)
-        method : {"mesh", "descent"}
+        method : {"mesh", "descent", "graph", "dijkstra", "astar"}
             ``"mesh"``: greedy descent on the mesh graph (with escapes from discrete local
-            minima); ``"descent"``: continuous gradient descent across triangles.
+            minima); ``"descent"``: continuous gradient descent across triangles;
+            ``"graph"``: greedy routing on the site graph (:meth:`build_graph`);
+            ``"dijkstra"`` / ``"astar"``: shortest paths on the mesh graph (baselines);
+            ``"optimal"``: the Euclidean shortest path in the polygon (visibility graph).
         divergence : optional override of the planner's divergence
 
         Returns
@@ -375,6 +378,20 @@ class Planner:
         goal = self._query_point(goal, "goal", check=False)
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
         div = self._divergence if divergence is None else get_divergence(divergence)
+        if method == "optimal":
+            from .baselines.optimal import VisibilityGraph
+
+            if self._visibility is None:
+                self._visibility = VisibilityGraph(self.domain, self.segments_inside)
+            return self._visibility.route(start, goal)
+        if method in ("dijkstra", "astar"):
+            from .baselines.graphsearch import MeshSearch
+
+            if self._search is None:
+                self._search = MeshSearch(self.mesh)
+            tri, _ = self.mesh.locate(np.stack([start, goal]))
+            return self._search.search(start, goal, int(tri[0]), int(tri[1]),
+                                       heuristic=method == "astar")
         if method == "graph":
             from .routing import route_points
 
@@ -418,6 +435,8 @@ class Planner:
 
     # -- the routing graph -------------------------------------------------------------
     graph = None
+    _search = None
+    _visibility = None
 
     def segments_inside(self, P, Q) -> NDArray[np.bool_]:
         """Vectorised :meth:`segment_inside` for segments P[i] Q[i]."""

@@ -1,0 +1,101 @@
+"""The Euclidean shortest path inside the polygon domain: the ground truth of path lengths.
+
+Shortest paths in a polygon with holes bend only at reflex vertices (the domain on the inside
+of the turn), so the visibility graph on the reflex vertices, the start and the goal, with a
+Dijkstra search, gives the exact optimum.  Vertex-to-vertex visibility is computed once per
+domain (shapely, vectorised); each query adds the start's and goal's visibility.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import NoPathError
+from ..path import PathResult, polyline_length
+
+
+def reflex_vertices(domain) -> NDArray[np.float64]:
+    """Vertices where the boundary turns away from the domain (right turns with the domain on
+    the left: outer ring counter-clockwise, holes clockwise)."""
+    out = []
+    for ring in domain.loops:
+        P = np.asarray(ring, dtype=np.float64)
+        a = P - np.roll(P, 1, axis=0)
+        b = np.roll(P, -1, axis=0) - P
+        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        out.append(P[cross < 0])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+class VisibilityGraph:
+    """Visibility graph of a domain's reflex vertices.
+
+    Parameters
+    ----------
+    domain : Domain
+    segments_inside : callable(P, Q) -> bool array, whether segments P[i] Q[i] lie inside
+    """
+
+    def __init__(self, domain, segments_inside) -> None:
+        self.domain = domain
+        self.inside = segments_inside
+        self.nodes = reflex_vertices(domain)
+        r = len(self.nodes)
+        i, j = np.triu_indices(r, 1)
+        ok = self.inside(self.nodes[i], self.nodes[j]) if len(i) else np.zeros(0, bool)
+        self.adj: list[list[tuple[int, float]]] = [[] for _ in range(r)]
+        for a, b in zip(i[ok], j[ok]):
+            w = float(np.hypot(*(self.nodes[a] - self.nodes[b])))
+            self.adj[a].append((int(b), w))
+            self.adj[b].append((int(a), w))
+
+    def route(self, start, goal) -> PathResult:
+        t0 = time.perf_counter()
+        s = np.asarray(start, dtype=np.float64)
+        g = np.asarray(goal, dtype=np.float64)
+        if self.inside(s[None], g[None])[0]:
+            P = np.stack([s, g])
+            return PathResult(P, polyline_length(P), 1, 2, 0, time.perf_counter() - t0, True,
+                              "optimal")
+        r = len(self.nodes)
+        vs = self.inside(np.repeat(s[None], r, 0), self.nodes) if r else np.zeros(0, bool)
+        vg = self.inside(np.repeat(g[None], r, 0), self.nodes) if r else np.zeros(0, bool)
+        dg = np.linalg.norm(self.nodes - g, axis=1)
+        # Dijkstra from the start (node -1) to the goal (node r).
+        dist = {-1: 0.0}
+        parent = {-1: None}
+        heap = [(0.0, -1)]
+        done = set()
+        while heap:
+            d, v = heapq.heappop(heap)
+            if v in done:
+                continue
+            done.add(v)
+            if v == r:
+                break
+            if v == -1:
+                nbrs = [(int(u), float(np.hypot(*(self.nodes[u] - s))))
+                        for u in np.flatnonzero(vs)]
+            else:
+                nbrs = list(self.adj[v])
+                if vg[v]:
+                    nbrs.append((r, float(dg[v])))
+            for u, w in nbrs:
+                nd = d + w
+                if nd < dist.get(u, np.inf):
+                    dist[u] = nd
+                    parent[u] = v
+                    heapq.heappush(heap, (nd, u))
+        if r not in dist:
+            raise NoPathError(f"no path inside the domain from {tuple(s)} to {tuple(g)}")
+        chain = [r]
+        while parent[chain[-1]] is not None:
+            chain.append(parent[chain[-1]])
+        chain = chain[::-1]
+        P = np.array([s if v == -1 else g if v == r else self.nodes[v] for v in chain])
+        return PathResult(P, polyline_length(P), len(P) - 1, len(done), 0,
+                          time.perf_counter() - t0, True, "optimal")

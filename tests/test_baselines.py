@@ -1,0 +1,92 @@
+"""Baselines on the dense mesh graph: Dijkstra and A* against networkx and a plain twin."""
+
+import networkx as nx
+import numpy as np
+import pytest
+
+import divroute
+from divroute import gallery
+from divroute.baselines.graphsearch import reference_search
+
+
+@pytest.fixture(scope="module", params=["nonconvex", "holes3", "office"])
+def planner(request):
+    return divroute.build(request.param, vertices=3000, coords=12)
+
+
+def _nx_graph(p, s, g, tri):
+    V, F = p.mesh.vertices, p.mesh.triangles
+    G = nx.Graph()
+    A = p.mesh.adjacency.tocoo()
+    G.add_weighted_edges_from(zip(A.row.tolist(), A.col.tolist(), A.data.tolist()))
+    for c in F[tri[0]]:
+        G.add_edge("start", int(c), weight=float(np.linalg.norm(V[c] - s)))
+    for c in F[tri[1]]:
+        G.add_edge(int(c), "goal", weight=float(np.linalg.norm(V[c] - g)))
+    pos = {i: V[i] for i in range(len(V))} | {"start": s, "goal": g}
+    return G, pos
+
+
+@pytest.mark.parametrize("method", ["dijkstra", "astar"])
+def test_same_length_and_n_as_networkx(planner, method):
+    starts = gallery.points_inside(planner.domain, 20, seed=1)
+    goals = gallery.points_inside(planner.domain, 20, seed=2)
+    for s, g in zip(starts, goals):
+        r = planner.route(s, g, method=method)
+        tri, _ = planner.mesh.locate(np.stack([s, g]))
+        G, pos = _nx_graph(planner, s, g, tri)
+        seen = set()
+
+        def h(u, v):
+            seen.add(u)
+            return float(np.hypot(*(pos[u] - pos[v]))) if method == "astar" else 0.0
+
+        length = nx.astar_path_length(G, "start", "goal", heuristic=h, weight="weight")
+        assert r.length == pytest.approx(length, rel=1e-12)
+        # networkx calls the heuristic once for every node it enqueues; ours counts the
+        # vertices that got a distance, which are those minus the two end nodes.
+        seen.discard("start")
+        seen.discard("goal")
+        assert r.evaluated == len(seen)
+        assert r.reached and r.method == method
+
+
+def test_plain_twin_and_dijkstra_astar_agree(planner):
+    V, F = planner.mesh.vertices, planner.mesh.triangles
+    A = planner.mesh.adjacency
+    adj = {v: list(zip(A.indices[A.indptr[v]:A.indptr[v + 1]].tolist(),
+                       A.data[A.indptr[v]:A.indptr[v + 1]].tolist())) for v in range(len(V))}
+    pts = gallery.points_inside(planner.domain, 20, seed=3)
+    for s, g in zip(pts[0::2], pts[1::2]):
+        tri, _ = planner.mesh.locate(np.stack([s, g]))
+        src = {int(c): float(np.linalg.norm(V[c] - s)) for c in F[tri[0]]}
+        dst = {int(c): float(np.linalg.norm(V[c] - g)) for c in F[tri[1]]}
+        for method in ("dijkstra", "astar"):
+            r = planner.route(s, g, method=method)
+            best, cost, n = reference_search(adj, V, src, dst, g, method == "astar")
+            assert r.length == pytest.approx(cost, rel=1e-12)
+            assert r.evaluated == n
+        rd, ra = planner.route(s, g, method="dijkstra"), planner.route(s, g, method="astar")
+        assert rd.length == pytest.approx(ra.length, rel=1e-12)
+        assert ra.evaluated <= rd.evaluated
+        assert rd.length >= np.linalg.norm(g - s) * (1 - 1e-12)
+
+
+def test_optimal_is_shortest_and_straight_when_visible():
+    for name in ("nonconvex", "spiral", "holes5", "office"):
+        p = divroute.build(name, vertices=4000, coords=20, sites=80)
+        poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
+        pts = gallery.points_inside(p.domain, 40, seed=6)
+        import shapely
+
+        for s, g in zip(pts[0::2], pts[1::2]):
+            opt = p.route(s, g, method="optimal")
+            assert poly.covers(shapely.LineString(opt.points))
+            np.testing.assert_array_equal(opt.points[0], s)
+            np.testing.assert_array_equal(opt.points[-1], g)
+            if p.segment_inside(s, g):
+                assert opt.length == pytest.approx(np.linalg.norm(g - s), rel=1e-12)
+                assert len(opt.points) == 2
+            for method in ("mesh", "descent", "graph", "dijkstra", "astar"):
+                other = p.route(s, g, method=method).length
+                assert opt.length <= other * (1 + 1e-9), (name, method)
