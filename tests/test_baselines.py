@@ -90,3 +90,40 @@ def test_optimal_is_shortest_and_straight_when_visible():
             for method in ("mesh", "descent", "graph", "dijkstra", "astar"):
                 other = p.route(s, g, method=method).length
                 assert opt.length <= other * (1 + 1e-9), (name, method)
+
+
+def test_harmonic_log_space_arrives_and_plain_double_gets_stuck():
+    p = divroute.build("spiral", vertices=8000, coords=20)
+    pts = gallery.points_inside(p.domain, 60, seed=2)
+    plain_stuck = 0
+    for s, g in zip(pts[0::2], pts[1::2]):
+        r = p.route(s, g, method="harmonic")
+        assert r.reached and r.stuck == 0
+        np.testing.assert_array_equal(r.points[-1], g)
+        assert r.evaluated == p.n_vertices  # the whole potential per query
+        plain = p.route(s, g, method="harmonic", log_space=False)
+        plain_stuck += plain.stuck
+        if plain.reached:  # same ordering up to rounding ties: same ends
+            assert plain.vertices[-1] == r.vertices[-1]
+        else:
+            assert plain.stuck == 1 and not np.array_equal(plain.points[-1], g)
+    # Expected to fail: far from the target 1 - G/G(y) rounds to exactly 1.
+    assert plain_stuck > 5
+
+
+def test_harmonic_fresh_solve_equals_green_function():
+    p = divroute.build("holes3", vertices=4000, coords=12)
+    p.route((1.0, 1.0), (2.0, 2.0), method="harmonic")  # builds the planner
+    h = p._harmonic
+    y = int(np.flatnonzero(~p.mesh.is_boundary)[100])
+    u_fresh, _ = h.potential(y, variant="fresh", log_space=False)
+    u_green, _ = h.potential(y, variant="green", log_space=False)
+    np.testing.assert_allclose(u_fresh, u_green, atol=1e-10)
+    # Discrete harmonic away from the target and the boundary.
+    from divroute.laplacian import cotangent_laplacian
+
+    L = cotangent_laplacian(p.mesh.vertices, p.mesh.triangles)
+    r = L @ u_green
+    mask = ~p.mesh.is_boundary
+    mask[y] = False
+    assert np.abs(r[mask]).max() < 1e-10

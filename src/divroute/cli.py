@@ -15,7 +15,7 @@ from pathlib import Path
 from . import __version__
 from .errors import DivrouteError, ParameterError
 
-ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal")
+ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic")
 DIVERGENCES = ["kl", "rkl", "hellinger", "chi2", "l2"]
 
 EPILOG = textwrap.dedent("""\

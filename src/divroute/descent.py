@@ -703,4 +703,4 @@ def triangle_data(mesh):
     return G, nbr, vt_ptr, vt_idx, h
 
 
-ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal")
+ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic")

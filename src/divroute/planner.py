@@ -357,7 +357,9 @@ class Planner:
             minima); ``"descent"``: continuous gradient descent across triangles;
             ``"graph"``: greedy routing on the site graph (:meth:`build_graph`);
             ``"dijkstra"`` / ``"astar"``: shortest paths on the mesh graph (baselines);
-            ``"optimal"``: the Euclidean shortest path in the polygon (visibility graph).
+            ``"optimal"``: the Euclidean shortest path in the polygon (visibility graph);
+            ``"harmonic"``: harmonic potential descent (options ``variant="green"|"fresh"``,
+            ``log_space=True``; see :mod:`divroute.baselines.harmonic`).
         divergence : optional override of the planner's divergence
 
         Returns
@@ -378,6 +380,13 @@ class Planner:
         goal = self._query_point(goal, "goal", check=False)
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
         div = self._divergence if divergence is None else get_divergence(divergence)
+        if method == "harmonic":
+            from .baselines.harmonic import HarmonicPlanner
+
+            if self._harmonic is None:
+                self._harmonic = HarmonicPlanner(self.mesh, HarmonicSolver(self.mesh))
+            tri, _ = self.mesh.locate(np.stack([start, goal]))
+            return self._harmonic.route(start, goal, int(tri[0]), int(tri[1]), **options)
         if method == "optimal":
             from .baselines.optimal import VisibilityGraph
 
@@ -437,6 +446,7 @@ class Planner:
     graph = None
     _search = None
     _visibility = None
+    _harmonic = None
 
     def segments_inside(self, P, Q) -> NDArray[np.bool_]:
         """Vectorised :meth:`segment_inside` for segments P[i] Q[i]."""

@@ -1,0 +1,109 @@
+"""Harmonic potential planning (Connolly & Grupen 1993; log-space: Wray et al. 2016).
+
+For a target vertex y the potential is harmonic in the interior, 1 on the boundary and 0 at
+y; the robot descends it greedily on the mesh graph.  Two ways to get it per query:
+
+* ``variant="fresh"``: factor and solve the Dirichlet problem with y as an extra sink, the
+  work the paper times (its 0.544 s is included online);
+* ``variant="green"``: one back-substitution on the domain's pre-factored Laplacian gives the
+  Green's function ``G = L_II^{-1} e_y``, and ``u = 1 - G / G(y)``.
+
+Numerics: far from the target ``u`` is 1 to within 1e-16 and rounds to exactly 1, so the
+plain double-precision potential has plateaus where the walk gets stuck (counted and
+reported, ``reached=False``).  The documented remedy (``log_space=True``, the default) descends
+``-log G`` instead: the same ordering, and G keeps its relative precision however small it
+is, because the Laplacian is an M-matrix and both triangular solves with a non-negative
+right-hand side add only terms of one sign.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..laplacian import cotangent_laplacian
+from ..path import PathResult, polyline_length
+from ..solvers import CholeskyFactor
+
+VARIANTS = ("green", "fresh")
+
+
+class HarmonicPlanner:
+    def __init__(self, mesh, solver) -> None:
+        self.mesh = mesh
+        self.solver = solver  # divroute.coordinates.HarmonicSolver (pre-factored L_II)
+        self._pos = np.full(mesh.n_vertices, -1, dtype=np.int64)
+        self._pos[solver.interior] = np.arange(len(solver.interior))
+        self._L = None
+
+    def potential(self, y: int, *, variant: str = "green", log_space: bool = True):
+        """The descent key per vertex (lower is closer): ``-log G`` or ``u``."""
+        m = self.mesh
+        k = m.n_vertices
+        if variant == "green":
+            e = np.zeros(len(self.solver.interior))
+            e[self._pos[y]] = 1.0
+            G_int = self.solver.factor.solve(e)
+            G = np.zeros(k)
+            G[self.solver.interior] = np.maximum(G_int, 0.0)
+        elif variant == "fresh":
+            if self._L is None:
+                self._L = cotangent_laplacian(m.vertices, m.triangles).tocsr()
+            inner = self.solver.interior[self.solver.interior != y]
+            L_II = self._L[inner][:, inner]
+            # u = 1 on the boundary, 0 at y: G-form with the sink at y.
+            boundary = self.solver.boundary
+            rhs = -(self._L[inner][:, boundary] @ np.ones(len(boundary)))
+            u_int = CholeskyFactor(sp.csc_matrix(L_II)).solve(rhs)
+            u = np.ones(k)
+            u[inner] = u_int
+            u[y] = 0.0
+            if log_space:
+                # 1 - u as computed here has already lost what a log could keep.
+                with np.errstate(divide="ignore"):
+                    return -np.log(np.clip(1.0 - u, 0.0, None)), u
+            return u, u
+        else:
+            from ..errors import ParameterError
+
+            raise ParameterError(f"variant must be one of {', '.join(VARIANTS)}, got "
+                                 f"{variant!r}")
+        if log_space:
+            with np.errstate(divide="ignore"):
+                return -np.log(G), G
+        return 1.0 - G / G[y], G
+
+    def route(self, start_point, goal_point, start_tri: int, goal_tri: int, *,
+              variant: str = "green", log_space: bool = True) -> PathResult:
+        t0 = time.perf_counter()
+        m = self.mesh
+        V, F = m.vertices, m.triangles
+        corners = F[goal_tri]
+        inner = corners[~m.is_boundary[corners]]
+        cand = inner if len(inner) else corners
+        y = int(cand[np.argmin(np.linalg.norm(V[cand] - goal_point, axis=1))])
+        key, _ = self.potential(y, variant=variant, log_space=log_space)
+        s_cand = F[start_tri]
+        cur = int(s_cand[np.argmin(key[s_cand])])
+        path = [cur]
+        A = m.adjacency
+        stuck = 0
+        while cur != y:
+            nb = A.indices[A.indptr[cur]:A.indptr[cur + 1]]
+            j = int(nb[np.argmin(key[nb])])
+            if not key[j] < key[cur]:
+                stuck = 1
+                break
+            cur = j
+            path.append(cur)
+        reached = cur == y
+        verts = np.asarray(path, dtype=np.int64)
+        pts = [np.asarray(start_point, float)[None], V[verts]]
+        if reached:
+            pts.append(np.asarray(goal_point, float)[None])
+        P = np.concatenate(pts)
+        return PathResult(P, polyline_length(P), len(verts) - 1, m.n_vertices, stuck,
+                          time.perf_counter() - t0, bool(reached), "harmonic", verts,
+                          info={"variant": variant, "log_space": log_space})
