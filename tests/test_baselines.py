@@ -113,7 +113,8 @@ def test_harmonic_log_space_arrives_and_plain_double_gets_stuck():
 
 def test_harmonic_fresh_solve_equals_green_function():
     p = divroute.build("holes3", vertices=4000, coords=12)
-    p.route((1.0, 1.0), (2.0, 2.0), method="harmonic")  # builds the planner
+    a, b = gallery.points_inside(p.domain, 2, seed=0)
+    p.route(a, b, method="harmonic")  # builds the planner
     h = p._harmonic
     y = int(np.flatnonzero(~p.mesh.is_boundary)[100])
     u_fresh, _ = h.potential(y, variant="fresh", log_space=False)
