@@ -33,7 +33,6 @@ sys.path.insert(0, str(HERE.parent / "src"))
 sys.path.insert(0, str(HERE))
 
 import divroute  # noqa: E402
-from divroute import gallery  # noqa: E402
 from divroute.coordinates import HarmonicSolver, full_kernel_bytes, full_poisson_kernel  # noqa: E402
 from divroute.laplacian import cotangent_laplacian, dirichlet_split  # noqa: E402
 
@@ -115,7 +114,7 @@ def full_row(planner, repeats, limit):
                 "memory_float32_MB": K.nbytes / 1e6, "memory_float64_MB": 2 * K.nbytes / 1e6})
     # Online: the naive float64-by-row formula would need 2x the memory; time it on the
     # float32 kernel in row chunks (elementwise), then the fast product on log K.
-    def naive(y):
+    def naive(y, K=K):
         out = np.empty(len(K))
         with np.errstate(all="ignore"):
             for a in range(0, len(K), 20000):
@@ -131,7 +130,7 @@ def full_row(planner, repeats, limit):
     with np.errstate(all="ignore"):
         c = [float(np.sum(y[y > 0] * np.log(y[y > 0]))) for y in Y]
     row["online_fast_s"] = statistics.median(
-        median_time(lambda y=y, cc=cc: cc - L @ y.astype(np.float32), repeats)
+        median_time(lambda y=y, cc=cc, L=L: cc - L @ y.astype(np.float32), repeats)
         for y, cc in zip(Y, c))
     del L
     return row

@@ -47,7 +47,8 @@ def query_comparison(graph, pairs, seed=0):
     A = graph.adjacency()
     G = nx.Graph()
     for s in range(graph.m):
-        for r, w in zip(A.indices[A.indptr[s]:A.indptr[s + 1]], A.data[A.indptr[s]:A.indptr[s + 1]]):
+        row = slice(A.indptr[s], A.indptr[s + 1])
+        for r, w in zip(A.indices[row], A.data[row]):
             G.add_edge(int(s), int(r), weight=float(w))
     pts = graph.points
 

@@ -37,7 +37,7 @@ def test_same_length_and_n_as_networkx(planner, method):
         G, pos = _nx_graph(planner, s, g, tri)
         seen = set()
 
-        def h(u, v):
+        def h(u, v, seen=seen, pos=pos):
             seen.add(u)
             return float(np.hypot(*(pos[u] - pos[v]))) if method == "astar" else 0.0
 

@@ -59,7 +59,7 @@ def test_mesh_walk_matches_plain_reference(planner, divergence):
         path, ev, stuck = engine.walk(div, y, s_cand, g_set)
         calls = set()
 
-        def dist(v, y=y):
+        def dist(v, y=y, calls=calls):
             calls.add(v)
             return naive_distance(div, y, planner.coordinates[[v]])[0]
 
@@ -90,7 +90,7 @@ def test_route_result_evaluated_is_independent_count():
         y = np.maximum(W[1] @ p.coordinates[p.mesh.triangles[tri[1]]], 1e-300)
         seen = set()
 
-        def dist(v, y=y):
+        def dist(v, y=y, seen=seen):
             seen.add(v)
             return naive_distance("kl", y, p.coordinates[[v]])[0]
 
@@ -182,7 +182,7 @@ def test_disk_descent_matches_closed_form_path():
         y = disk_harmonic_measure(goal_c, theta)
         r = p.route(start, goal, method="descent")
 
-        def grad(z):
+        def grad(z, y=y):
             phi = disk_harmonic_measure(z, theta)
             g = disk_harmonic_measure_gradient(z, theta)
             return np.sum(fprime(phi / y) * g)

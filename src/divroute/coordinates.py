@@ -47,7 +47,7 @@ class HarmonicSolver:
     Examples
     --------
     >>> solver = HarmonicSolver(mesh)            # doctest: +SKIP
-    >>> Phi = solver.extend(G)                   # (k, n) from (b, n) boundary data  # doctest: +SKIP
+    >>> Phi = solver.extend(G)   # (k, n) from (b, n) boundary data  # doctest: +SKIP
     """
 
     def __init__(self, mesh: Mesh, *, backend: str = "auto") -> None:

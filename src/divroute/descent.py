@@ -41,30 +41,14 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from ._jit import njit_dot
 from .divergence import Divergence, affine_transform, affine_weights, naive_distance
 from .errors import NoPathError
 from .path import PathResult, polyline_length
 
-try:  # numba is optional: the greedy walk has a plain-Python twin.
-    import numba
-
-    _njit = numba.njit(cache=True, nogil=True)
-    # Reassociation lets the length-n dot product vectorise (2-3x measured); no nnan / ninf,
-    # since +inf distances and the NaN guard are meaningful here.
-    _njit_dot = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-
-except ImportError:  # pragma: no cover - exercised only without numba
-    numba = None
-
-    def _njit(f):
-        return f
-
-    _njit_dot = _njit
-
-
 # --------------------------------------------------------------------------- greedy walk
 
-@_njit_dot
+@njit_dot
 def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, stamp, seen,
                  parent, qid, epoch0):
     counters = np.zeros(3, np.int64)  # evaluated, stuck, escape-visited

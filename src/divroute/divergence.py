@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
@@ -430,7 +429,8 @@ def _single_threaded_blas():
     return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
-_F32_TINY = float(np.finfo(np.float32).tiny)  # smallest normal: safe even where BLAS flushes subnormals
+# The smallest normal float32: safe even where BLAS flushes subnormals to zero.
+_F32_TINY = float(np.finfo(np.float32).tiny)
 
 
 def distance_matrix(

@@ -336,8 +336,9 @@ def triangulate(
     Notes
     -----
     Uses Shewchuk's Triangle (switches ``p q a D``: a conforming Delaunay quality mesh, so
-    every cotangent weight is non-negative and the discrete maximum principle holds).  Coordinates are shifted and scaled to the
-    unit box before meshing, so domains of any size and offset mesh alike.
+    every cotangent weight is non-negative and the discrete maximum principle holds).
+    Coordinates are shifted and scaled to the unit box before meshing, so domains of any
+    size and offset mesh alike.
     """
     import triangle as tr
 

@@ -13,8 +13,8 @@ from . import __version__
 from .coordinates import COORD_FLOOR, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
 from .domain import Domain, as_domain
-from .laplacian import negative_cotangent_weights
 from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
+from .laplacian import negative_cotangent_weights
 from .mesh import GUARD_FRACTION, BoundaryLoops, Mesh, mesh_spacing, simplified_loops, triangulate
 from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
 from .partition import BASES, RULES, Partition, basis_values, make_partition

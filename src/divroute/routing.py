@@ -9,6 +9,7 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from ._jit import njit
 from .divergence import get_divergence
 from .errors import ModelFileError, NoPathError, ParameterError
 from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
@@ -18,16 +19,22 @@ from .sitegraph import SiteGraph, site_distances
 TABLE_KIND = "routing-table"
 TABLE_VERSION = 1
 
-try:
-    import numba
-
-    _njit = numba.njit(cache=True, nogil=True)
-except ImportError:  # pragma: no cover
-    def _njit(f):
-        return f
 
 
-@_njit
+@njit
+def _next_hop(indptr, indices, D, t, cur):
+    """The neighbour of ``cur`` strictly closest to target t in d_f, or -1."""
+    best = -1
+    dbest = D[t, cur]
+    for p in range(indptr[cur], indptr[cur + 1]):
+        u = indices[p]
+        if D[t, u] < dbest:
+            dbest = D[t, u]
+            best = u
+    return best
+
+
+@njit
 def _route_all(indptr, indices, D, sources, targets, max_hops):
     """Greedy-route every (source, target) pair; hops per pair, -1 where routing is stuck."""
     out = np.empty(len(sources), np.int64)
@@ -36,39 +43,25 @@ def _route_all(indptr, indices, D, sources, targets, max_hops):
         t = targets[q]
         hops = 0
         while cur != t:
-            best = -1
-            dbest = D[t, cur]
-            for p in range(indptr[cur], indptr[cur + 1]):
-                u = indices[p]
-                if D[t, u] < dbest:
-                    dbest = D[t, u]
-                    best = u
-            if best < 0 or hops > max_hops:
+            cur = _next_hop(indptr, indices, D, t, cur)
+            if cur < 0 or hops > max_hops:
                 hops = -1
                 break
-            cur = best
             hops += 1
         out[q] = hops
     return out
 
 
-@_njit
+@njit
 def _route_one(indptr, indices, D, s, t, buf):
     """Greedy route s -> t into buf; its length, or -1 if stuck."""
     cur = s
     n = 0
     buf[n] = cur
     while cur != t:
-        best = -1
-        dbest = D[t, cur]
-        for p in range(indptr[cur], indptr[cur + 1]):
-            u = indices[p]
-            if D[t, u] < dbest:
-                dbest = D[t, u]
-                best = u
-        if best < 0 or n + 1 >= len(buf):
+        cur = _next_hop(indptr, indices, D, t, cur)
+        if cur < 0 or n + 1 >= len(buf):
             return -1
-        cur = best
         n += 1
         buf[n] = cur
     return n + 1

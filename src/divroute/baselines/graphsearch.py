@@ -14,19 +14,12 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import njit
 from ..errors import NoPathError
 from ..path import PathResult, polyline_length
 
-try:
-    import numba
 
-    _njit = numba.njit(cache=True, nogil=True)
-except ImportError:  # pragma: no cover
-    def _njit(f):
-        return f
-
-
-@_njit
+@njit
 def _search(indptr, indices, weights, V, sources, source_cost, goals, goal_cost, gx, gy,
             use_h, dist, stamp, parent, qid):
     """Multi-source, multi-goal A* (Dijkstra when use_h is False).
