@@ -128,3 +128,28 @@ def test_harmonic_fresh_solve_equals_green_function():
     mask = ~p.mesh.is_boundary
     mask[y] = False
     assert np.abs(r[mask]).max() < 1e-10
+
+
+METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "harmonic", "diffusion", "full",
+           "optimal")
+
+
+@pytest.mark.parametrize("name", gallery.names())
+def test_every_method_reaches_the_target(name):
+    import shapely
+
+    p = divroute.build(name, vertices=3000, coords=20, sites=60)
+    poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
+    pts = gallery.points_inside(p.domain, 100, seed=13)
+    for s, g in zip(pts[0::2], pts[1::2]):
+        lengths = {}
+        for method in METHODS:
+            r = p.route(s, g, method=method)
+            assert r.reached, (name, method, s, g)
+            assert r.method == method
+            np.testing.assert_array_equal(r.points[0], s)
+            np.testing.assert_array_equal(r.points[-1], g)
+            assert poly.covers(shapely.LineString(r.points)), (name, method)
+            lengths[method] = r.length
+        assert lengths["optimal"] <= min(lengths.values()) * (1 + 1e-9)
+        assert lengths["dijkstra"] == pytest.approx(lengths["astar"], rel=1e-12)

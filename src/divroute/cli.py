@@ -15,7 +15,8 @@ from pathlib import Path
 from . import __version__
 from .errors import DivrouteError, ParameterError
 
-ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic")
+ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic",
+                 "full", "diffusion")
 DIVERGENCES = ["kl", "rkl", "hellinger", "chi2", "l2"]
 
 EPILOG = textwrap.dedent("""\

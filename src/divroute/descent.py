@@ -687,4 +687,5 @@ def triangle_data(mesh):
     return G, nbr, vt_ptr, vt_idx, h
 
 
-ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic")
+ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic",
+                 "full", "diffusion")

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
-from .coordinates import COORD_FLOOR, HarmonicSolver
+from .coordinates import COORD_FLOOR, FULL_KERNEL_LIMIT, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
 from .domain import Domain, as_domain
 from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
@@ -358,6 +358,8 @@ class Planner:
             ``"graph"``: greedy routing on the site graph (:meth:`build_graph`);
             ``"dijkstra"`` / ``"astar"``: shortest paths on the mesh graph (baselines);
             ``"optimal"``: the Euclidean shortest path in the polygon (visibility graph);
+            ``"diffusion"``: diffusion-map best-first search (CLL*16);
+            ``"full"``: the greedy walk on full Poisson-kernel coordinates (CGH17);
             ``"harmonic"``: harmonic potential descent (options ``variant="green"|"fresh"``,
             ``log_space=True``; see :mod:`divroute.baselines.harmonic`).
         divergence : optional override of the planner's divergence
@@ -380,6 +382,15 @@ class Planner:
         goal = self._query_point(goal, "goal", check=False)
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
         div = self._divergence if divergence is None else get_divergence(divergence)
+        if method == "diffusion":
+            from .baselines.diffusion import DiffusionMap
+
+            if self._diffusion is None:
+                self._diffusion = DiffusionMap(self.mesh, self.domain.width)
+            tri, _ = self.mesh.locate(np.stack([start, goal]))
+            return self._diffusion.route(start, goal, int(tri[0]), int(tri[1]))
+        if method == "full":
+            return self._route_full(div, start, goal, **options)
         if method == "harmonic":
             from .baselines.harmonic import HarmonicPlanner
 
@@ -415,6 +426,31 @@ class Planner:
         return engine.route_descent(div, y, start, goal, int(tri[0]), int(tri[1]),
                                     self.segment_inside, **options)
 
+    def _route_full(self, div, start, goal, *, memory_limit: int | None = FULL_KERNEL_LIMIT):
+        """CGH17: the greedy mesh walk on full Poisson-kernel coordinates (one per boundary
+        vertex).  Needs about 20 bytes x k x b (the float32 kernel, its float64 copy and
+        transform); refuses up front above ``memory_limit``."""
+        from .coordinates import full_poisson_kernel
+        from .descent import MeshDescent
+        from .errors import ResourceLimitError
+
+        if self._full is None:
+            k, b = self.n_vertices, len(self.mesh.boundary)
+            need = 20 * k * b
+            if memory_limit is not None and need > memory_limit:
+                raise ResourceLimitError(
+                    f"full coordinates need about {need / 2**30:.2f} GiB here ({k:,} vertices "
+                    f"x {b:,} boundary vertices), over the limit of "
+                    f"{memory_limit / 2**30:.2f} GiB")
+            K = full_poisson_kernel(HarmonicSolver(self.mesh), memory_limit=None)
+            self._full = MeshDescent(self.mesh, np.ascontiguousarray(K, dtype=np.float64))
+        tri, W = self.mesh.locate(np.stack([start, goal]))
+        y = np.maximum(W[1] @ self._full.Phi[self.mesh.triangles[tri[1]]], 1e-38)
+        r = self._full.route_mesh(div, y, start, goal, int(tri[0]), int(tri[1]),
+                                  self.segment_inside)
+        r.method = "full"
+        return r
+
     def critical_points(self, target, *, divergence=None):
         """Local minima and saddles of ``d_f(target, .)`` on the mesh (float64 field).
 
@@ -447,6 +483,8 @@ class Planner:
     _search = None
     _visibility = None
     _harmonic = None
+    _full = None
+    _diffusion = None
 
     def segments_inside(self, P, Q) -> NDArray[np.bool_]:
         """Vectorised :meth:`segment_inside` for segments P[i] Q[i]."""
