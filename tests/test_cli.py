@@ -208,3 +208,18 @@ def test_plot_graph_and_tree(graph_model, tmp_path, capsys):
         code, out, _ = run(["plot", str(graph_model), *args, "-o", str(out_png)], capsys)
         assert code == 0 and what in out
         assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_compare_quick(tmp_path, capsys):
+    code, out, _ = run(["bench", "compare", "--quick", "--out", str(tmp_path)], capsys)
+    assert code == 0 and "| optimal |" in out
+    result = json.loads((tmp_path / "compare_quick.json").read_text())
+    methods = result["domains"][0]["methods"]
+    assert set(methods) >= {"graph", "mesh", "descent", "astar", "dijkstra", "harmonic",
+                            "diffusion", "full", "optimal"}
+    for name, r in methods.items():
+        assert r["success"] == 1.0, name
+        assert r["ratio_to_optimal_median"] >= 1 - 1e-9, name
+    assert methods["optimal"]["ratio_to_optimal_median"] == pytest.approx(1.0)
+    assert methods["astar"]["N_median"] <= methods["dijkstra"]["N_median"]
+    assert (tmp_path / "compare_quick.md").exists()

@@ -210,6 +210,20 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("-o", "--output", required=True, metavar="TABLE")
     e.set_defaults(func=cmd_export)
 
+    bn = sub.add_parser("bench", parents=[common], formatter_class=_formatter,
+                        help="run a benchmark: compare (Fig. 10, every planner side by side)",
+                        epilog=textwrap.dedent("""\
+                            examples:
+                              divroute bench compare --quick
+                              divroute bench compare --vertices 200000 --pairs 200 --out results
+                            """))
+    bn.add_argument("which", choices=["compare"], help="the benchmark")
+    bn.add_argument("--quick", action="store_true", help="a small mesh, seconds")
+    bn.add_argument("--vertices", type=int, default=200_000, metavar="K")
+    bn.add_argument("--pairs", type=int, default=200)
+    bn.add_argument("--out", default="divroute-bench", help="results folder")
+    bn.set_defaults(func=cmd_bench)
+
     d = sub.add_parser(
         "demo",
         parents=[common],
@@ -410,6 +424,16 @@ def cmd_export(args) -> int:
     g = planner.graph
     print(f"wrote {path}: {g.m} sites x {g.coords.shape[1]} coords, {len(g.edges)} edges "
           f"({g.coords.size + g.points.size:,} real values)")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from . import bench
+
+    result = bench.run(vertices=args.vertices, pairs=args.pairs, quick=args.quick,
+                       out_dir=args.out, suffix="_quick" if args.quick else "")
+    print(result["markdown"])
+    print(f"wrote {Path(args.out) / ('compare' + ('_quick' if args.quick else '') + '.md')}")
     return 0
 
 

@@ -1,0 +1,139 @@
+"""The Fig. 10 comparison: every planner on the same mesh and the same query pairs.
+
+Used by ``divroute bench compare`` and ``benchmarks/compare.py``.  For each method: N
+(distance evaluations), path length, planning time and preprocessing time; over seeded pairs
+the median and 95th percentile of each, the success rate, and the length ratio to the
+``optimal`` Euclidean shortest path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import gallery
+from .errors import DivrouteError
+from .planner import build
+
+METHODS = ("graph", "mesh", "descent", "astar", "dijkstra", "harmonic", "diffusion", "full",
+           "optimal")
+
+
+def pct(v, q):
+    return float(np.percentile(np.asarray(v, dtype=float), q)) if len(v) else None
+
+
+def compare_domain(name, k, n, m, pairs, methods, seed=0, full_limit=8 * 2**30):
+    t0 = time.perf_counter()
+    p = build(name, vertices=k, coords=n)
+    pre = {"mesh": time.perf_counter() - t0}
+    t0 = time.perf_counter()
+    p.build_graph(m)
+    pre["graph"] = pre["mesh"] + time.perf_counter() - t0
+    pre["descent"] = pre["mesh"]
+    pts = gallery.points_inside(p.domain, 2 * pairs, seed=seed)
+    starts, goals = pts[0::2], pts[1::2]
+    rows = {}
+    opt = {}
+    for method in methods:
+        opts = {"memory_limit": full_limit} if method == "full" else {}
+        t0 = time.perf_counter()
+        try:
+            p.route(starts[0], goals[0], method=method, **opts)  # builds and warms it
+        except DivrouteError as exc:
+            rows[method] = {"skipped": str(exc)}
+            continue
+        first = time.perf_counter() - t0
+        res = []
+        for i, (s, g) in enumerate(zip(starts, goals)):
+            r = p.route(s, g, method=method, **opts)
+            res.append(r)
+            if method == "optimal":
+                opt[i] = r.length
+        rows[method] = {"results": res, "first_query_s": first}
+    out = {"domain": name, "k": p.n_vertices, "n": p.n_coords, "m": m, "pairs": pairs,
+           "methods": {}}
+    for method, row in rows.items():
+        if "skipped" in row:
+            out["methods"][method] = row
+            continue
+        res = row["results"]
+        ratio = [r.length / opt[i] for i, r in enumerate(res) if i in opt and r.reached]
+        prep = pre.get(method, pre["mesh"])
+        if method == "diffusion":
+            prep += res[0].info.get("preprocessing_seconds", 0.0)
+        elif method in ("full", "optimal", "harmonic"):
+            prep += row["first_query_s"] - np.median([r.seconds for r in res])
+        out["methods"][method] = {
+            "success": float(np.mean([r.reached for r in res])),
+            "N_median": pct([r.evaluated for r in res], 50),
+            "N_p95": pct([r.evaluated for r in res], 95),
+            "length_median": pct([r.length for r in res], 50),
+            "length_p95": pct([r.length for r in res], 95),
+            "seconds_median": pct([r.seconds for r in res], 50),
+            "seconds_p95": pct([r.seconds for r in res], 95),
+            "ratio_to_optimal_median": pct(ratio, 50),
+            "ratio_to_optimal_p95": pct(ratio, 95),
+            "preprocessing_s": float(prep),
+        }
+    return out
+
+
+def markdown(result):
+    mach = result["machine"]
+    out = ["# Fig. 10: planners side by side", "",
+           f"Machine: {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}. "
+           "Same mesh, same seeded pairs for every method; medians (p95). N: distance "
+           "evaluations; harmonic counts the whole potential (k) per query; optimal counts "
+           "visibility-graph nodes settled. Preprocessing includes the build (mesh, factor, "
+           "coordinates) each method needs.", ""]
+    for d in result["domains"]:
+        out += [f"## {d['domain']} (k = {d['k']:,}, n = {d['n']}, m = {d['m']} sites, "
+                f"{d['pairs']} pairs)", "",
+                "| method | success | N | length | length / optimal | ms / query | "
+                "preprocessing s |", "|---|---|---|---|---|---|---|"]
+        for method, r in d["methods"].items():
+            if "skipped" in r:
+                out.append(f"| {method} | skipped: {r['skipped']} | | | | | |")
+                continue
+            out.append(f"| {method} | {r['success']:.0%} | {r['N_median']:.0f} "
+                       f"({r['N_p95']:.0f}) | {r['length_median']:.3f} | "
+                       f"{r['ratio_to_optimal_median']:.3f} ({r['ratio_to_optimal_p95']:.3f}) | "
+                       f"{r['seconds_median'] * 1e3:.3f} ({r['seconds_p95'] * 1e3:.2f}) | "
+                       f"{r['preprocessing_s']:.2f} |")
+        m = d["methods"]
+        if all(x in m and "N_median" in m[x] for x in ("mesh", "astar", "graph")):
+            n_ratio = m["mesh"]["N_median"] / m["astar"]["N_median"]
+            out += ["", f"* mesh-greedy N / A* N: {n_ratio:.3f}; "
+                    f"time {m['mesh']['seconds_median'] / m['astar']['seconds_median']:.3f}",
+                    f"* A* time / routing-graph time: "
+                    f"{m['astar']['seconds_median'] / m['graph']['seconds_median']:.0f}x", ""]
+    return "\n".join(out)
+
+
+
+def run(*, vertices=200_000, coords=30, sites=400, pairs=200, domains=("office", "holes3",
+        "holes5"), methods=METHODS, quick=False, out_dir=None, suffix="") -> dict:
+    """Run the comparison, print nothing, return the result; with ``out_dir`` write
+    ``compare{suffix}.json`` and ``.md`` there (atomically)."""
+    from .modelfile import atomic_write
+
+    if quick:
+        vertices, pairs, sites, domains = 5_000, 20, 100, ("office",)
+    result = {"machine": {"cores": os.cpu_count(), "python": platform.python_version(),
+                          "numpy": np.__version__}, "domains": []}
+    for name in domains:
+        result["domains"].append(compare_domain(name, vertices, coords, sites, pairs, methods))
+    result["markdown"] = markdown(result)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / f"compare{suffix}.json",
+                     lambda fh: fh.write((json.dumps(result, indent=2) + "\n").encode()))
+        atomic_write(out / f"compare{suffix}.md", lambda fh: fh.write(result["markdown"].encode()))
+    return result
