@@ -153,3 +153,25 @@ def test_every_method_reaches_the_target(name):
             lengths[method] = r.length
         assert lengths["optimal"] <= min(lengths.values()) * (1 + 1e-9)
         assert lengths["dijkstra"] == pytest.approx(lengths["astar"], rel=1e-12)
+
+
+def test_ompl_peer_paths_stay_inside():
+    pytest.importorskip("ompl")
+    import shapely
+
+    from divroute.baselines import peers
+
+    dom = gallery.get("holes3")
+    poly = dom.to_shapely().buffer(1e-9 * dom.diameter)
+    pts = gallery.points_inside(dom, 4, seed=5)
+    for planner in peers.PLANNERS:
+        for s, g in zip(pts[0::2], pts[1::2]):
+            r = peers.plan(dom, s, g, planner=planner, budget=0.3)
+            if r.reached:
+                assert poly.covers(shapely.LineString(r.points))
+                np.testing.assert_allclose(r.points[0], s)
+                np.testing.assert_allclose(r.points[-1], g, atol=1e-9)
+            else:
+                assert r.info["cuts_a_wall"] or len(r.points) == 1
+    with pytest.raises(divroute.ParameterError, match="planner"):
+        peers.plan(dom, pts[0], pts[1], planner="rrt-connect")

@@ -28,7 +28,8 @@ def pct(v, q):
     return float(np.percentile(np.asarray(v, dtype=float), q)) if len(v) else None
 
 
-def compare_domain(name, k, n, m, pairs, methods, seed=0, full_limit=8 * 2**30):
+def compare_domain(name, k, n, m, pairs, methods, seed=0, full_limit=8 * 2**30,
+                   peer_options=None):
     t0 = time.perf_counter()
     p = build(name, vertices=k, coords=n)
     pre = {"mesh": time.perf_counter() - t0}
@@ -81,7 +82,32 @@ def compare_domain(name, k, n, m, pairs, methods, seed=0, full_limit=8 * 2**30):
             "ratio_to_optimal_p95": pct(ratio, 95),
             "preprocessing_s": float(prep),
         }
+    out["peers"] = peer_rows(p.domain, starts, goals, opt, **(peer_options or {}))
     return out
+
+
+def peer_rows(domain, starts, goals, opt, *, pairs: int = 20, budget: float = 1.0) -> dict:
+    """OMPL's RRT* and PRM on the first pairs: time to the first solution, and the length
+    after a fixed budget; skipped, with the reason, where the optional wheel is missing."""
+    from .baselines import peers
+
+    if not peers.available():
+        return {"skipped": "OMPL is not installed (pip install 'divroute[peers]')"}
+    rows = {}
+    for planner in peers.PLANNERS:
+        res = [peers.plan(domain, s, g, planner=planner, budget=budget, seed=i)
+               for i, (s, g) in enumerate(zip(starts[:pairs], goals[:pairs]))]
+        first = [r.info["first_solution_seconds"] for r in res]
+        ratio = [r.length / opt[i] for i, r in enumerate(res) if r.reached and i in opt]
+        rows[planner] = {"pairs": len(res), "budget_s": budget,
+                         "success": float(np.mean([r.reached for r in res])),
+                         "first_solution_found": float(np.mean(np.isfinite(first))),
+                         "first_solution_s_median": pct([f for f in first if np.isfinite(f)],
+                                                        50),
+                         "ratio_to_optimal_median": pct(ratio, 50),
+                         "ratio_to_optimal_p95": pct(ratio, 95),
+                         "cuts_a_wall": int(sum(r.info["cuts_a_wall"] for r in res))}
+    return rows
 
 
 def markdown(result):
@@ -106,6 +132,21 @@ def markdown(result):
                        f"{r['ratio_to_optimal_median']:.3f} ({r['ratio_to_optimal_p95']:.3f}) | "
                        f"{r['seconds_median'] * 1e3:.3f} ({r['seconds_p95'] * 1e3:.2f}) | "
                        f"{r['preprocessing_s']:.2f} |")
+        pe = d.get("peers", {})
+        if "skipped" in pe:
+            out += ["", f"OMPL peer: skipped ({pe['skipped']}).", ""]
+        elif pe:
+            out += ["", "OMPL peer (first pairs; time to the first solution, and the length "
+                    "after the fixed budget):", "",
+                    "| planner | pairs | budget s | success | first solution found | "
+                    "first solution s | length / optimal |", "|---|---|---|---|---|---|---|"]
+            for planner, r in pe.items():
+                fs = r["first_solution_s_median"]
+                rt = r["ratio_to_optimal_median"]
+                out.append(f"| {planner} | {r['pairs']} | {r['budget_s']} | {r['success']:.0%} | "
+                           f"{r['first_solution_found']:.0%} | "
+                           f"{'-' if fs is None else f'{fs:.3f}'} | "
+                           f"{'-' if rt is None else f'{rt:.3f}'} |")
         m = d["methods"]
         if all(x in m and "N_median" in m[x] for x in ("mesh", "astar", "graph")):
             n_ratio = m["mesh"]["N_median"] / m["astar"]["N_median"]
@@ -123,12 +164,15 @@ def run(*, vertices=200_000, coords=30, sites=400, pairs=200, domains=("office",
     ``compare{suffix}.json`` and ``.md`` there (atomically)."""
     from .modelfile import atomic_write
 
+    peer_options = {"pairs": 20, "budget": 1.0}
     if quick:
         vertices, pairs, sites, domains = 5_000, 20, 100, ("office",)
+        peer_options = {"pairs": 3, "budget": 0.2}
     result = {"machine": {"cores": os.cpu_count(), "python": platform.python_version(),
                           "numpy": np.__version__}, "domains": []}
     for name in domains:
-        result["domains"].append(compare_domain(name, vertices, coords, sites, pairs, methods))
+        result["domains"].append(compare_domain(name, vertices, coords, sites, pairs, methods,
+                                                peer_options=peer_options))
     result["markdown"] = markdown(result)
     if out_dir is not None:
         out = Path(out_dir)
