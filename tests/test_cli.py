@@ -223,3 +223,4 @@ def test_bench_compare_quick(tmp_path, capsys):
     assert methods["optimal"]["ratio_to_optimal_median"] == pytest.approx(1.0)
     assert methods["astar"]["N_median"] <= methods["dijkstra"]["N_median"]
     assert (tmp_path / "compare_quick.md").exists()
+    assert (tmp_path / "compare_quick.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -110,6 +110,77 @@ def peer_rows(domain, starts, goals, opt, *, pairs: int = 20, budget: float = 1.
     return rows
 
 
+def evaluated_vertices(planner, method, result):
+    """The mesh vertices (or sites, for "graph") whose distance a query computed, read from the
+    engines' per-query stamps; None where a method evaluates something else (descent:
+    triangles; optimal: visibility nodes)."""
+    if method == "mesh":
+        e = planner._descent
+        return np.flatnonzero(e._stamp == e._qid)
+    if method == "full":
+        e = planner._full
+        return np.flatnonzero(e._stamp == e._qid)
+    if method in ("astar", "dijkstra"):
+        e = planner._search
+        return np.flatnonzero(e._stamp == e._qid)
+    if method == "harmonic":
+        return np.arange(planner.n_vertices)
+    if method == "diffusion":
+        return result.info["evaluated_vertices"]
+    return None
+
+
+def comparison_figure(planner, start, goal, methods, path):
+    """Fig. 10: one panel per method, its path in black and the vertices it evaluated in
+    blue (sites for the routing graph), with N, length and time in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plotting import (
+        SOURCE_COLOR,
+        TARGET_COLOR,
+        plot_domain,
+        plot_path,
+        plot_points,
+        save_figure,
+    )
+
+    cols = 3
+    rows = (len(methods) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.4 * rows))
+    for ax, method in zip(np.ravel(axes), methods):
+        try:
+            planner.route(start, goal, method=method)  # build and warm the method, untimed
+            r = planner.route(start, goal, method=method)
+        except DivrouteError as exc:
+            ax.set_axis_off()
+            ax.set_title(f"{method}: skipped", fontsize=9)
+            del exc
+            continue
+        plot_domain(planner.domain, ax, linewidth=0.6)
+        ev = evaluated_vertices(planner, method, r)
+        if method == "graph":
+            g = planner.graph
+            ev_pts = g.points[np.unique(np.concatenate([r.vertices] + [
+                g.neighbours(int(s)) for s in r.vertices]))]
+        else:
+            ev_pts = None if ev is None else planner.mesh.vertices[ev]
+        if ev_pts is not None and len(ev_pts):
+            ax.scatter(ev_pts[:, 0], ev_pts[:, 1], s=2.0 if method != "graph" else 8.0,
+                       c="#4292c6", alpha=0.6, zorder=2, linewidths=0, rasterized=True)
+        plot_path(r.points, ax, linewidth=1.2)
+        plot_points(start, ax, color=SOURCE_COLOR, size=25, zorder=8)
+        plot_points(goal, ax, color=TARGET_COLOR, size=25, zorder=8)
+        ax.set_title(f"{method}: N = {r.evaluated:,}, l = {r.length:.2f}, "
+                     f"t = {r.seconds * 1e3:.2f} ms", fontsize=9)
+    for ax in np.ravel(axes)[len(methods):]:
+        ax.set_axis_off()
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+
+
 def markdown(result):
     mach = result["machine"]
     out = ["# Fig. 10: planners side by side", "",
@@ -159,7 +230,8 @@ def markdown(result):
 
 
 def run(*, vertices=200_000, coords=30, sites=400, pairs=200, domains=("office", "holes3",
-        "holes5"), methods=METHODS, quick=False, out_dir=None, suffix="") -> dict:
+        "holes5"), methods=METHODS, quick=False, out_dir=None, suffix="",
+        figure=True) -> dict:
     """Run the comparison, print nothing, return the result; with ``out_dir`` write
     ``compare{suffix}.json`` and ``.md`` there (atomically)."""
     from .modelfile import atomic_write
@@ -174,6 +246,12 @@ def run(*, vertices=200_000, coords=30, sites=400, pairs=200, domains=("office",
         result["domains"].append(compare_domain(name, vertices, coords, sites, pairs, methods,
                                                 peer_options=peer_options))
     result["markdown"] = markdown(result)
+    if out_dir is not None and figure:
+        p = build(domains[0], vertices=vertices, coords=coords, sites=sites)
+        a, b = gallery.points_inside(p.domain, 2, seed=11)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        comparison_figure(p, a, b, [mm for mm in methods if mm != "full" or quick],
+                          Path(out_dir) / f"compare{suffix}.png")
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

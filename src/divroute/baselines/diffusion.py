@@ -93,4 +93,5 @@ class DiffusionMap:
         return PathResult(P, polyline_length(P), len(verts) - 1, len(parent), 0,
                           time.perf_counter() - t0, True, "diffusion", verts,
                           info={"preprocessing_seconds": self.preprocessing_seconds,
-                                "diffusion_time": self.t})
+                                "diffusion_time": self.t,
+                                "evaluated_vertices": np.fromiter(parent, dtype=np.int64)})
