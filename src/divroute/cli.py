@@ -24,8 +24,8 @@ EPILOG = textwrap.dedent("""\
       divroute gallery
       divroute build office --vertices 200000 --coords 30 -o office.npz
       divroute inspect office.npz --at 3.0 2.5 --json
-      divroute route office.npz --from 1 1 --to 18 10 --method descent
-      divroute plot office.npz --to 18 10 --from 1 1 -o paths.png
+      divroute route office.npz --from 1 1 --to 17 9 --method descent
+      divroute plot office.npz --to 17 9 --from 1 1 -o paths.png
       divroute demo
     """)
 
@@ -150,9 +150,9 @@ def _parser() -> argparse.ArgumentParser:
                        help="plan a path between two points",
                        epilog=textwrap.dedent("""\
                            examples:
-                             divroute route office.npz --from 1 1 --to 18 10
-                             divroute route office.npz --from 1 1 --to 18 10 --method descent --json
-                             divroute route office.npz --from 1 1 --to 18 10 --method graph
+                             divroute route office.npz --from 1 1 --to 17 9
+                             divroute route office.npz --from 1 1 --to 17 9 --method descent --json
+                             divroute route office.npz --from 1 1 --to 17 9 --method graph
                              divroute route disk.npz --from -0.5 0 --to 0.5 0.2 --format geojson
                            """))
     r.add_argument("model", metavar="MODEL")
@@ -171,10 +171,10 @@ def _parser() -> argparse.ArgumentParser:
                         help="draw the field to a target with paths, or the routing graph",
                         epilog=textwrap.dedent("""\
                             examples:
-                              divroute plot office.npz --to 18 10 -o field.png
-                              divroute plot office.npz --to 18 10 --from 1 1 --from 3 9 -o p.svg
+                              divroute plot office.npz --to 17 9 -o field.png
+                              divroute plot office.npz --to 17 9 --from 1 1 --from 3 9 -o p.svg
                               divroute plot office.npz --graph -o graph.png
-                              divroute plot office.npz --graph --to 18 10 -o tree.png
+                              divroute plot office.npz --graph --to 17 9 -o tree.png
                             """))
     pl.add_argument("model", metavar="MODEL")
     pl.add_argument("--to", dest="goal", nargs=2, type=float, metavar=("X", "Y"),
