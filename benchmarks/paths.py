@@ -73,7 +73,7 @@ def domain_rows(name, k, n, pairs, descent_pairs, seed=0):
     out = {"domain": name, "k": p.n_vertices, "n": p.n_coords, "field_s": field_s}
     cache = {}
     for method, count in (("mesh", pairs), ("descent", descent_pairs)):
-        t, N, stuck, ratio, reached, inside, walk_s = [], [], [], [], [], [], []
+        t, N, stuck, ratio, reached, inside = [], [], [], [], [], []
         for s, g in zip(starts[:count], goals[:count]):
             r = p.route(s, g, method=method)
             t.append(r.seconds)
@@ -91,7 +91,6 @@ def domain_rows(name, k, n, pairs, descent_pairs, seed=0):
             "length_ratio_median": pct(ratio, 50), "length_ratio_p95": pct(ratio, 95),
             "field_over_query": field_s / pct(t, 50),
         }
-        del walk_s
         cache.clear()
     return out
 

@@ -148,10 +148,8 @@ def test_no_stall_next_to_target():
         s = g + rng.normal(scale=0.02, size=2)
         r = p.route(s, g, method="mesh")
         assert r.reached and len(set(r.vertices.tolist())) == len(r.vertices)
-        d32 = p.distance_field(g)[r.vertices]
         d64 = naive_distance("kl", p.coordinates_at(g), p.coordinates[r.vertices])
         assert np.all(np.diff(d64) < 0) or r.stuck
-        del d32
 
 
 def test_l2_is_trapped_on_the_spiral_and_kl_is_not():

@@ -164,8 +164,6 @@ def test_statistics_and_crossings():
     st = p.graph.stats
     assert st["delaunay_edges"] + st["augmented_edges"] == len(p.graph.edges)
     assert st["max_degree"] == p.graph.degree.max()
-    plain = p.graph.edges[~p.graph.augmented]
-    del plain
     crossings = edge_crossings(p.graph)
     assert crossings >= 0
     if st["augmented_edges"] == 0:

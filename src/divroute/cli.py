@@ -245,16 +245,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _progress(args) -> bool:
-    return not args.quiet and sys.stderr.isatty() or (not args.quiet and _force_progress())
-
-
-def _force_progress() -> bool:
-    import os
-
-    return os.environ.get("DIVROUTE_PROGRESS", "") == "1"
-
-
 def cmd_build(args) -> int:
     from .planner import build
 

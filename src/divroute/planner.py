@@ -156,9 +156,7 @@ def build(
         "partition": partition,
         "basis": basis,
         "width": width,
-        "divergence": div.name
-        if div.transform or div.name in ("kl", "rkl", "hellinger", "chi2", "l2")
-        else "custom",
+        "divergence": div.name if div.transform is not None else "custom",
         "seed": int(seed),
         "max_segment_length": max_segment_length,
         "min_angle": min_angle,

@@ -127,7 +127,7 @@ class SiteGraph:
     def degree(self) -> NDArray[np.int64]:
         return np.diff(self.indptr)
 
-    def adjacency(self, weights: str = "length") -> sp.csr_matrix:
+    def adjacency(self) -> sp.csr_matrix:
         """(m, m) CSR matrix of edge lengths (the polylines' lengths)."""
         lengths = np.array([_polyline_length(p) for p in self.polylines])
         return sp.csr_matrix((lengths[self.edge_index], self.indices, self.indptr),
