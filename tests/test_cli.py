@@ -126,7 +126,64 @@ def test_route_json_has_path_fields(disk_model, capsys):
     code, out, _ = run(["route", str(disk_model), "--from", "-0.5", "0.1", "--to", "0.4", "-0.3",
                         "--format", "geojson"], capsys)
     gj = json.loads(out)
-    assert gj["geometry"]["type"] == "LineString" and gj["properties"]["method"] == "mesh"
+    assert gj["type"] == "FeatureCollection" and len(gj["features"]) == 1
+    f = gj["features"][0]
+    assert f["geometry"]["type"] == "LineString" and f["properties"]["method"] == "mesh"
+    assert f["properties"]["start"] == [-0.5, 0.1] and f["properties"]["goal"] == [0.4, -0.3]
+
+
+def test_route_several_paths_geojson_csv_and_file(disk_model, tmp_path, capsys):
+    import csv
+    import io
+
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text("# x0 y0 x1 y1\n-0.5 0.1 0.4 -0.3\n\n0.2, 0.6, -0.1, -0.7  # second\n")
+    code, out, _ = run(["route", str(disk_model), "--pairs", str(pairs), "--format", "csv"],
+                       capsys)
+    assert code == 0
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert {r["path"] for r in rows} == {"0", "1"}
+    for k, (s, g) in enumerate([((-0.5, 0.1), (0.4, -0.3)), ((0.2, 0.6), (-0.1, -0.7))]):
+        mine = [r for r in rows if r["path"] == str(k)]
+        P = np.array([[float(r["x"]), float(r["y"])] for r in mine])
+        assert [int(r["vertex"]) for r in mine] == list(range(len(mine)))
+        np.testing.assert_allclose(P[0], s)
+        np.testing.assert_allclose(P[-1], g)
+        assert float(mine[0]["length"]) == pytest.approx(
+            np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+    dest = tmp_path / "paths.geojson"
+    code, out, err = run(["route", str(disk_model), "--from", "-0.5", "0.1", "--from", "0.2",
+                          "0.6", "--to", "0", "0", "--method", "descent", "--format", "geojson",
+                          "-o", str(dest)], capsys)
+    assert code == 0 and out == "" and str(dest) in err
+    gj = json.loads(dest.read_text())
+    assert [f["properties"]["path"] for f in gj["features"]] == [0, 1]
+    assert all(f["properties"]["reached"] and f["properties"]["goal"] == [0, 0]
+               for f in gj["features"])
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--to", "0", "0"], "needs --from"),
+    (["--from", "0", "0"], "needs --from"),
+    (["--pairs", "P", "--from", "0", "0", "--to", "1", "1"], "either --pairs"),
+])
+def test_route_usage_errors_exit_2(disk_model, capsys, argv, needle):
+    code, _, err = run(["route", str(disk_model), *argv], capsys)
+    assert code == 2 and needle in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("content, needle", [
+    ("1 2 3\n", ":1: expected four numbers"),
+    ("1 2 3 x\n", ":1: expected four numbers"),
+    ("0 0 1 1\n1 nan 2 2\n", ":2: expected four numbers"),
+    ("# nothing\n", "holds no route"),
+])
+def test_route_bad_pairs_file(disk_model, tmp_path, capsys, content, needle):
+    pairs = tmp_path / "p.txt"
+    pairs.write_text(content)
+    code, _, err = run(["route", str(disk_model), "--pairs", str(pairs)], capsys)
+    assert code == 1 and needle in err and err.count("\n") == 1
 
 
 def test_route_outside_point_exit_1(disk_model, capsys):

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import textwrap
 from pathlib import Path
 
 from . import __version__
-from .errors import DivrouteError, ParameterError
+from .errors import DivrouteError, ModelFileError, ParameterError
 
 ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic",
                  "full", "diffusion")
@@ -21,13 +22,24 @@ DIVERGENCES = ["kl", "rkl", "hellinger", "chi2", "l2"]
 
 EPILOG = textwrap.dedent("""\
     examples:
+      divroute demo
       divroute gallery
-      divroute build office --vertices 200000 --coords 30 -o office.npz
+      divroute build office --vertices 200000 --coords 30 --sites 400 -o office.npz
+      divroute build my_map.yaml --inflate 0.2 --sites 400 -o my_map.npz
       divroute inspect office.npz --at 3.0 2.5 --json
       divroute route office.npz --from 1 1 --to 17 9 --method descent
+      divroute route office.npz --from 1 1 --from 3 9 --to 17 9 --format geojson -o p.geojson
       divroute plot office.npz --to 17 9 --from 1 1 -o paths.png
-      divroute demo
+      divroute scen arena.map arena.map.scen --method graph
+
+    maps: gallery names, GeoJSON (.geojson/.json), WKT (.wkt), ROS map_server (.yaml with
+    its PGM/PNG image), Moving AI (.map). Errors print one line and exit 1 (2 for usage);
+    --debug shows the traceback.
     """)
+
+
+class UsageError(Exception):
+    """Options that argparse accepts one by one but not together: exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,12 +79,16 @@ def _parser() -> argparse.ArgumentParser:
                              divroute build my_floor.geojson --partition edges -o floor.npz
                              divroute build spiral --basis tent --divergence hellinger -o s.npz
                              divroute build office --sites 400 -o office.npz
+                             divroute build warehouse.yaml --inflate 0.25 --sites 600 -o w.npz
+                             divroute build lab.yaml --free-point 1.5 2.0 --unknown free -o l.npz
+                             divroute build arena.map --vertices 100000 --sites 400 -o arena.npz
                            """),
     )
     b.add_argument(
         "domain",
         metavar="DOMAIN",
-        help="a gallery name (see `divroute gallery`) or a GeoJSON / WKT file",
+        help="a gallery name (see `divroute gallery`), a GeoJSON / WKT file, a ROS "
+        "map_server .yaml or a Moving AI .map",
     )
     b.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
     b.add_argument(
@@ -85,9 +101,10 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--coords",
         type=int,
-        default=30,
+        default=None,
         metavar="N",
-        help="number of reduced coordinates (default 30)",
+        help="number of reduced coordinates (default: 30, or loops + 20 on maps with more "
+        "than 10 obstacles)",
     )
     b.add_argument("--partition", choices=["uniform", "edges"], default="uniform")
     b.add_argument(
@@ -112,6 +129,21 @@ def _parser() -> argparse.ArgumentParser:
                    help="also build the greedy routing graph on M sites")
     b.add_argument("--site-method", choices=["fps", "random"], default="fps",
                    help="site choice: fps (even coverage, default) or random (seeded)")
+    mg = b.add_argument_group("map files (ROS .yaml, Moving AI .map, GeoJSON, WKT)")
+    mg.add_argument("--inflate", type=float, default=0.0, metavar="R",
+                    help="grow the obstacles by the robot radius R (world units)")
+    mg.add_argument("--free-point", nargs=2, type=float, default=None, metavar=("X", "Y"),
+                    help="keep the free component containing this point (default: largest)")
+    mg.add_argument("--simplify", type=float, default=None, metavar="TOL",
+                    help="simplification tolerance (default: one cell for ROS maps, exact "
+                    "otherwise)")
+    mg.add_argument("--min-hole-area", type=float, default=None, metavar="A",
+                    help="drop obstacles smaller than A (default: 4 cells for ROS maps, 0 "
+                    "otherwise)")
+    mg.add_argument("--unknown", choices=["obstacle", "free"], default="obstacle",
+                    help="ROS maps: what unknown cells count as (default obstacle)")
+    mg.add_argument("--water", choices=["blocked", "passable"], default="blocked",
+                    help="Moving AI maps: what W (water) cells count as (default blocked)")
     b.set_defaults(func=cmd_build)
 
     i = sub.add_parser(
@@ -154,17 +186,26 @@ def _parser() -> argparse.ArgumentParser:
                              divroute route office.npz --from 1 1 --to 17 9 --method descent --json
                              divroute route office.npz --from 1 1 --to 17 9 --method graph
                              divroute route disk.npz --from -0.5 0 --to 0.5 0.2 --format geojson
+                             divroute route office.npz --from 1 1 --from 3 9 --to 17 9 --format csv
+                             divroute route office.npz --pairs pairs.txt --format geojson -o p.json
+                           PAIRS: one route per line, "x0 y0 x1 y1" (spaces or commas; # comments)
                            """))
     r.add_argument("model", metavar="MODEL")
-    r.add_argument("--from", dest="start", nargs=2, type=float, required=True,
-                   metavar=("X", "Y"), help="start point")
-    r.add_argument("--to", dest="goal", nargs=2, type=float, required=True, metavar=("X", "Y"),
+    r.add_argument("--from", dest="start", nargs=2, type=float, action="append", default=[],
+                   metavar=("X", "Y"), help="start point (repeat for several)")
+    r.add_argument("--to", dest="goal", nargs=2, type=float, default=None, metavar=("X", "Y"),
                    help="goal point")
+    r.add_argument("--pairs", default=None, metavar="PAIRS",
+                   help="a file of routes, one 'x0 y0 x1 y1' per line")
+    r.add_argument("-o", "--output", default=None, metavar="FILE",
+                   help="write the result here (atomically) instead of printing it")
     r.add_argument("--method", choices=list(ROUTE_METHODS), default="mesh")
     r.add_argument("--divergence", choices=DIVERGENCES, default=None,
                    help="override the model's divergence")
     r.add_argument("--json", action="store_true", help="same as --format json")
-    r.add_argument("--format", choices=["text", "json", "geojson"], default="text")
+    r.add_argument("--format", choices=["text", "json", "geojson", "csv"], default="text",
+                   help="text (default), json, geojson (a FeatureCollection of LineStrings "
+                   "with their stats) or csv (one row per path vertex)")
     r.set_defaults(func=cmd_route)
 
     pl = sub.add_parser("plot", parents=[common], formatter_class=_formatter,
@@ -210,6 +251,36 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("-o", "--output", required=True, metavar="TABLE")
     e.set_defaults(func=cmd_export)
 
+    sc = sub.add_parser("scen", parents=[common], formatter_class=_formatter,
+                        help="run a Moving AI scenario file: success, length ratio, time",
+                        description="Route every scenario of a Moving AI .scen file on its "
+                        ".map (built here) or on a model built from it, and report the "
+                        "success rate, the length ratio to the file's optimal (octile) length "
+                        "per bucket, and the time per query.",
+                        epilog=textwrap.dedent("""\
+                            examples:
+                              divroute scen arena.map arena.map.scen
+                              divroute scen arena.map arena.map.scen --method descent --json
+                              divroute build arena.map --sites 400 -o arena.npz
+                              divroute scen arena.npz arena.map.scen -o arena-report.md
+                            grid cell (x, y) is the square [x, x+1] x [y, y+1], y pointing down
+                            as in the file; a scenario's start and goal are cell centres
+                            """))
+    sc.add_argument("map", metavar="MAP_OR_MODEL", help="a Moving AI .map or a model .npz")
+    sc.add_argument("scen", metavar="SCEN", help="the .scen file")
+    sc.add_argument("--method", choices=list(ROUTE_METHODS), default="graph")
+    sc.add_argument("--divergence", choices=DIVERGENCES, default=None)
+    sc.add_argument("--vertices", type=int, default=100_000, metavar="K",
+                    help="mesh size when building from a .map (default 100000)")
+    sc.add_argument("--coords", type=int, default=None, metavar="N")
+    sc.add_argument("--sites", type=int, default=400, metavar="M",
+                    help="routing-graph sites when building, for --method graph (default 400)")
+    sc.add_argument("--water", choices=["blocked", "passable"], default="blocked")
+    sc.add_argument("--json", action="store_true", help="JSON instead of markdown")
+    sc.add_argument("-o", "--output", default=None, metavar="REPORT",
+                    help="write the report here (atomically) instead of printing it")
+    sc.set_defaults(func=cmd_scen)
+
     bn = sub.add_parser("bench", parents=[common], formatter_class=_formatter,
                         help="run a benchmark: compare (Fig. 10, every planner side by side)",
                         epilog=textwrap.dedent("""\
@@ -237,7 +308,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--domain", default=None, help="gallery name (default: office)")
     d.add_argument("--vertices", type=int, default=200_000, metavar="K")
-    d.add_argument("--coords", type=int, default=30, metavar="N")
+    d.add_argument("--coords", type=int, default=None, metavar="N",
+                   help="reduced coordinates (default 30)")
     d.add_argument("--sites", type=int, default=400, metavar="M",
                    help="sites of the routing graph (default 400)")
     d.add_argument("--out", default="divroute-demo", help="output folder (default ./divroute-demo)")
@@ -245,10 +317,40 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _map_options(args) -> dict:
+    """The map options of `build` that differ from their defaults."""
+    opts = {"inflate": args.inflate, "simplify": args.simplify,
+            "min_hole_area": args.min_hole_area, "unknown": args.unknown, "water": args.water,
+            "component": tuple(args.free_point) if args.free_point else "largest"}
+    defaults = {"inflate": 0.0, "simplify": None, "min_hole_area": None,
+                "unknown": "obstacle", "water": "blocked", "component": "largest"}
+    return {k: v for k, v in opts.items() if v != defaults[k]}
+
+
+def _load_domain(args):
+    """The domain of `build`: a gallery name as-is, a file through divroute.maps."""
+    from . import gallery
+    from .maps import SUFFIXES, read_domain
+
+    opts = _map_options(args)
+    if args.domain in gallery.names():
+        if opts:
+            flags = ", ".join("--" + k.replace("_", "-") for k in opts)
+            raise UsageError(f"{flags} {'applies' if len(opts) == 1 else 'apply'} only to "
+                             f"map files, not to the gallery domain {args.domain!r}")
+        return args.domain
+    if Path(args.domain).suffix.lower() not in SUFFIXES:
+        if not Path(args.domain).exists():
+            raise ParameterError(f"domain {args.domain!r} is neither a gallery domain "
+                                 f"({', '.join(gallery.names())}) nor an existing file")
+    return read_domain(args.domain, **opts)
+
+
 def cmd_build(args) -> int:
     from .planner import build
 
-    domain = args.domain
+    _check_output_dir(args.output)
+    domain = _load_domain(args)
     planner = build(
         domain,
         vertices=args.vertices,
@@ -272,7 +374,7 @@ def cmd_build(args) -> int:
     t = planner.timings
     print(
         f"wrote {args.output}: {planner.n_vertices:,} vertices, {planner.n_coords} coords, "
-        f"{len(planner.mesh.boundary):,} boundary vertices "
+        f"{planner.domain.n_holes} holes, {len(planner.mesh.boundary):,} boundary vertices "
         f"(factor {t.get('factor', 0):.2f} s, solve {t.get('solve', 0):.2f} s)"
     )
     return 0
@@ -332,22 +434,90 @@ def cmd_inspect(args) -> int:
     return 0
 
 
+def read_pairs(path) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Routes from a text file: one ``x0 y0 x1 y1`` per line (spaces or commas); blank lines
+    and ``#`` comments are skipped."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelFileError(f"{p}: pairs file not found") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelFileError(f"{p}: cannot read the pairs file ({err})") from None
+    pairs = []
+    for no, line in enumerate(text.splitlines(), 1):
+        body = line.split("#", 1)[0].replace(",", " ").split()
+        if not body:
+            continue
+        try:
+            v = [float(t) for t in body]
+        except ValueError:
+            v = []
+        if len(v) != 4 or not all(math.isfinite(t) for t in v):
+            raise ParameterError(f"{p}:{no}: expected four numbers 'x0 y0 x1 y1', got "
+                                 f"{line.strip()[:60]!r}")
+        pairs.append(((v[0], v[1]), (v[2], v[3])))
+    if not pairs:
+        raise ParameterError(f"{p}: the pairs file holds no route")
+    return pairs
+
+
+def _route_pairs(args) -> list:
+    if args.pairs is not None:
+        if args.start or args.goal is not None:
+            raise UsageError("give either --pairs or --from/--to, not both")
+        return read_pairs(args.pairs)
+    if not args.start or args.goal is None:
+        raise UsageError("route needs --from X Y and --to X Y (or --pairs FILE)")
+    return [(tuple(s), tuple(args.goal)) for s in args.start]
+
+
+def _emit(text: str, output) -> None:
+    """Print ``text``, or write it atomically to ``output``."""
+    if output is None:
+        print(text, end="" if text.endswith("\n") else "\n")
+        return
+    from .modelfile import atomic_write
+
+    atomic_write(output, lambda fh: fh.write(text.encode()))
+    print(f"wrote {output}", file=sys.stderr)
+
+
 def cmd_route(args) -> int:
+    from .path import paths_to_csv, paths_to_geojson
     from .planner import load
 
-    planner = load(args.model)
-    path = planner.route(tuple(args.start), tuple(args.goal), method=args.method,
-                         divergence=args.divergence)
     fmt = "json" if args.json else args.format
+    if args.output is not None:
+        _check_output_dir(args.output)
+    pairs = _route_pairs(args)
+    planner = load(args.model)
+    paths = [planner.route(s, g, method=args.method, divergence=args.divergence)
+             for s, g in pairs]
+    ends = [{"start": list(s), "goal": list(g)} for s, g in pairs]
     if fmt == "json":
-        print(json.dumps(path.to_dict(), indent=2))
+        docs = [{**e, **p.to_dict()} for e, p in zip(ends, paths)]
+        text = json.dumps(docs[0] if len(docs) == 1 else docs, indent=2)
     elif fmt == "geojson":
-        print(json.dumps(path.to_geojson(), indent=2))
+        text = json.dumps(paths_to_geojson(paths, properties=ends))
+    elif fmt == "csv":
+        text = paths_to_csv(paths)
     else:
-        print(f"{path.method} path: length {path.length:.4g}, {path.hops} hops, "
-              f"{path.evaluated} evaluated, stuck {path.stuck}, "
-              f"{path.seconds * 1e3:.2f} ms, reached {path.reached}")
-    return 0
+        text = "\n".join(
+            f"{p.method} path {i}: length {p.length:.4g}, {p.hops} hops, "
+            f"{p.evaluated} evaluated, stuck {p.stuck}, {p.seconds * 1e3:.2f} ms, "
+            f"reached {p.reached}" for i, p in enumerate(paths))
+    _emit(text, args.output)
+    return 0 if all(p.reached for p in paths) else 1
+
+
+def _check_output_dir(path) -> None:
+    """Fail before the work, not after it, when the output's folder does not exist."""
+    parent = Path(path).parent
+    if str(parent) and not parent.is_dir():
+        raise ParameterError(f"cannot write {path}: directory {parent} does not exist")
+    if Path(path).is_dir():
+        raise ParameterError(f"cannot write {path}: it is a directory")
 
 
 def _check_figure_path(path: str) -> None:
@@ -359,8 +529,9 @@ def cmd_plot(args) -> int:
     from .planner import load
 
     _check_figure_path(args.output)
+    _check_output_dir(args.output)
     if args.goal is None and not args.graph:
-        raise ParameterError("plot needs --to X Y (a field and paths) or --graph")
+        raise UsageError("plot needs --to X Y (a field and paths) or --graph")
     planner = load(args.model)
     import matplotlib
 
@@ -414,6 +585,37 @@ def cmd_export(args) -> int:
     g = planner.graph
     print(f"wrote {path}: {g.m} sites x {g.coords.shape[1]} coords, {len(g.edges)} edges "
           f"({g.coords.size + g.points.size:,} real values)")
+    return 0
+
+
+def cmd_scen(args) -> int:
+    from .maps.movingai import check_scenarios_fit, read_movingai_grid, read_scenarios
+    from .planner import build, load
+    from .scenarios import run_scenarios, scenarios_markdown
+
+    if args.output is not None:
+        _check_output_dir(args.output)
+    scenarios = read_scenarios(args.scen)
+    suffix = Path(args.map).suffix.lower()
+    if suffix == ".npz":
+        planner = load(args.map)
+    elif suffix == ".map":
+        from .maps.movingai import read_movingai_map
+
+        check_scenarios_fit(scenarios, read_movingai_grid(args.map, water=args.water))
+        domain = read_movingai_map(args.map, water=args.water)
+        planner = build(domain, vertices=args.vertices, coords=args.coords,
+                        sites=args.sites if args.method == "graph" else None,
+                        progress=not args.quiet)
+    else:
+        raise ParameterError(f"MAP_OR_MODEL must be a Moving AI .map or a model .npz, got "
+                             f"{args.map}")
+    if args.method == "graph" and planner.graph is None:
+        planner.build_graph(args.sites)
+    report = run_scenarios(planner, scenarios, method=args.method,
+                           divergence=args.divergence, progress=not args.quiet)
+    text = json.dumps(report, indent=2) if args.json else scenarios_markdown(report)
+    _emit(text, args.output)
     return 0
 
 
@@ -536,6 +738,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"divroute {args.command}: usage error: {exc}", file=sys.stderr)
+        return 2
     except DivrouteError as exc:
         if args.debug:
             raise

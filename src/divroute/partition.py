@@ -126,7 +126,8 @@ def uniform_partition(loops: BoundaryLoops, n: int) -> Partition:
     if n < len(lengths):
         raise ParameterError(
             f"coords must be at least the number of boundary loops ({len(lengths)}: the outer "
-            f"ring and {len(lengths) - 1} holes), got {n}"
+            f"ring and {len(lengths) - 1} holes), got {n}; leave coords unset for the default "
+            "rule (loops + 20)"
         )
     counts = _allocate(n, lengths)
     loop, arc, pts = [], [], []

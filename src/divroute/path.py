@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+import io
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,3 +67,34 @@ class PathResult:
         return (f"PathResult({self.method}: length={self.length:.4g}, hops={self.hops}, "
                 f"evaluated={self.evaluated}, stuck={self.stuck}, reached={self.reached}, "
                 f"{self.seconds * 1e3:.2f} ms)")
+
+
+#: The per-path columns of :func:`paths_to_csv`, after ``path, vertex, x, y``.
+CSV_STATS = ("method", "length", "reached", "hops", "evaluated", "stuck", "seconds")
+
+
+def paths_to_geojson(paths: Sequence[PathResult], *, properties: Sequence[dict] | None = None
+                     ) -> dict:
+    """A GeoJSON FeatureCollection: one LineString Feature per path, its stats (plus
+    ``properties[i]``, such as the start and goal) as the Feature's properties."""
+    extra = list(properties) if properties is not None else [{}] * len(paths)
+    feats = []
+    for i, (p, more) in enumerate(zip(paths, extra, strict=True)):
+        f = p.to_geojson()
+        f["properties"] = {"path": i, **f["properties"], **more}
+        feats.append(f)
+    return {"type": "FeatureCollection", "features": feats}
+
+
+def paths_to_csv(paths: Sequence[PathResult]) -> str:
+    """Paths as CSV in long form: a header, then one row per path vertex with the columns
+    ``path, vertex, x, y`` and the path's stats (:data:`CSV_STATS`) repeated on each row."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["path", "vertex", "x", "y", *CSV_STATS])
+    for i, p in enumerate(paths):
+        st = p.stats()
+        row = [st[k] for k in CSV_STATS]
+        for j, (x, y) in enumerate(np.asarray(p.points, dtype=np.float64)):
+            w.writerow([i, j, repr(float(x)), repr(float(y)), *row])
+    return buf.getvalue()

@@ -37,14 +37,34 @@ def _resolve_domain(domain) -> Domain:
             raise ParameterError(
                 f"domain {str(domain)!r} is neither a gallery domain "
                 f"({', '.join(gallery.names())}) nor an existing file")
+        from .maps import MAP_SUFFIXES, read_domain
+
+        if Path(domain).suffix.lower() in MAP_SUFFIXES:
+            return read_domain(domain)
     return as_domain(domain)
+
+
+#: Coordinates used when ``build`` is given none, and the margin over the loop count.
+DEFAULT_COORDS = 30
+EXTRA_COORDS = 20
+
+
+def default_coords(domain: Domain) -> int:
+    """The default number of reduced coordinates for ``domain``.
+
+    Rule: ``max(30, loops + 20)`` where loops = 1 + holes.  Every boundary loop needs a
+    segment of its own (partition rule "uniform" gives each loop at least one), so a map with
+    dozens of obstacles gets one coordinate per obstacle plus 20 that the loops share in
+    proportion to their lengths; a domain with up to 10 holes gets the paper's 30.
+    """
+    return max(DEFAULT_COORDS, len(domain.loops) + EXTRA_COORDS)
 
 
 def build(
     domain,
     *,
     vertices: int = 200_000,
-    coords: int = 30,
+    coords: int | None = None,
     partition: str = "uniform",
     basis: str = "box",
     width: float | None = None,
@@ -64,9 +84,11 @@ def build(
     domain : Domain, gallery name, shapely geometry, GeoJSON dict, WKT string or file path
     vertices : int
         Target number of mesh vertices k (reached within 15 %).
-    coords : int
+    coords : int, optional
         Number n of reduced coordinates (>= 3, Theorem 1); with ``partition="edges"`` a lower
-        bound (one segment per polygon edge at least).
+        bound (one segment per polygon edge at least).  Default (None): see
+        :func:`default_coords` -- 30, grown to cover every boundary loop on maps with many
+        obstacles.
     partition : {"uniform", "edges"}
         Boundary partition rule, see :mod:`divroute.partition`.
     basis : {"box", "tent", "gaussian"}
@@ -102,6 +124,8 @@ def build(
     """
     prog = as_progress(progress)
     dom = _resolve_domain(domain)
+    if coords is None:
+        coords = default_coords(dom)
     if isinstance(coords, bool) or not isinstance(coords, (int, np.integer)):
         raise ParameterError(f"coords must be an integer, got {coords!r}")
     if coords < MIN_COORDS:

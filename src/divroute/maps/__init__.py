@@ -1,0 +1,121 @@
+"""Map files to domains.
+
+One entry point, :func:`read_domain`, reads every supported file by its suffix:
+
+========================  ==============================================================
+``.yaml`` / ``.yml``      ROS map_server map (YAML + PGM/PNG image), :mod:`.ros`
+``.map``                  Moving AI grid map, :mod:`.movingai`
+``.geojson`` / ``.json``  GeoJSON polygon (:meth:`divroute.domain.Domain.from_file`)
+``.wkt``                  WKT polygon
+========================  ==============================================================
+
+Grids become polygons by the rules of :mod:`divroute.maps.raster`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import shapely
+
+from ..domain import Domain
+from ..errors import InvalidDomainError, ModelFileError, ParameterError
+from .raster import CORNER_CUT, free_space, grid_to_domain
+
+ROS_SUFFIXES = (".yaml", ".yml")
+MOVINGAI_SUFFIXES = (".map",)
+POLYGON_SUFFIXES = (".geojson", ".json", ".wkt")
+MAP_SUFFIXES = ROS_SUFFIXES + MOVINGAI_SUFFIXES
+SUFFIXES = MAP_SUFFIXES + POLYGON_SUFFIXES
+
+
+def _shrink(dom: Domain, inflate: float, simplify: float, component: Any, source: str
+            ) -> Domain:
+    """A polygon domain with its obstacles grown by ``inflate`` and simplified."""
+    geom = dom.to_shapely()
+    if inflate > 0:
+        geom = shapely.buffer(geom, -inflate, join_style="mitre")
+        if geom.is_empty:
+            raise InvalidDomainError(f"{source}: no free space is left after inflating the "
+                                     f"obstacles by {inflate:g} (robot radius)")
+    if simplify > 0:
+        geom = shapely.simplify(geom, simplify, preserve_topology=True)
+    multi = isinstance(geom, shapely.MultiPolygon)
+    try:
+        return Domain.from_shapely(geom, component=(component if multi else None),
+                                   name=dom.name)
+    except InvalidDomainError as err:
+        raise InvalidDomainError(f"{source}: {err}") from None
+
+
+def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
+                simplify: float | None = None, min_hole_area: float | None = None,
+                component: Any = "largest", unknown: str = "obstacle",
+                water: str = "blocked", name: str | None = None) -> Domain:
+    """Read a domain from any supported file (see the table above).
+
+    Parameters
+    ----------
+    path : file path
+    inflate : float
+        Robot radius in world units: obstacles (and walls) grow by it.
+    simplify : float, optional
+        Douglas-Peucker tolerance in world units. Default: one cell for ROS maps, exact (0)
+        for Moving AI maps and polygon files.
+    min_hole_area : float, optional
+        Obstacles of smaller area are dropped (grids only). Default: 4 cells for ROS maps,
+        0 for Moving AI maps.
+    component : "largest" or (x, y)
+        The free component to keep: the largest, or the one containing this point.
+    unknown : {"obstacle", "free"}
+        ROS maps only: what unknown cells count as.
+    water : {"blocked", "passable"}
+        Moving AI maps only: what ``W`` cells count as.
+    name : str, optional
+        Default: the file's stem (or a GeoJSON Feature's name).
+
+    Raises
+    ------
+    ModelFileError
+        A missing or unreadable file, or an unsupported suffix.
+    InvalidDomainError
+        Content that is not a valid map or domain; the message starts with the path.
+    ParameterError
+        A bad option.
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"expected a file path, got {type(path).__name__}")
+    p = Path(path)
+    suffix = p.suffix.lower()
+    for key, val in (("inflate", inflate), ("simplify", simplify),
+                     ("min_hole_area", min_hole_area)):
+        if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))
+                                or not val >= 0 or val == float("inf")):
+            raise ParameterError(f"{key} must be a finite number >= 0, got {val!r}")
+    if suffix in ROS_SUFFIXES:
+        from .ros import read_ros_map
+
+        return read_ros_map(p, unknown=unknown, inflate=inflate, simplify=simplify,
+                            min_hole_area=min_hole_area, component=component, name=name)
+    if suffix in MOVINGAI_SUFFIXES:
+        from .movingai import read_movingai_map
+
+        if inflate:
+            raise ParameterError("inflate applies to metric maps (ROS, polygons); a Moving "
+                                 "AI map's cells are its units")
+        return read_movingai_map(p, water=water, simplify=simplify or 0.0,
+                                 min_hole_area=min_hole_area or 0.0, component=component,
+                                 name=name)
+    if suffix in POLYGON_SUFFIXES:
+        dom = Domain.from_file(p, component=component, name=name)
+        if inflate or simplify:
+            dom = _shrink(dom, float(inflate), float(simplify or 0.0), component, str(p))
+        return dom
+    raise ModelFileError(f"{p}: unsupported map suffix {p.suffix!r} (use "
+                         f"{', '.join(SUFFIXES)})")
+
+
+__all__ = ["CORNER_CUT", "MAP_SUFFIXES", "SUFFIXES", "free_space", "grid_to_domain",
+           "read_domain"]
