@@ -110,8 +110,11 @@ def _polygons(geom: shapely.Geometry) -> list[shapely.Polygon]:
             and not g.is_empty]
 
 
-def _fill_small_holes(poly: shapely.Polygon, min_area: float) -> shapely.Polygon:
-    keep = [r for r in poly.interiors if shapely.Polygon(r).area >= min_area]
+def _fill_small_holes(poly: shapely.Polygon, min_cells: float) -> shapely.Polygon:
+    """Fill the holes below ``min_cells`` (in cell units, where cell areas are exact; the
+    relative slack keeps a hole of exactly the threshold whatever its position)."""
+    keep = [r for r in poly.interiors
+            if shapely.Polygon(r).area >= min_cells * (1 - 1e-9)]
     return shapely.Polygon(poly.exterior, keep)
 
 
@@ -201,8 +204,9 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
         if isinstance(component, str) or point.shape != (2,) or not np.isfinite(point).all():
             raise ParameterError(f"{source}: component must be 'largest' or a point (x, y), "
                                  f"got {component!r}")
-    geom = _to_world(free_space(G, source=source), G.shape[0], h, o, y_down, float(yaw))
-    parts = [_fill_small_holes(p, float(min_hole_area)) for p in _polygons(geom)]
+    cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
+             for p in _polygons(free_space(G, source=source))]
+    parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
     if inflate > 0:
         grown = shapely.buffer(shapely.MultiPolygon(parts), -float(inflate), join_style="mitre")
         parts = _polygons(grown)
