@@ -1,0 +1,438 @@
+"""Moving AI grid benchmarks (Sturtevant 2012): ``.map`` grids and ``.scen`` scenario files.
+
+The formats are those of https://movingai.com/benchmarks/formats.html.
+
+A ``.map`` file opens with the header ``type octile``, ``height H``, ``width W`` and ``map``,
+then holds exactly H rows of W characters; text after the H grid rows is not read (real files
+carry some). Terrain letters:
+
+========  ===============================================  ===============================
+letter    format meaning                                   here
+========  ===============================================  ===============================
+``.``     passable terrain                                 free
+``G``     passable terrain                                 free
+``S``     swamp (passable from regular terrain)            free
+``@``     out of bounds                                    blocked
+``O``     out of bounds                                    blocked
+``T``     trees (unpassable)                               blocked
+``W``     water (traversable, but not passable from        blocked; free with
+          terrain)                                         ``water="passable"``
+========  ===============================================  ===============================
+
+Coordinates: cell ``(x, y)`` is column x, row y of the grid (file line y after ``map``); it
+covers ``[x, x + 1] x [y, y + 1]`` and its centre is ``(x + 0.5, y + 0.5)``. The y axis points
+down, as in the file: (0, 0) is the upper-left corner. Free space is the union of the free
+cells, except that cells touching only at a corner are kept apart (the Moving AI rule that no
+move cuts a corner; see :func:`divroute.maps.raster.grid_to_domain`). Where only one of the two
+cells beside a diagonal move is blocked, Moving AI forbids the move but the continuous domain
+lets a straight segment touch that cell's corner, as any-angle paths do.
+
+A ``.scen`` file opens with ``version 1`` (or ``version 1.0``), then holds one problem per line
+with 9 tab-separated fields: bucket, map, map width, map height, start x, start y, goal x,
+goal y, optimal length. The optimal length is the octile grid distance (diagonal steps cost
+sqrt 2, no corner cutting), so an any-angle path in the continuous domain can be shorter.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..domain import Domain
+from ..errors import InvalidDomainError, ModelFileError, ParameterError
+from .raster import grid_to_domain
+
+#: Terrain letters that are always free, and always blocked; ``W`` depends on ``water=``.
+FREE_TERRAIN = ".GS"
+BLOCKED_TERRAIN = "@OT"
+WATER = "W"
+WATER_RULES = ("blocked", "passable")
+SCENARIO_FIELDS = ("bucket", "map", "map width", "map height", "start x", "start y", "goal x",
+                   "goal y", "optimal length")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MovingAIGrid:
+    """A parsed ``.map`` grid.
+
+    Attributes
+    ----------
+    free : (H, W) ndarray of bool
+        ``free[y, x]`` for cell (x, y): row y, column x; read-only.
+    terrain : (H, W) ndarray of uint8
+        The terrain letters as ASCII codes (``chr(terrain[y, x])`` is the letter); read-only.
+    height, width : int
+        H and W from the header.
+    path : pathlib.Path
+        The file read.
+    """
+
+    free: NDArray[np.bool_]
+    terrain: NDArray[np.uint8]
+    height: int
+    width: int
+    path: Path
+
+    def letter(self, x: int, y: int) -> str:
+        """The terrain letter of cell (x, y) (column x, row y)."""
+        return chr(int(self.terrain[y, x]))
+
+    def __repr__(self) -> str:
+        return (f"MovingAIGrid({self.path.name}: {self.height}x{self.width}, "
+                f"{int(self.free.sum()):,} free cells)")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One problem of a ``.scen`` file.
+
+    Attributes
+    ----------
+    bucket : int
+        The file's bucket (problems of similar optimal length share one).
+    map : str
+        The map named by the file (as written, usually a relative path).
+    width, height : int
+        The map size the problem was made for.
+    start, goal : tuple of float
+        The centres ``(x + 0.5, y + 0.5)`` of the start and goal cells.
+    optimal : float
+        The file's optimal octile length (diagonal steps sqrt 2, no corner cutting).
+    line : int
+        The 1-based line of the file.
+    """
+
+    bucket: int
+    map: str
+    width: int
+    height: int
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    optimal: float
+    line: int
+
+    @property
+    def start_cell(self) -> tuple[int, int]:
+        """(x, y): the start cell's column and row."""
+        return int(self.start[0]), int(self.start[1])
+
+    @property
+    def goal_cell(self) -> tuple[int, int]:
+        """(x, y): the goal cell's column and row."""
+        return int(self.goal[0]), int(self.goal[1])
+
+
+def _read_lines(path: Any, what: str) -> tuple[Path, list[bytes]]:
+    """The file's lines (any of \\n, \\r\\n, \\r ends), or ModelFileError if it cannot be read."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"{what} path must be a str or os.PathLike, got {type(path).__name__}")
+    p = Path(path)
+    if not p.is_file():
+        raise ModelFileError(f"{p}: {what} file not found (or not a regular file)")
+    try:
+        data = p.read_bytes()
+    except OSError as err:
+        raise ModelFileError(f"{p}: cannot read {what} file ({err.strerror})") from None
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    return p, data.splitlines()
+
+
+def _text(p: Path, raw: bytes, lineno: int) -> str:
+    try:
+        return raw.decode("ascii").strip()
+    except UnicodeDecodeError:
+        raise InvalidDomainError(f"{p}:{lineno}: line is not ASCII text") from None
+
+
+def _positive_int(p: Path, lineno: int, key: str, value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise InvalidDomainError(
+            f"{p}:{lineno}: {key} must be a positive integer, got {value!r}") from None
+    if n <= 0:
+        raise InvalidDomainError(f"{p}:{lineno}: {key} must be a positive integer, got {n}")
+    return n
+
+
+def _parse_header(p: Path, lines: list[bytes]) -> tuple[int, int, int]:
+    """``(height, width, index of the first grid line)`` from the header lines."""
+    seen: dict[str, tuple[Any, int]] = {}  # key -> (value, line number)
+    for i, raw in enumerate(lines):
+        lineno = i + 1
+        text = _text(p, raw, lineno)
+        if not text:
+            continue
+        key, value = (text.split(None, 1) + [""])[:2]
+        key = key.lower()
+        if key == "map" and not value:
+            for need in ("type", "height", "width"):
+                if need not in seen:
+                    raise InvalidDomainError(
+                        f"{p}:{lineno}: header has no '{need}' line before 'map'")
+            return seen["height"][0], seen["width"][0], i + 1
+        if key not in ("type", "height", "width"):
+            raise InvalidDomainError(
+                f"{p}:{lineno}: expected a header line 'type octile', 'height H', 'width W' "
+                f"or 'map', got {text[:40]!r}")
+        if key in seen:
+            raise InvalidDomainError(
+                f"{p}:{lineno}: duplicate '{key}' line (first on line {seen[key][1]})")
+        if key == "type" and value != "octile":
+            raise InvalidDomainError(
+                f"{p}:{lineno}: unknown map type {value!r} (only 'octile' is supported)")
+        seen[key] = (value if key == "type" else _positive_int(p, lineno, key, value), lineno)
+    raise InvalidDomainError(
+        f"{p}:{len(lines) + 1}: end of file before the 'map' line (not a Moving AI map?)")
+
+
+def _free_table(water: str) -> NDArray[np.int8]:
+    """Lookup from ASCII code to 1 (free), 0 (blocked) or -1 (not a terrain letter)."""
+    if water not in WATER_RULES:
+        raise ParameterError(f"water must be one of {', '.join(WATER_RULES)}, got {water!r}")
+    table = np.full(256, -1, dtype=np.int8)
+    table[[ord(c) for c in FREE_TERRAIN]] = 1
+    table[[ord(c) for c in BLOCKED_TERRAIN]] = 0
+    table[ord(WATER)] = 1 if water == "passable" else 0
+    return table
+
+
+def read_movingai_grid(path: str | os.PathLike[str], *, water: str = "blocked") -> MovingAIGrid:
+    """Read a Moving AI ``.map`` file into a boolean grid.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    water : {"blocked", "passable"}
+        Whether water cells ``W`` are free. The format calls them "traversable, but not
+        passable from terrain", so by default they are blocked.
+
+    Returns
+    -------
+    MovingAIGrid
+
+    Raises
+    ------
+    ModelFileError
+        The file is missing, not a regular file or unreadable.
+    InvalidDomainError
+        A header line is missing, repeated or unknown, ``type`` is not ``octile``, height or
+        width is not a positive integer, a grid row has the wrong length or an unknown
+        letter, or there are fewer than H rows. The message is ``path:line: problem``.
+    ParameterError
+        ``water`` is not one of the two rules.
+
+    Notes
+    -----
+    The three header lines may come in any order before ``map``. Line ends may be ``\\n``,
+    ``\\r\\n`` or ``\\r``; whitespace at the ends of lines is ignored; nothing after the H
+    grid rows is read.
+    """
+    table = _free_table(water)
+    p, lines = _read_lines(path, "map")
+    H, W, first = _parse_header(p, lines)
+    rows = lines[first:first + H]
+    if len(rows) < H:
+        raise InvalidDomainError(
+            f"{p}:{len(lines) + 1}: end of file after {len(rows)} grid rows, expected "
+            f"height {H}")
+    terrain = np.empty((H, W), dtype=np.uint8)
+    for r, raw in enumerate(rows):
+        lineno = first + r + 1
+        row = raw.strip()
+        if len(row) != W:
+            raise InvalidDomainError(
+                f"{p}:{lineno}: grid row {r} has {len(row)} characters, expected width {W}")
+        terrain[r] = np.frombuffer(row, dtype=np.uint8)
+    free = table[terrain]
+    if (free < 0).any():
+        r, c = (int(v) for v in np.argwhere(free < 0)[0])
+        code = int(terrain[r, c])
+        letter = repr(chr(code)) if 32 <= code < 127 else f"byte 0x{code:02x}"
+        raise InvalidDomainError(
+            f"{p}:{first + r + 1}: unknown terrain {letter} at column {c} of grid row {r} "
+            f"(expected one of {FREE_TERRAIN + BLOCKED_TERRAIN + WATER!r})")
+    free = free.astype(bool)
+    free.flags.writeable = False
+    terrain.flags.writeable = False
+    return MovingAIGrid(free, terrain, H, W, p)
+
+
+def read_movingai_map(
+    path: str | os.PathLike[str],
+    *,
+    water: str = "blocked",
+    simplify: float = 0.0,
+    min_hole_area: float = 0.0,
+    component: Any = "largest",
+    name: str | None = None,
+) -> Domain:
+    """Read a Moving AI ``.map`` file as a polygon domain.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    water : {"blocked", "passable"}
+        See :func:`read_movingai_grid`.
+    simplify : float
+        Boundary simplification tolerance in cells (0 keeps the cell edges exactly).
+    min_hole_area : float
+        Obstacles of smaller area (in cells) are filled in as free space.
+    component : "largest" or (x, y)
+        The connected part of free space to keep: the largest, or the one containing the
+        point (x, y) (in the map's coordinates, below).
+    name : str, optional
+        The domain's name; by default the file's stem.
+
+    Returns
+    -------
+    Domain
+        Cell ``(x, y)`` (column x, row y) is the square ``[x, x + 1] x [y, y + 1]`` with its
+        centre at ``(x + 0.5, y + 0.5)``; y points down, as in the file. Cells touching only
+        at a corner are kept apart, so no path cuts a corner.
+
+    Raises
+    ------
+    ModelFileError, InvalidDomainError, ParameterError
+        As :func:`read_movingai_grid`; InvalidDomainError also when no cell is free.
+    """
+    grid = read_movingai_grid(path, water=water)
+    if not grid.free.any():
+        raise InvalidDomainError(f"{grid.path}: the map has no passable cell")
+    return grid_to_domain(grid.free, cell=1.0, origin=(0.0, 0.0), y_down=True,
+                          simplify=simplify, min_hole_area=min_hole_area, component=component,
+                          name=grid.path.stem if name is None else name, source=str(grid.path))
+
+
+def _parse_version(p: Path, text: str) -> None:
+    key, value = (text.split(None, 1) + [""])[:2]
+    if key.lower() != "version" or not value:
+        raise InvalidDomainError(
+            f"{p}:1: expected 'version 1' on the first line, got {text[:40]!r} "
+            "(not a Moving AI scenario file, or the old version-0 format)")
+    try:
+        ok = float(value) == 1.0
+    except ValueError:
+        ok = False
+    if not ok:
+        raise InvalidDomainError(
+            f"{p}:1: unsupported scenario version {value!r} (only version 1 / 1.0 is read)")
+
+
+def _scenario_field(p: Path, lineno: int, k: int, value: str, kind: type, low: float) -> Any:
+    what = f"{p}:{lineno}: field {k + 1} ({SCENARIO_FIELDS[k]})"
+    try:
+        v = kind(value)
+    except ValueError:
+        noun = "an integer" if kind is int else "a number"
+        raise InvalidDomainError(f"{what} must be {noun}, got {value!r}") from None
+    if not (math.isfinite(v) and v >= low):
+        raise InvalidDomainError(f"{what} must be finite and >= {low:g}, got {value!r}")
+    return v
+
+
+def _parse_scenario(p: Path, lineno: int, text: str) -> Scenario:
+    fields = [f.strip() for f in text.split("\t")]
+    if len(fields) != 9 and len(text.split()) == 9:
+        fields = text.split()  # space-separated, as some hand-made files are
+    if len(fields) != 9:
+        raise InvalidDomainError(
+            f"{p}:{lineno}: expected 9 tab-separated fields ({', '.join(SCENARIO_FIELDS)}), "
+            f"got {len(fields)}")
+    bucket, width, height, sx, sy, gx, gy = (
+        _scenario_field(p, lineno, k, fields[k], int, low)
+        for k, low in ((0, 0), (2, 1), (3, 1), (4, 0), (5, 0), (6, 0), (7, 0)))
+    optimal = _scenario_field(p, lineno, 8, fields[8], float, 0)
+    if not fields[1]:
+        raise InvalidDomainError(f"{p}:{lineno}: field 2 (map) is empty")
+    for k, v, size in ((4, sx, width), (5, sy, height), (6, gx, width), (7, gy, height)):
+        if v >= size:
+            limit = SCENARIO_FIELDS[2 if k in (4, 6) else 3]
+            raise InvalidDomainError(
+                f"{p}:{lineno}: field {k + 1} ({SCENARIO_FIELDS[k]}) is {v}, outside the "
+                f"{limit} {size}")
+    return Scenario(bucket, fields[1], width, height, (sx + 0.5, sy + 0.5), (gx + 0.5, gy + 0.5),
+                    float(optimal), lineno)
+
+
+def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
+    """Read a Moving AI ``.scen`` file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    list of Scenario
+        In file order; start and goal are cell centres ``(x + 0.5, y + 0.5)``.
+
+    Raises
+    ------
+    ModelFileError
+        The file is missing, not a regular file or unreadable.
+    InvalidDomainError
+        The first line is not ``version 1`` / ``version 1.0``, or a line does not have 9
+        fields, or a field is not a number of the right kind and range (bucket >= 0,
+        width and height >= 1, cells inside the stated map size, optimal length >= 0).
+        The message is ``path:line: field k (name) ...``.
+
+    Notes
+    -----
+    Blank lines, whitespace at the ends of lines and ``\\r\\n`` line ends are accepted; a
+    line whose map name has no spaces may also separate its fields by spaces.
+    """
+    p, lines = _read_lines(path, "scenario")
+    texts = [_text(p, raw, i + 1) for i, raw in enumerate(lines)]
+    first = next((i for i, t in enumerate(texts) if t), None)
+    if first is None:
+        raise InvalidDomainError(f"{p}:1: scenario file is empty")
+    if first != 0:
+        raise InvalidDomainError(f"{p}:1: expected 'version 1' on the first line, got a blank line")
+    _parse_version(p, texts[0])
+    return [_parse_scenario(p, i + 1, t) for i, t in enumerate(texts) if i > 0 and t]
+
+
+def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid) -> None:
+    """Raise unless every scenario fits the grid: same size, start and goal cells free.
+
+    Parameters
+    ----------
+    scenarios : iterable of Scenario
+    grid : MovingAIGrid
+
+    Raises
+    ------
+    InvalidDomainError
+        Naming the scenario's line and the first disagreement: another map size (the format
+        would scale the problem; divroute does not), or a start or goal cell that is blocked
+        in ``grid`` (with its terrain letter).
+    """
+    for s in scenarios:
+        if (s.width, s.height) != (grid.width, grid.height):
+            raise InvalidDomainError(
+                f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x height), "
+                f"but {grid.path} is {grid.width}x{grid.height}")
+        for what, (x, y) in (("start", s.start_cell), ("goal", s.goal_cell)):
+            if not grid.free[y, x]:
+                raise InvalidDomainError(
+                    f"scenario on line {s.line}: {what} cell ({x}, {y}) is "
+                    f"{grid.letter(x, y)!r}, blocked in {grid.path}")
+
+
+__all__ = [
+    "MovingAIGrid",
+    "Scenario",
+    "read_movingai_grid",
+    "read_movingai_map",
+    "read_scenarios",
+    "check_scenarios_fit",
+]
