@@ -25,6 +25,7 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
         raise ModelFileError(f"cannot write {path}: directory {directory} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
@@ -39,15 +40,34 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
     return path
 
 
+#: Every archive member carries this timestamp, so equal content gives equal bytes.
+ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def _write_npz(fh, payload: dict) -> None:
+    """An ``.npz`` that `numpy.load` reads, byte-for-byte reproducible: members in the given
+    order, a fixed timestamp and permissions (``numpy.savez`` stamps the current time)."""
+    with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in payload.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def save_npz(path, kind: str, version: int, meta: dict, arrays: dict) -> Path:
-    """Write arrays plus a JSON header ``{"kind", "version", **meta}``, atomically."""
+    """Write arrays plus a JSON header ``{"kind", "version", **meta}``, atomically and
+    deterministically (the same content gives the same bytes)."""
     header = json.dumps({"kind": kind, "version": version, **meta}, sort_keys=True)
     payload = {"__header__": np.array(header), **arrays}
-
-    def write(fh):
-        np.savez_compressed(fh, **payload)
-
-    return atomic_write(path, write)
+    return atomic_write(path, lambda fh: _write_npz(fh, payload))
 
 
 def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:

@@ -12,10 +12,19 @@ from numpy.typing import ArrayLike, NDArray
 from . import __version__
 from .coordinates import COORD_FLOOR, FULL_KERNEL_LIMIT, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
-from .domain import Domain, as_domain
+from .domain import _WKT_TYPES, Domain, as_domain
 from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
 from .laplacian import negative_cotangent_weights
-from .mesh import GUARD_FRACTION, BoundaryLoops, Mesh, mesh_spacing, simplified_loops, triangulate
+from .mesh import (
+    GUARD_FRACTION,
+    MAX_VERTICES,
+    MIN_VERTICES,
+    BoundaryLoops,
+    Mesh,
+    mesh_spacing,
+    simplified_loops,
+    triangulate,
+)
 from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
 from .partition import BASES, RULES, Partition, basis_values, make_partition
 from .progress import as_progress
@@ -28,21 +37,26 @@ MIN_COORDS = 3
 def _resolve_domain(domain) -> Domain:
     """A Domain from a Domain, a gallery name, a file path, or anything :func:`as_domain` takes."""
     if isinstance(domain, (str, Path)) and not str(domain).lstrip().upper().startswith(
-            ("POLYGON", "MULTIPOLYGON", "{")):
+            (*_WKT_TYPES, "{", "[")):
         from . import gallery
+        from .maps import MAP_SUFFIXES, SUFFIXES, read_domain
 
         if isinstance(domain, str) and domain in gallery.names():
             return gallery.get(domain)
-        if not Path(domain).exists():
+        # A missing file with a map suffix is a missing file (ModelFileError, from the reader).
+        if not Path(domain).exists() and Path(domain).suffix.lower() not in SUFFIXES:
             raise ParameterError(
                 f"domain {str(domain)!r} is neither a gallery domain "
                 f"({', '.join(gallery.names())}) nor an existing file")
-        from .maps import MAP_SUFFIXES, read_domain
 
         if Path(domain).suffix.lower() in MAP_SUFFIXES:
             return read_domain(domain)
     return as_domain(domain)
 
+
+#: The keyword options of :meth:`Planner.route`, per method.
+_ROUTE_OPTIONS = {"descent": ("max_steps",), "harmonic": ("variant", "log_space"),
+                  "full": ("memory_limit",)}
 
 #: Coordinates used when ``build`` is given none, and the margin over the loop count.
 DEFAULT_COORDS = 30
@@ -138,6 +152,9 @@ def build(
         raise ParameterError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
     if isinstance(vertices, bool) or not isinstance(vertices, (int, np.integer)):
         raise ParameterError(f"vertices must be an integer, got {vertices!r}")
+    if not MIN_VERTICES <= vertices <= MAX_VERTICES:
+        raise ParameterError(f"vertices must be between {MIN_VERTICES} and {MAX_VERTICES:,}, "
+                             f"got {vertices:,}")
     div = get_divergence(divergence)
     t_start = time.perf_counter()
     spacing = mesh_spacing(dom.area, int(vertices))
@@ -274,7 +291,10 @@ class Planner:
         A single point ``(x, y)`` gives an (n,) vector.  Points outside the mesh raise
         :class:`OutsideDomainError`.
         """
-        P = np.asarray(points, dtype=np.float64)
+        try:
+            P = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"points must be an (N, 2) array of numbers ({exc})") from None
         single = P.ndim == 1
         tri, W = self.mesh.locate(P)
         out = np.einsum("ij,ijk->ik", W, self.coordinates[self.mesh.triangles[tri]])
@@ -288,7 +308,12 @@ class Planner:
             if not 0 <= i < self.n_vertices:
                 raise ParameterError(f"vertex index {i} is out of range 0..{self.n_vertices - 1}")
             return self.coordinates[i]
-        P = np.asarray(target, dtype=np.float64)
+        try:
+            P = np.asarray(target, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"a target is a vertex index or an (x, y) point, got {target!r:.60}"
+            ) from None
         if P.shape != (2,):
             raise ParameterError(
                 f"a target is a vertex index or an (x, y) point, got shape {P.shape}"
@@ -302,7 +327,15 @@ class Planner:
 
         ``what`` names the point in the message (a string, or one name per point).
         """
-        P = np.asarray(point, dtype=np.float64).reshape(-1, 2)
+        try:
+            P = np.asarray(point, dtype=np.float64).reshape(-1, 2)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"expected (x, y) points, got {point!r} ({exc})") from None
+        finite = np.isfinite(P).all(axis=1)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite)[0])
+            name = what if isinstance(what, str) else what[i]
+            raise OutsideDomainError(f"{name} ({P[i, 0]}, {P[i, 1]}) is not a finite point")
         inside = self.domain.contains(P)
         if not np.all(inside):
             i = int(np.flatnonzero(~inside)[0])
@@ -350,7 +383,13 @@ class Planner:
         """The domain grown by 1e-9 of its diameter (rounding on the boundary is inside)."""
         import shapely
 
-        poly = self.domain.to_shapely().buffer(1e-9 * self.domain.diameter)
+        # Buffered at the origin and by at least a few ulps of the coordinates: far from the
+        # origin (offset 1e12, extent 10) GEOS returned an empty polygon for 1e-9 x diameter.
+        lo = np.asarray(self.domain.bounds[:2])
+        grow = max(1e-9 * self.domain.diameter,
+                   8 * np.finfo(np.float64).eps * float(np.abs(self.domain.bounds).max()))
+        poly = shapely.transform(shapely.transform(self.domain.to_shapely(), lambda c: c - lo)
+                                 .buffer(grow), lambda c: c + lo)
         shapely.prepare(poly)
         return poly
 
@@ -400,6 +439,11 @@ class Planner:
         if method not in ROUTE_METHODS:
             raise ParameterError(f"method must be one of {', '.join(ROUTE_METHODS)}, got "
                                  f"{method!r}")
+        unknown = sorted(set(options) - set(_ROUTE_OPTIONS.get(method, ())))
+        if unknown:  # an option the method would ignore (or choke on) is a mistake
+            takes = ", ".join(_ROUTE_OPTIONS.get(method, ())) or "no options"
+            raise ParameterError(f"method {method!r} takes {takes}, got "
+                                 f"{', '.join(map(repr, unknown))}")
         start = self._query_point(start, "start", check=False)
         goal = self._query_point(goal, "goal", check=False)
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
@@ -591,8 +635,7 @@ class Planner:
         ml, ml_off = pack_list(list(self.mesh.loops.loops))
         p = self.partition
         meta = {
-            "params": self.params,
-            "timings": self.timings,
+            "params": self.params,  # no timings: equal models give equal bytes
             "domain_name": d.name,
             "partition_rule": p.rule,
             "mesh_info": _jsonable(self.mesh.info),
