@@ -25,6 +25,7 @@ _LAZY = {
     "Planner": "planner",
     "build": "planner",
     "load": "planner",
+    "load_table": "routing",
     "gallery": None,
 }
 

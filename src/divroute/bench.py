@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import gallery
-from .errors import DivrouteError
+from .errors import DivrouteError, ParameterError
 from .planner import build
 
 METHODS = ("graph", "mesh", "descent", "astar", "dijkstra", "harmonic", "diffusion", "full",
@@ -236,6 +236,10 @@ def run(*, vertices=200_000, coords=30, sites=400, pairs=200, domains=("office",
     ``compare{suffix}.json`` and ``.md`` there (atomically)."""
     from .modelfile import atomic_write
 
+    if isinstance(pairs, bool) or not isinstance(pairs, (int, np.integer)) or pairs < 1:
+        raise ParameterError(f"pairs must be an integer >= 1, got {pairs!r}")
+    if out_dir is not None and Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise ParameterError(f"cannot write to {out_dir}: it is a file, not a folder")
     peer_options = {"pairs": 20, "budget": 1.0}
     if quick:
         vertices, pairs, sites, domains = 5_000, 20, 100, ("office",)

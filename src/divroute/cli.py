@@ -580,6 +580,7 @@ def cmd_check(args) -> int:
 def cmd_export(args) -> int:
     from .planner import load
 
+    _check_output_dir(args.output)
     planner = load(args.model)
     path = planner.export_table(args.output)
     g = planner.graph
@@ -654,6 +655,8 @@ def cmd_demo(args) -> int:
 
     name = args.domain or gallery.DEFAULT
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"cannot write to {out}: it is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     planner = build(name, vertices=args.vertices, coords=args.coords, sites=args.sites,
                     progress=not args.quiet)

@@ -199,6 +199,26 @@ def _terms(div: Divergence, y: NDArray[np.float64], Z: NDArray[np.float64]):
     return T
 
 
+def termwise_distance(div: Divergence | str, y: ArrayLike, Z: ArrayLike) -> NDArray[np.float64]:
+    """``d_f(y, z)`` for every row z of Z, summed from terms that are each >= 0.
+
+    For coordinate vectors that both sum to one, adding ``c (z_j - y_j)`` to every term leaves
+    the sum unchanged; with ``c = -f'(1)`` each term ``y_j f(z_j / y_j) - f'(1) (z_j - y_j)``
+    is non-negative (f is convex with f(1) = 0).  So no cancellation happens, and two vectors
+    that differ only in components far below the float64 resolution of the large ones (1e-25
+    against 0.5) still get a positive distance, accurate to rounding of the small terms.
+    """
+    div = get_divergence(div)
+    y = np.asarray(y, dtype=np.float64)
+    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    if not div.is_divergence:
+        return naive_distance(div, y, Z)
+    slope = float(div.derivative(np.array([1.0]))[0])
+    with np.errstate(all="ignore"):
+        T = _terms(div, y, Z) - slope * (Z - y)
+    return np.maximum(T, 0.0).sum(axis=1)
+
+
 def naive_distance(
     div: Divergence | str,
     y: ArrayLike,
@@ -401,8 +421,9 @@ class FieldEvaluator:
                 remaining &= ~group
         if self.row is not None:
             d += self.row
-        if self.div.name == "l2":
-            np.maximum(d, 0.0, out=d)
+        # Every divergence (and l2) is >= 0: float32 rounding leaves values near the target
+        # at -1e-7 x the largest term, which are clipped to 0.
+        np.maximum(d, 0.0, out=d)
         return d
 
     def __repr__(self) -> str:

@@ -184,8 +184,36 @@ class Mesh:
         tri = Triangulation(self.vertices[:, 0], self.vertices[:, 1], self.triangles)
         return tri.get_trifinder()
 
+    @cached_property
+    def _boundary_edges(self):
+        """Boundary edges (each in one triangle): their STRtree, vertex pairs and triangles."""
+        import shapely
+
+        F = self.triangles
+        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        owner = np.tile(np.arange(len(F)), 3)
+        key = np.sort(E, axis=1)
+        _, inv, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        once = count[inv.ravel()] == 1
+        E, owner = E[once], owner[once]
+        lines = shapely.linestrings(self.vertices[E])
+        return shapely.STRtree(lines), E, owner
+
+    @cached_property
+    def snap_distance(self) -> float:
+        """How far outside its boundary a point may be and still be located: 5 % of the median
+        boundary edge, above the 1 % of the spacing by which the meshed boundary may depart
+        from the domain's (``SIMPLIFY_FRACTION``)."""
+        _, E, _ = self._boundary_edges
+        lengths = np.linalg.norm(self.vertices[E[:, 0]] - self.vertices[E[:, 1]], axis=1)
+        return 0.05 * float(np.median(lengths))
+
     def locate(self, points: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Containing triangle and barycentric weights of many points at once.
+
+        A point outside the mesh but within :attr:`snap_distance` of its boundary (in the
+        domain, in the thin sliver that the meshed boundary cuts off where it simplifies the
+        domain's) is located at its nearest point on the boundary.
 
         Parameters
         ----------
@@ -199,16 +227,33 @@ class Mesh:
         Raises
         ------
         OutsideDomainError
-            If any point is outside the mesh; the message names the first such point.
+            If any point is farther outside the mesh; the message names the first one.
         """
         P = _as_points(points)
         tri = np.asarray(self._trifinder(P[:, 0], P[:, 1]), dtype=np.int64)
         bad = np.flatnonzero(tri < 0)
+        Q = P
         if len(bad):
-            x, y = P[bad[0]]
-            more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
-            raise OutsideDomainError(f"point ({x:.6g}, {y:.6g}) is outside the domain{more}")
-        bary = self.barycentric(P, tri)
+            import shapely
+
+            tree, E, owner = self._boundary_edges
+            near, dist = tree.query_nearest(shapely.points(P[bad]), return_distance=True,
+                                            all_matches=False)
+            far = bad[near[0][dist > self.snap_distance]]
+            if len(far):
+                x, y = P[far[0]]
+                more = f" (and {len(far) - 1} more)" if len(far) > 1 else ""
+                raise OutsideDomainError(f"point ({x:.6g}, {y:.6g}) is outside the domain"
+                                         f"{more}")
+            e = near[1]
+            a, b = self.vertices[E[e, 0]], self.vertices[E[e, 1]]
+            d = b - a
+            t = np.clip(np.einsum("ij,ij->i", P[bad] - a, d) / np.einsum("ij,ij->i", d, d),
+                        0.0, 1.0)
+            Q = P.copy()
+            Q[bad] = a + t[:, None] * d
+            tri[bad] = owner[e]
+        bary = self.barycentric(Q, tri)
         return tri, bary
 
     def barycentric(self, points: ArrayLike, tri: ArrayLike) -> NDArray[np.float64]:
@@ -347,8 +392,9 @@ def triangulate(
         raise ParameterError(f"vertices must be at least {MIN_VERTICES}, got {vertices}")
     if vertices > MAX_VERTICES:
         raise ParameterError(f"vertices must be at most {MAX_VERTICES:,}, got {vertices:,}")
-    if not 0 < min_angle <= 33:
-        raise ParameterError(f"min_angle must be in (0, 33] degrees, got {min_angle}")
+    numeric = isinstance(min_angle, (int, float, np.integer, np.floating))
+    if isinstance(min_angle, bool) or not (numeric and 0 < min_angle <= 33):
+        raise ParameterError(f"min_angle must be in (0, 33] degrees, got {min_angle!r}")
     area = float(domain.area)
     if spacing is None:
         spacing = mesh_spacing(area, vertices)

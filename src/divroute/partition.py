@@ -222,6 +222,9 @@ def basis_values(
     """
     if basis not in BASES:
         raise ParameterError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
+    if width is not None and (isinstance(width, bool) or
+                              not isinstance(width, (int, float, np.integer, np.floating))):
+        raise ParameterError(f"basis width must be a positive number, got {width!r}")
     width = DEFAULT_WIDTH[basis] if width is None else float(width)
     if not (np.isfinite(width) and width > 0):
         raise ParameterError(f"basis width must be a positive number, got {width}")

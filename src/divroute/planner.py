@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from functools import cached_property
 from pathlib import Path
@@ -54,9 +55,38 @@ def _resolve_domain(domain) -> Domain:
     return as_domain(domain)
 
 
+def _check_path(path) -> None:
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"expected a file path, got {type(path).__name__}")
+
+
+def _check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 #: The keyword options of :meth:`Planner.route`, per method.
 _ROUTE_OPTIONS = {"descent": ("max_steps",), "harmonic": ("variant", "log_space"),
                   "full": ("memory_limit",)}
+
+def _check_route_options(method: str, options: dict) -> None:
+    unknown = sorted(set(options) - set(_ROUTE_OPTIONS.get(method, ())))
+    if unknown:  # an option the method would ignore (or choke on) is a mistake
+        takes = ", ".join(_ROUTE_OPTIONS.get(method, ())) or "no options"
+        raise ParameterError(f"method {method!r} takes {takes}, got "
+                             f"{', '.join(map(repr, unknown))}")
+    steps = options.get("max_steps")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
+                              or steps < 1):
+        raise ParameterError(f"max_steps must be None or an integer >= 1, got {steps!r}")
+    if not isinstance(options.get("log_space", True), (bool, np.bool_)):
+        raise ParameterError(f"log_space must be a bool, got {options['log_space']!r}")
+    limit = options.get("memory_limit")
+    if limit is not None and (isinstance(limit, bool) or
+                              not isinstance(limit, (int, float, np.integer, np.floating))):
+        raise ParameterError(f"memory_limit must be None or a number of bytes, got {limit!r}")
+
 
 #: Coordinates used when ``build`` is given none, and the margin over the loop count.
 DEFAULT_COORDS = 30
@@ -155,6 +185,7 @@ def build(
     if not MIN_VERTICES <= vertices <= MAX_VERTICES:
         raise ParameterError(f"vertices must be between {MIN_VERTICES} and {MAX_VERTICES:,}, "
                              f"got {vertices:,}")
+    _check_seed(seed)
     div = get_divergence(divergence)
     t_start = time.perf_counter()
     spacing = mesh_spacing(dom.area, int(vertices))
@@ -374,6 +405,9 @@ class Planner:
         y = self.target_coordinates(target)
         div = self._divergence if divergence is None else get_divergence(divergence)
         pts = np.asarray(points)
+        if pts.dtype.kind in "iu" and pts.size and (pts.min() < 0 or pts.max() >= self.n_vertices):
+            bad = int(pts.min() if pts.min() < 0 else pts.max())
+            raise ParameterError(f"vertex index {bad} is out of range 0..{self.n_vertices - 1}")
         Z = self.coordinates[pts] if pts.dtype.kind in "iu" else self.coordinates_at(pts)
         return naive_distance(div, y, np.atleast_2d(Z), self.partition.segment_lengths)
 
@@ -439,11 +473,7 @@ class Planner:
         if method not in ROUTE_METHODS:
             raise ParameterError(f"method must be one of {', '.join(ROUTE_METHODS)}, got "
                                  f"{method!r}")
-        unknown = sorted(set(options) - set(_ROUTE_OPTIONS.get(method, ())))
-        if unknown:  # an option the method would ignore (or choke on) is a mistake
-            takes = ", ".join(_ROUTE_OPTIONS.get(method, ())) or "no options"
-            raise ParameterError(f"method {method!r} takes {takes}, got "
-                                 f"{', '.join(map(repr, unknown))}")
+        _check_route_options(method, options)
         start = self._query_point(start, "start", check=False)
         goal = self._query_point(goal, "goal", check=False)
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
@@ -481,8 +511,12 @@ class Planner:
         if method == "graph":
             from .routing import route_points
 
-            return route_points(self._require_graph(), self.mesh, start, goal,
-                                self.segments_inside)
+            g = self._require_graph()
+            if not (div is g.divergence or div.transform and div.name == g.divergence.name):
+                raise ParameterError(f"the routing graph was built for divergence "
+                                     f"{g.divergence.name!r}, not {div.name!r}: rebuild it with "
+                                     f"build_graph(m, divergence=...)")
+            return route_points(g, self.mesh, start, goal, self.segments_inside)
         tri, W = self.mesh.locate(np.stack([start, goal]))
         y = np.maximum(W[1] @ self.coordinates[self.mesh.triangles[tri[1]]], COORD_FLOOR)
         engine = self._descent
@@ -579,7 +613,7 @@ class Planner:
         from .routing import make_site_graph
 
         div = self._divergence if divergence is None else get_divergence(divergence)
-        seed = self.params.get("seed", 0) if seed is None else seed
+        seed = self.params.get("seed", 0) if seed is None else _check_seed(seed)
         self.graph = make_site_graph(self.mesh, self.domain, self.coordinates, div, sites,
                                      method=method, seed=seed,
                                      segments_inside=self.segments_inside,
@@ -614,7 +648,8 @@ class Planner:
             if not 0 <= int(p) < g.m:
                 raise ParameterError(f"site index {p} is out of range 0..{g.m - 1}")
             return int(p)
-        return int(np.argmin(np.linalg.norm(g.points - np.asarray(p, float), axis=1)))
+        P = self._query_point(p, "target")  # a point outside would silently pick a site
+        return int(np.argmin(np.linalg.norm(g.points - P, axis=1)))
 
     def export_table(self, path) -> Path:
         """Write the compact routing table (sites, float32 coordinates, CSR adjacency, edge
@@ -667,7 +702,10 @@ class Planner:
                            "graph_polyline_offsets": poly_off,
                            "graph_vertices": g.vertices if g.vertices is not None else
                            np.zeros(0, np.int64)})
-            meta["graph"] = {"divergence": g.divergence.name, "stats": g.stats}
+            # Build times are a run's, not the model's: leaving them out keeps equal models
+            # byte-identical.
+            stats = {k: v for k, v in g.stats.items() if not k.endswith("_seconds")}
+            meta["graph"] = {"divergence": g.divergence.name, "stats": stats}
         return save_npz(path, MODEL_KIND, MODEL_VERSION, meta, arrays)
 
 
@@ -690,7 +728,10 @@ def load(path) -> Planner:
     ------
     ModelFileError
         Missing, empty, truncated, corrupt or foreign files, or another version.
+    ParameterError
+        A path that is not a str or os.PathLike.
     """
+    _check_path(path)
     header, a = load_npz(path, MODEL_KIND, (MODEL_VERSION,))
     require(
         a,
@@ -761,12 +802,21 @@ def load(path) -> Planner:
             gdiv = get_divergence(header.get("graph", {}).get("divergence", "kl"))
             C = np.asarray(a["graph_coords"], np.float32)
             verts = a["graph_vertices"].astype(np.int64)
+            P, E = np.asarray(a["graph_points"], np.float64), a["graph_edges"].astype(np.int64)
+            aug = a["graph_augmented"].astype(bool)
+            polylines = unpack_list(a["graph_polylines"], a["graph_polyline_offsets"])
+            m = len(P)
+            # Edges to sites that do not exist would only fail later, inside a route.
+            if (P.shape != (m, 2) or C.shape != (m, planner.n_coords) or E.ndim != 2
+                    or E.shape[1] != 2 or E.size and (E.min() < 0 or E.max() >= m)
+                    or len(aug) != len(E) or len(polylines) != len(E)
+                    or len(verts) and (len(verts) != m or verts.min() < 0 or verts.max() >= k)):
+                raise ModelFileError(f"{path}: corrupt routing graph (inconsistent array shapes)")
             planner.graph = SiteGraph(
-                np.asarray(a["graph_points"], np.float64), C,
-                site_distances(gdiv, C), a["graph_edges"].astype(np.int64),
-                a["graph_augmented"].astype(bool),
-                unpack_list(a["graph_polylines"], a["graph_polyline_offsets"]), gdiv,
+                P, C, site_distances(gdiv, C), E, aug, polylines, gdiv,
                 verts if len(verts) else None, header.get("graph", {}).get("stats", {}))
+        except ModelFileError:
+            raise
         except (DivrouteError, ValueError, IndexError, KeyError, TypeError) as exc:
             raise ModelFileError(f"{path}: corrupt routing graph ({exc})") from exc
     return planner

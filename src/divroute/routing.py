@@ -4,6 +4,7 @@ values": m x n coordinates plus the adjacency)."""
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -149,7 +150,10 @@ class RoutingTable:
             if not 0 <= int(p) < self.m:
                 raise ParameterError(f"site index {p} is out of range 0..{self.m - 1}")
             return int(p), None
-        P = np.asarray(p, dtype=np.float64)
+        try:
+            P = np.asarray(p, dtype=np.float64)
+        except (TypeError, ValueError):
+            P = np.empty(0)
         if P.shape != (2,) or not np.all(np.isfinite(P)):
             raise ParameterError(f"a route end is a site index or an (x, y) point, got {p!r}")
         return int(np.argmin(np.linalg.norm(self.points - P, axis=1))), P
@@ -191,6 +195,8 @@ def table_from_graph(graph: SiteGraph) -> RoutingTable:
 def load_table(path) -> RoutingTable:
     """Read a routing table written by :meth:`RoutingTable.save` or
     :meth:`divroute.planner.Planner.export_table`."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"expected a file path, got {type(path).__name__}")
     header, a = load_npz(path, TABLE_KIND, (TABLE_VERSION,))
     require(a, path, ["points", "coords", "indptr", "indices", "edges", "polylines",
                       "polyline_offsets"])

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .divergence import Divergence, distance_matrix
+from .divergence import Divergence, distance_matrix, termwise_distance
 from .errors import NoPathError, OutsideDomainError, ParameterError
 
 SITE_METHODS = ("fps", "random")
@@ -186,6 +186,10 @@ class SiteGraph:
                 f"{int(self.augmented.sum())}, max degree={int(self.degree.max(initial=0))})")
 
 
+#: Site distances below this are recomputed term by term (see :func:`site_distances`).
+REFINE_BELOW = 1e-9
+
+
 def site_distances(div: Divergence, coords) -> NDArray[np.float64]:
     """``D[t, s] = d_f(t, s)`` between sites, from their float32 coordinates.
 
@@ -197,6 +201,15 @@ def site_distances(div: Divergence, coords) -> NDArray[np.float64]:
     C = np.asarray(coords, dtype=np.float32).astype(np.float64)
     C /= C.sum(axis=1, keepdims=True)
     D = distance_matrix(div, C)
+    # Strategy: the product form subtracts terms of size ~1 and loses everything below
+    # ~1e-16; two sites whose coordinates differ only in components of 1e-25 (neighbours in a
+    # long corridor, far from every other segment) then come out at 0 or -1e-16. Entries
+    # below REFINE_BELOW are recomputed from non-negative terms, which keeps them.
+    np.fill_diagonal(D, np.inf)
+    rows = np.flatnonzero((D < REFINE_BELOW).any(axis=1))
+    for a in rows:
+        cols = np.flatnonzero(D[a] < REFINE_BELOW)
+        D[a, cols] = termwise_distance(div, C[a], C[cols])
     np.maximum(D, 0.0, out=D)
     np.fill_diagonal(D, 0.0)
     return D
@@ -233,7 +246,11 @@ def delaunay_edges(points: NDArray[np.float64], inside) -> NDArray[np.int64]:
     if len(points) == 2:
         E = np.array([[0, 1]])
     else:
-        tri = Delaunay(points, qhull_options="QJ")
+        # Qhull's joggle is relative to the coordinates' magnitude: far from the origin (offset
+        # 1e8 or more) it fails, so triangulate the points moved to the unit box.
+        lo = points.min(axis=0)
+        tri = Delaunay((points - lo) / max(float(np.ptp(points, axis=0).max()), 1e-300),
+                       qhull_options="QJ")
         F = tri.simplices
         E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
         E.sort(axis=1)
@@ -351,6 +368,9 @@ def check_sites(points, domain) -> NDArray[np.float64]:
         P = np.asarray(points, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"sites must be an (m, 2) array of numbers: {exc}") from exc
+    if P.ndim == 0:
+        raise ParameterError(f"sites must be a number of sites (int >= 2) or an (m, 2) array "
+                             f"of points, got {points!r}")
     if P.ndim != 2 or P.shape[1] != 2:
         raise ParameterError(f"sites must have shape (m, 2), got {P.shape}")
     if len(P) < 2:

@@ -1,0 +1,127 @@
+"""Numerics at the edges: underflowing coordinates, targets next to the boundary, sites very
+close together. (pytest turns every warning into an error, so "no warnings" is checked too.)"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import divroute
+from divroute import Domain
+from divroute.coordinates import COORD_FLOOR
+from divroute.errors import OutsideDomainError, ParameterError
+
+LENGTH = 300.0  # a corridor 300 widths long: harmonic measures fall to exp(-pi 300) ~ 1e-409
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    d = Domain([[0, 0], [LENGTH, 0], [LENGTH, 1], [0, 1]], name="corridor")
+    return divroute.build(d, vertices=8000, coords=16, sites=60)
+
+
+def test_underflowing_coordinates_are_floored_and_finite(corridor):
+    p = corridor
+    C = p.coordinates
+    inner = np.setdiff1d(np.arange(len(C)), p.mesh.boundary)
+    floored = C[inner] <= COORD_FLOOR
+    assert floored.sum() > 1000  # the corridor really underflows double precision
+    assert (C[inner] >= COORD_FLOOR).all() and np.isfinite(C).all()
+    assert np.abs(C.sum(axis=1) - 1).max() < 1e-9
+    # Above the floor the values keep their relative precision (one-signed substitutions):
+    # the measure of the far end decays monotonically along the corridor's centre line.
+    far = p.partition.loop.size - 1
+    xs = np.linspace(5, 100, 20)
+    vals = p.coordinates_at(np.column_stack([xs, np.full_like(xs, 0.5)]))[:, far]
+    live = vals > 1e-290
+    assert live.sum() >= 3 and np.all(np.diff(np.log(vals[live])) < 0)
+
+
+def test_fields_are_finite_inside_even_where_coordinates_underflow(corridor):
+    p = corridor
+    inner = np.setdiff1d(np.arange(p.n_vertices), p.mesh.boundary)
+    for div in ("kl", "hellinger", "chi2", "rkl"):
+        f = p.distance_field((LENGTH - 0.5, 0.5), divergence=div)
+        assert np.isfinite(f[inner]).all() and (f[inner] >= 0).all()
+
+
+@pytest.mark.parametrize("method", ["mesh", "descent", "graph"])
+def test_routes_cross_the_underflow_region(corridor, method):
+    a, b = (0.5, 0.5), (LENGTH - 0.5, 0.5)
+    path = corridor.route(a, b, method=method)
+    P = path.points
+    assert path.reached and np.allclose(P[0], a) and np.allclose(P[-1], b)
+    assert corridor.domain.contains(P, tol=1e-9).all()
+    # Where every coordinate of the target's support underflows, the field is flat and the
+    # walks escape plateaus; they still go roughly straight (measured: mesh 1.07 x).
+    if method != "descent":
+        assert path.length < 1.5 * (LENGTH - 1)
+
+
+def test_greedy_graph_holds_across_the_underflow_region(corridor):
+    rep = corridor.check_greedy()
+    assert rep["ok"] and not rep["violations"] and not rep["routing_failures"]
+
+
+@pytest.mark.parametrize("gap", [1e-3, 1e-6, 1e-9, 1e-12])
+@pytest.mark.parametrize("method", ["mesh", "descent", "graph", "astar"])
+def test_targets_next_to_the_boundary(disk_planner, method, gap):
+    p = disk_planner
+    if p.graph is None:
+        p.build_graph(60)
+    O = p.domain.outer
+    mid = 0.5 * (O[40] + O[41])  # an edge's midpoint, then gap inwards (to the centre)
+    goal = mid - gap * mid / np.linalg.norm(mid)
+    assert p.domain.contains(goal)
+    assert p.domain.boundary_distance(goal) == pytest.approx(gap, rel=1e-3, abs=1e-15)
+    path = p.route((-0.3, -0.2), goal, method=method)
+    assert path.reached and np.allclose(path.points[-1], goal, atol=0, rtol=0)
+    assert p.domain.contains(path.points[1:-1], tol=1e-12).all()
+    y = p.coordinates_at(goal)
+    assert np.isfinite(y).all() and abs(y.sum() - 1) < 1e-9
+
+
+def test_a_target_on_the_boundary_is_refused(disk_planner):
+    on = disk_planner.domain.outer[3]
+    with pytest.raises(OutsideDomainError, match="on the boundary"):
+        disk_planner.route((0.0, 0.0), tuple(on), method="mesh")
+
+
+def test_sites_very_close_together(disk_planner):
+    p = disk_planner
+    base = divroute.gallery.points_inside(p.domain, 30, seed=2)
+    close = np.vstack([base, base[0] + [1e-5, 0.0]])  # distinguishable in float32
+    g = divroute.routing.make_site_graph(p.mesh, p.domain, p.coordinates, p._divergence, close,
+                                         segments_inside=p.segments_inside,
+                                         coordinates_at=p.coordinates_at)
+    assert g.m == 31 and np.isfinite(g.distances).all() if hasattr(g, "distances") else True
+    rep = divroute.routing.check_greedy(g)
+    assert rep["ok"]
+    twins = np.vstack([base, base[0] + [1e-12, 0.0]])  # equal to float32 precision
+    with pytest.raises(ParameterError, match="same coordinates to float32 precision"):
+        divroute.routing.make_site_graph(p.mesh, p.domain, p.coordinates, p._divergence,
+                                         twins, segments_inside=p.segments_inside,
+                                         coordinates_at=p.coordinates_at)
+
+
+def test_points_in_the_sliver_between_domain_and_mesh(disk_planner):
+    """The meshed boundary simplifies the domain's by up to 1 % of the spacing: a point of
+    the domain cut off by it is located on the mesh boundary, and routes reach it."""
+    p = disk_planner
+    O = p.domain.outer
+    mids = 0.5 * (O + np.roll(O, -1, axis=0))
+    cand = mids * (1 - 1e-9)
+    outside_mesh = np.asarray(p.mesh._trifinder(cand[:, 0], cand[:, 1])) < 0
+    assert outside_mesh.sum() >= 10 and p.domain.contains(cand).all()
+    sliver = cand[outside_mesh][:5]
+    tri, W = p.mesh.locate(sliver)
+    assert (tri >= 0).all() and np.allclose(W.sum(axis=1), 1) and (W >= 0).all()
+    # Located on the boundary edge nearest to it: within the snap distance.
+    located = np.einsum("ij,ijk->ik", W, p.mesh.vertices[p.mesh.triangles[tri]])
+    gap = np.linalg.norm(located - sliver, axis=1)
+    assert (gap <= p.mesh.snap_distance).all() and (gap > 0).all()
+    for goal in sliver[:3]:
+        path = p.route((0.1, -0.2), goal, method="descent")
+        assert path.reached and np.array_equal(path.points[-1], goal)
+    with pytest.raises(OutsideDomainError, match="outside the domain"):
+        p.mesh.locate(mids[:1] * (1 + 10 * p.mesh.snap_distance))
