@@ -216,7 +216,19 @@ def mesh_geodesic(mesh, a: int, b: int) -> NDArray[np.int64]:
     """Vertices of the shortest mesh-graph path from vertex a to vertex b."""
     from scipy.sparse.csgraph import dijkstra
 
-    dist, pred = dijkstra(mesh.adjacency, indices=int(a), return_predecessors=True)
+    # Strategy: Dijkstra stopped at a distance limit explores only a ball around a; the paths
+    # inside the limit are exactly those of the full search. Start at twice the straight
+    # distance (plus a few edges) and double until b is reached.
+    A = mesh.adjacency
+    straight = float(np.linalg.norm(mesh.vertices[a] - mesh.vertices[b]))
+    limit = 2.0 * straight + 4.0 * float(A.data.mean())
+    total = float(A.data.sum())
+    while True:
+        dist, pred = dijkstra(A, indices=int(a), return_predecessors=True,
+                              limit=limit if limit < total else np.inf)
+        if np.isfinite(dist[b]) or limit >= total:
+            break
+        limit *= 2.0
     if not np.isfinite(dist[b]):
         raise NoPathError(f"mesh vertices {a} and {b} are not connected")
     path = [int(b)]

@@ -56,11 +56,18 @@ def farthest_point_sites(mesh, domain, m: int) -> NDArray[np.int64]:
     chosen = np.empty(m, dtype=np.int64)
     chosen[0] = first
     dmin = np.linalg.norm(P - P[first], axis=1)
-    # Strategy: one vectorised distance update per new site, O(m k) in all.
+    # Strategy: the new site is the farthest point, at distance r = dmin[nxt] from the others;
+    # only points within r of it can get closer, so a KD-tree ball of radius r bounds each
+    # update. Balls shrink as sites fill the domain: ~k/m points each instead of k, with
+    # exactly the values (hence the sites) of the update over all points.
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(P)
     for i in range(1, m):
         nxt = int(np.argmax(dmin))
         chosen[i] = nxt
-        np.minimum(dmin, np.linalg.norm(P - P[nxt], axis=1), out=dmin)
+        near = np.asarray(tree.query_ball_point(P[nxt], r=float(dmin[nxt])), dtype=np.int64)
+        dmin[near] = np.minimum(dmin[near], np.linalg.norm(P[near] - P[nxt], axis=1))
     return cand[chosen]
 
 
