@@ -654,6 +654,9 @@ def cmd_demo(args) -> int:
     from .planner import build
 
     name = args.domain or gallery.DEFAULT
+    if name not in gallery.names():
+        raise ParameterError(f"--domain must be a gallery domain ({', '.join(gallery.names())})"
+                             f", got {name!r}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"cannot write to {out}: it is a file, not a folder")

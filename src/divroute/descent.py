@@ -111,9 +111,9 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
             u = indices[p]
             seen[u] = epoch
             parent[u] = cur
-            du = ev(u)
-            if du < np.inf:
-                heapq.heappush(heap, (du, u))
+            # Boundary vertices (d = inf) are searched through too, last: across a corridor
+            # one triangle wide, interior vertices are joined only through them.
+            heapq.heappush(heap, (ev(u), u))
         found = -1
         while len(heap) > 0:
             d, v = heapq.heappop(heap)
@@ -126,9 +126,7 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
                 if seen[u] != epoch:
                     seen[u] = epoch
                     parent[u] = v
-                    du = ev(u)
-                    if du < np.inf:
-                        heapq.heappush(heap, (du, u))
+                    heapq.heappush(heap, (ev(u), u))
         if found < 0:
             break
         chain = [found]
@@ -182,8 +180,7 @@ def greedy_walk_reference(neighbours, distance, starts, goals) -> tuple[list[int
         heap = []
         for u in neighbours(cur):
             parent[u] = cur
-            if d(u) < np.inf:
-                heapq.heappush(heap, (d(u), u))
+            heapq.heappush(heap, (d(u), u))
         found = -1
         while heap:
             dv, v = heapq.heappop(heap)
@@ -193,8 +190,7 @@ def greedy_walk_reference(neighbours, distance, starts, goals) -> tuple[list[int
             for u in neighbours(v):
                 if u not in parent:
                     parent[u] = v
-                    if d(u) < np.inf:
-                        heapq.heappush(heap, (d(u), u))
+                    heapq.heappush(heap, (d(u), u))
         if found < 0:
             break
         chain = [found]

@@ -47,7 +47,7 @@ def _as_xy(obj: Any, what: str, item: str, exc: type[Exception]) -> NDArray[np.f
         raw = np.asarray(obj)
         ok = raw.dtype.kind in "iufO" and raw.ndim == 2 and raw.shape[1] == 2
         P = np.array(raw, dtype=np.float64) if ok else None
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:  # OverflowError: an int > 1e308
         raise exc(f"{what} is not a (n, 2) array of numbers ({err})") from None
     if P is None:
         raise exc(f"{what} must be a (n, 2) array of numbers, got shape {raw.shape} ({raw.dtype})")
@@ -563,8 +563,8 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
 def _drop_altitude(ring: Any) -> Any:
     try:
         A = np.asarray(ring, dtype=np.float64)
-    except (TypeError, ValueError):
-        return ring  # Domain reports the bad shape
+    except (TypeError, ValueError, OverflowError):
+        return ring  # Domain reports the bad shape (or the int beyond float range)
     return A[:, :2] if A.ndim == 2 and A.shape[1] > 2 else ring
 
 

@@ -88,10 +88,11 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
         raise ModelFileError(f"{path}: is a directory, not a {kind} file")
     if path.stat().st_size == 0:
         raise ModelFileError(f"{path}: the file is empty")
+    if not zipfile.is_zipfile(path):
+        raise ModelFileError(f"{path}: unreadable or truncated {kind} file (not an .npz "
+                             "archive)")
     try:
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-            if not hasattr(z, "files"):
-                raise ModelFileError(f"{path}: not a divroute {kind} file (not an .npz archive)")
             names = list(z.files)
             if "__header__" not in names:
                 raise ModelFileError(f"{path}: not a divroute {kind} file (no header)")

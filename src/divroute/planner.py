@@ -40,7 +40,7 @@ def _resolve_domain(domain) -> Domain:
     if isinstance(domain, (str, Path)) and not str(domain).lstrip().upper().startswith(
             (*_WKT_TYPES, "{", "[")):
         from . import gallery
-        from .maps import MAP_SUFFIXES, SUFFIXES, read_domain
+        from .maps import SUFFIXES, read_domain
 
         if isinstance(domain, str) and domain in gallery.names():
             return gallery.get(domain)
@@ -49,9 +49,8 @@ def _resolve_domain(domain) -> Domain:
             raise ParameterError(
                 f"domain {str(domain)!r} is neither a gallery domain "
                 f"({', '.join(gallery.names())}) nor an existing file")
-
-        if Path(domain).suffix.lower() in MAP_SUFFIXES:
-            return read_domain(domain)
+        if Path(domain).suffix.lower() in SUFFIXES:
+            return read_domain(domain)  # multi-part polygons: the largest part, as in the CLI
     return as_domain(domain)
 
 
@@ -69,6 +68,7 @@ def _check_seed(seed) -> int:
 #: The keyword options of :meth:`Planner.route`, per method.
 _ROUTE_OPTIONS = {"descent": ("max_steps",), "harmonic": ("variant", "log_space"),
                   "full": ("memory_limit",)}
+
 
 def _check_route_options(method: str, options: dict) -> None:
     unknown = sorted(set(options) - set(_ROUTE_OPTIONS.get(method, ())))
@@ -754,6 +754,11 @@ def load(path) -> Planner:
             "coordinates",
         ],
     )
+    # A member that is not .npy data arrives as bytes; complex or string arrays would be cast
+    # (with a numpy warning) into nonsense.  Every model array is real: bool, int or float.
+    odd = [n for n, v in a.items() if not isinstance(v, np.ndarray) or v.dtype.kind not in "biuf"]
+    if odd:
+        raise ModelFileError(f"{path}: corrupt model ({odd[0]} is not an array of real numbers)")
     try:
         holes = unpack_list(a["domain_holes"], a["domain_hole_offsets"])
         domain = Domain(a["domain_outer"], holes, name=header.get("domain_name"))
@@ -810,8 +815,9 @@ def load(path) -> Planner:
             if (P.shape != (m, 2) or C.shape != (m, planner.n_coords) or E.ndim != 2
                     or E.shape[1] != 2 or E.size and (E.min() < 0 or E.max() >= m)
                     or len(aug) != len(E) or len(polylines) != len(E)
-                    or len(verts) and (len(verts) != m or verts.min() < 0 or verts.max() >= k)):
-                raise ModelFileError(f"{path}: corrupt routing graph (inconsistent array shapes)")
+                    or len(verts) and (len(verts) != m or verts.min() < 0 or verts.max() >= k)
+                    or not (np.isfinite(C).all() and (C >= 0).all() and (C.sum(axis=1) > 0).all())):
+                raise ModelFileError(f"{path}: corrupt routing graph (inconsistent arrays)")
             planner.graph = SiteGraph(
                 P, C, site_distances(gdiv, C), E, aug, polylines, gdiv,
                 verts if len(verts) else None, header.get("graph", {}).get("stats", {}))

@@ -244,14 +244,16 @@ def read_movingai_grid(path: str | os.PathLike[str], *, water: str = "blocked") 
         raise InvalidDomainError(
             f"{p}:{len(lines) + 1}: end of file after {len(rows)} grid rows, expected "
             f"height {H}")
-    terrain = np.empty((H, W), dtype=np.uint8)
+    grid = []
     for r, raw in enumerate(rows):
         lineno = first + r + 1
         row = raw.strip()
         if len(row) != W:
             raise InvalidDomainError(
                 f"{p}:{lineno}: grid row {r} has {len(row)} characters, expected width {W}")
-        terrain[r] = np.frombuffer(row, dtype=np.uint8)
+        grid.append(row)
+    # Made from the checked rows: a huge width in the header allocates nothing.
+    terrain = np.frombuffer(b"".join(grid), dtype=np.uint8).reshape(H, W).copy()
     free = table[terrain]
     if (free < 0).any():
         r, c = (int(v) for v in np.argwhere(free < 0)[0])
