@@ -660,9 +660,9 @@ def cmd_demo(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"cannot write to {out}: it is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
     planner = build(name, vertices=args.vertices, coords=args.coords, sites=args.sites,
                     progress=not args.quiet)
+    out.mkdir(parents=True, exist_ok=True)  # after the build: a refused build leaves nothing
     import matplotlib
 
     matplotlib.use("Agg")
