@@ -92,12 +92,20 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
         raise ModelFileError(f"{path}: unreadable or truncated {kind} file (not an .npz "
                              "archive)")
     try:
-        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-            names = list(z.files)
-            if "__header__" not in names:
+        with zipfile.ZipFile(path) as zf:
+            members = {}
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    raise ModelFileError(f"{path}: not a divroute {kind} file (member "
+                                         f"{info.filename[:40]!r} is not an array)")
+                members[info.filename[:-4]] = info
+            if "__header__" not in members:
                 raise ModelFileError(f"{path}: not a divroute {kind} file (no header)")
-            header = json.loads(str(z["__header__"][()]))
-            arrays = {name: z[name] for name in names if name != "__header__"}
+            arrays = {name: _read_member(zf, info) for name, info in members.items()}
+        head = arrays.pop("__header__")
+        if head.shape != () or head.dtype.kind != "U":
+            raise ValueError("the header is not a text scalar")
+        header = json.loads(str(head[()]))
     except ModelFileError:
         raise
     except (
@@ -106,10 +114,14 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
         EOFError,
         ValueError,
         KeyError,
+        TypeError,
+        SyntaxError,
+        Warning,
         json.JSONDecodeError,
         zlib_error(),
     ) as exc:
-        raise ModelFileError(f"{path}: unreadable or truncated {kind} file ({exc})") from exc
+        raise ModelFileError(f"{path}: unreadable or truncated {kind} file (corrupt: {exc})"
+                             ) from exc
     if not isinstance(header, dict) or header.get("kind") != kind:
         got = header.get("kind") if isinstance(header, dict) else None
         raise ModelFileError(f"{path}: not a divroute {kind} file (it holds {got!r})")
@@ -119,6 +131,33 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
             f"supported (this divroute reads {', '.join(map(str, versions))})"
         )
     return header, arrays
+
+
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
+    """One ``.npy`` member, refusing object arrays (never unpickled) and headers that claim
+    more data than the member holds (which numpy would try to allocate up front)."""
+    import tokenize
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's Python 2 header fallback warns: refuse
+        try:
+            with zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                               else np.lib.format.read_array_header_2_0)
+                shape, _, dtype = read_header(fh)
+        except tokenize.TokenError as exc:
+            raise ValueError(f"member {info.filename}: garbled array header ({exc})") from None
+        if dtype.hasobject:
+            raise ValueError(f"member {info.filename} holds Python objects: Object arrays "
+                             "cannot be loaded, since divroute never unpickles")
+        need = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if need > info.file_size:
+            raise ValueError(f"member {info.filename} claims {need:,} bytes but holds "
+                             f"{info.file_size:,}")
+        with zf.open(info) as fh:
+            return np.lib.format.read_array(fh, allow_pickle=False)
 
 
 def zlib_error():
