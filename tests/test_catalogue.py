@@ -995,7 +995,7 @@ def test_cli_failure_exits_1(files, maps, tmp_path, capsys, argv, match):
     argv = _fill(argv, files, maps, tmp_path)
     code, _, err = run([*argv, "--quiet"], capsys)
     assert_cli_error(code, err, 1, match.format(dir=files["dir"]))
-    for name in ("x.npz", "t.npz", "f.png", "f.gif", "bench", "demo"):  # no output, not even partial
+    for name in ("x.npz", "t.npz", "f.png", "f.gif", "bench", "demo"):  # nothing, not even partial
         assert not (tmp_path / name).exists(), name
 
 

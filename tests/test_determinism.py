@@ -81,3 +81,10 @@ def test_repeated_routes_are_identical(holes5, method):
         assert np.array_equal(first.points, again.points)
         assert (first.evaluated, first.hops, first.stuck) == (again.evaluated, again.hops,
                                                               again.stuck)
+
+
+def test_round_trip_with_a_graph_is_byte_identical(tmp_path):
+    p = divroute.build("disk", vertices=1500, coords=8, sites=30)
+    p.save(tmp_path / "one.npz")
+    divroute.load(tmp_path / "one.npz").save(tmp_path / "two.npz")
+    assert _digest(tmp_path / "one.npz") == _digest(tmp_path / "two.npz")

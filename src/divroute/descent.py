@@ -252,6 +252,8 @@ class MeshDescent:
         (vertices, evaluated, stuck)."""
         goals = np.asarray(goals, dtype=np.int64)
         starts = np.atleast_1d(np.asarray(starts, dtype=np.int64))
+        if not len(starts):  # the kernel would read starts[0] out of bounds (a segfault)
+            raise NoPathError("the greedy walk has no start vertex")
         if div.transform is None or np.any(y <= 0):
             path, ev, stuck = greedy_walk_reference(
                 lambda v: self.neighbours(v).tolist(),
@@ -290,10 +292,13 @@ class MeshDescent:
         return [V[c][None], goal]
 
     def _ring_vertices(self, tri: int) -> NDArray[np.int64]:
-        """Interior vertices adjacent to (or of) the triangle's corners."""
+        """Interior vertices adjacent to (or of) the triangle's corners; the corners themselves
+        where there are none (in a corridor about one triangle wide every vertex near it is on
+        the boundary, and the walk needs somewhere to start and end)."""
         V = self.mesh.triangles[tri]
         ring = np.unique(np.concatenate([V] + [self.neighbours(v) for v in V]))
-        return ring[~self.mesh.is_boundary[ring]]
+        inner = ring[~self.mesh.is_boundary[ring]]
+        return inner if len(inner) else V.astype(np.int64)
 
     def route_mesh(self, div: Divergence, y: NDArray[np.float64], start_point, goal_point,
                    start_tri: int, goal_tri: int, segment_inside) -> PathResult:
@@ -306,7 +311,10 @@ class MeshDescent:
         if not reached:
             raise NoPathError(f"no path on the mesh from {tuple(start_point)} to "
                               f"{tuple(goal_point)}: they are not connected")
-        pts = [np.asarray(start_point, float)[None], self.mesh.vertices[verts]]
+        # The walk may start on a vertex next to the start's triangle, not of it: the first
+        # leg, like the last, goes through a corner when the straight one would leave.
+        first = self._final_leg(int(verts[0]), start_tri, start_point, segment_inside)[::-1]
+        pts = [*first, self.mesh.vertices[verts]]
         pts += self._final_leg(verts[-1], goal_tri, goal_point, segment_inside)
         P = np.concatenate(pts)
         return PathResult(P, polyline_length(P), len(verts) - 1, evaluated, stuck,
@@ -391,11 +399,13 @@ class MeshDescent:
             stuck += 1
             z = pts[-1]
             starts = self._end_vertices(last_tri)
-            pts.append(V[starts[int(np.argmin(np.linalg.norm(V[starts] - z, axis=1)))]])
             goals = self._ring_vertices(goal_tri)
             verts, ev, st = self.walk(div, y, starts, goals)
             evaluated += ev
             stuck += st
+            # From z to the walk's first vertex, through a corner of z's triangle if need be.
+            lead = self._final_leg(int(verts[0]), last_tri, z, segment_inside)[::-1][1:]
+            pts.extend(p[0] for p in lead)
             pts.extend(V[verts])
             pts.extend(p[0] for p in self._final_leg(verts[-1], goal_tri, goal, segment_inside))
             reached = int(verts[-1]) in set(goals.tolist())

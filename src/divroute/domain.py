@@ -426,6 +426,8 @@ class Domain:
                     f"GeoJSON text is not valid JSON: {err.msg} (line {err.lineno}, "
                     f"column {err.colno})"
                 ) from None
+            except RecursionError:  # json's C decoder recurses once per nested [ or {
+                raise InvalidDomainError("GeoJSON text is nested too deeply to parse") from None
         if not isinstance(obj, dict):
             raise InvalidDomainError(f"expected a GeoJSON object (dict), got {type(obj).__name__}")
         parts, name, what = _geojson_parts(obj, name)
@@ -543,6 +545,9 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
             name = props["name"]
         if not isinstance(obj.get("geometry"), dict):
             raise InvalidDomainError("GeoJSON Feature has no geometry object")
+        inner = obj["geometry"].get("type")
+        if inner in ("Feature", "FeatureCollection"):  # else nesting recurses without bound
+            raise InvalidDomainError(f"GeoJSON Feature's geometry is a {inner}, not a geometry")
         return _geojson_parts(obj["geometry"], name)
     if typ not in _POLYGONAL:
         raise InvalidDomainError(

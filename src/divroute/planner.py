@@ -696,12 +696,15 @@ class Planner:
         if self.graph is not None:
             g = self.graph
             poly, poly_off = pack_list([np.asarray(q) for q in g.polylines])
-            arrays.update({"graph_points": g.points, "graph_coords": g.coords,
-                           "graph_edges": g.edges, "graph_augmented": g.augmented,
+            # Fixed dtypes, as load() makes them: a loaded and re-saved model is identical.
+            arrays.update({"graph_points": np.asarray(g.points, np.float64),
+                           "graph_coords": np.asarray(g.coords, np.float32),
+                           "graph_edges": np.asarray(g.edges, np.int64),
+                           "graph_augmented": np.asarray(g.augmented, bool),
                            "graph_polylines": np.asarray(poly, float).reshape(-1, 2),
                            "graph_polyline_offsets": poly_off,
-                           "graph_vertices": g.vertices if g.vertices is not None else
-                           np.zeros(0, np.int64)})
+                           "graph_vertices": np.asarray(g.vertices, np.int64)
+                           if g.vertices is not None else np.zeros(0, np.int64)})
             # Build times are a run's, not the model's: leaving them out keeps equal models
             # byte-identical.
             stats = {k: v for k, v in g.stats.items() if not k.endswith("_seconds")}
@@ -733,6 +736,9 @@ def load(path) -> Planner:
     """
     _check_path(path)
     header, a = load_npz(path, MODEL_KIND, (MODEL_VERSION,))
+    for key in ("params", "timings", "mesh_info", "graph"):
+        if not isinstance(header.get(key, {}), dict):
+            raise ModelFileError(f"{path}: corrupt model header ({key} is not a mapping)")
     require(
         a,
         path,
@@ -767,7 +773,11 @@ def load(path) -> Planner:
         la = unpack_list(a["loop_arclength"], a["loop_offsets"])
         info = dict(header.get("mesh_info", {}))
         if "sharp_corners" in info:
-            info["sharp_corners"] = np.asarray(info["sharp_corners"], dtype=np.int64)
+            sharp = info["sharp_corners"]
+            if not isinstance(sharp, list) or not all(type(v) is int for v in sharp):
+                raise ModelFileError(f"{path}: corrupt model (sharp_corners is not a list of "
+                                     "vertex indices)")
+            info["sharp_corners"] = np.asarray(sharp, dtype=np.int64)
         mesh = Mesh(
             np.asarray(a["vertices"], np.float64),
             np.asarray(a["triangles"], np.int64),
@@ -795,11 +805,13 @@ def load(path) -> Planner:
             raise ModelFileError(f"{path}: corrupt model (inconsistent array shapes)")
     except ModelFileError:
         raise
-    except (DivrouteError, ValueError, IndexError, TypeError, KeyError) as exc:
+    except (DivrouteError, ValueError, IndexError, TypeError, KeyError, OverflowError) as exc:
         raise ModelFileError(f"{path}: corrupt model ({exc})") from exc
-    planner = Planner(
-        domain, mesh, part, Phi, params=header.get("params", {}), timings=header.get("timings", {})
-    )
+    try:
+        planner = Planner(domain, mesh, part, Phi, params=header.get("params", {}),
+                          timings=header.get("timings", {}))
+    except DivrouteError as exc:  # e.g. an unknown divergence in params
+        raise ModelFileError(f"{path}: corrupt model ({exc})") from exc
     if "graph_points" in a:
         from .sitegraph import SiteGraph, site_distances
 

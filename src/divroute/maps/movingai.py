@@ -336,8 +336,12 @@ def _scenario_field(p: Path, lineno: int, k: int, value: str, kind: type, low: f
     except ValueError:
         noun = "an integer" if kind is int else "a number"
         raise InvalidDomainError(f"{what} must be {noun}, got {value!r}") from None
-    if not (math.isfinite(v) and v >= low):
-        raise InvalidDomainError(f"{what} must be finite and >= {low:g}, got {value!r}")
+    # An int beyond 2**53 would overflow (or round) as the float cell centre it becomes.
+    finite = v < 2**53 if kind is int else math.isfinite(v)
+    if not (finite and v >= low):
+        bound = " and below 2**53" if kind is int and v >= 2**53 else ""
+        raise InvalidDomainError(
+            f"{what} must be finite and >= {low:g}{bound}, got {value[:40]!r}")
     return v
 
 
