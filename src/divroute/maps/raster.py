@@ -131,6 +131,21 @@ def _to_world(geom: shapely.Geometry, H: int, cell: float, origin: tuple[float, 
     return shapely.transform(geom, f)
 
 
+def check_component(component: Any, *, source: str = "") -> NDArray[np.float64] | None:
+    """``component`` as None ("largest") or a finite point; ParameterError otherwise."""
+    if isinstance(component, str) and component == "largest":
+        return None
+    try:
+        point = np.asarray(component, dtype=np.float64)
+    except (TypeError, ValueError):
+        point = np.empty(0)
+    if isinstance(component, str) or point.shape != (2,) or not np.isfinite(point).all():
+        where = f"{source}: " if source else ""
+        raise ParameterError(f"{where}component must be 'largest' or a world point (x, y), "
+                             f"got {component!r}")
+    return point
+
+
 def _check_options(cell: Any, origin: Any, yaw: Any, simplify: Any, min_hole_area: Any,
                    inflate: Any, source: str) -> tuple[float, tuple[float, float]]:
     for key, val in (("cell", cell), ("yaw", yaw), ("simplify", simplify),
@@ -195,15 +210,7 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
     """
     G = _as_grid(free, source)
     h, o = _check_options(cell, origin, yaw, simplify, min_hole_area, inflate, source)
-    point = None
-    if not (isinstance(component, str) and component == "largest"):
-        try:
-            point = np.asarray(component, dtype=np.float64)
-        except (TypeError, ValueError):
-            point = np.empty(0)
-        if isinstance(component, str) or point.shape != (2,) or not np.isfinite(point).all():
-            raise ParameterError(f"{source}: component must be 'largest' or a point (x, y), "
-                                 f"got {component!r}")
+    point = check_component(component, source=source)
     cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
              for p in _polygons(free_space(G, source=source))]
     parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
@@ -233,4 +240,4 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
                                  ) from None
 
 
-__all__ = ["CORNER_CUT", "free_space", "grid_to_domain"]
+__all__ = ["CORNER_CUT", "check_component", "free_space", "grid_to_domain"]

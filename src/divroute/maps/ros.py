@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..domain import Domain
 from ..errors import DivrouteError, InvalidDomainError, ModelFileError, ParameterError
-from .raster import grid_to_domain
+from .raster import check_component, grid_to_domain
 
 #: The map modes of map_server, the first is the default.
 MODES = ("trinary", "scale", "raw")
@@ -329,7 +329,7 @@ def read_ros_map(
     _check_length("inflate", inflate, optional=False)
     _check_length("simplify", simplify, optional=True)
     _check_length("min_hole_area", min_hole_area, optional=True)
-    _check_component(component)
+    check_component(component)
     if name is not None and not isinstance(name, str):
         raise ParameterError(f"name must be a str or None, got {type(name).__name__}")
     grid = read_ros_grid(path)
@@ -576,18 +576,6 @@ def _check_length(key: str, value: Any, *, optional: bool) -> None:
     if isinstance(value, (bool, np.bool_)) or not numeric or not 0 <= value < math.inf:
         expected = "None or a finite number >= 0" if optional else "a finite number >= 0"
         raise ParameterError(f"{key} must be {expected}, got {value!r}")
-
-
-def _check_component(component: Any) -> None:
-    if isinstance(component, str) and component == "largest":
-        return
-    try:
-        point = np.asarray(component, dtype=np.float64)
-    except (TypeError, ValueError):
-        point = np.empty(0)
-    if isinstance(component, str) or point.shape != (2,) or not np.isfinite(point).all():
-        raise ParameterError(f"component must be 'largest' or a world point (x, y), got "
-                             f"{component!r}")
 
 
 __all__ = ["MODES", "REQUIRED_KEYS", "UNKNOWN_AS", "RosGrid", "classify_pixels",
