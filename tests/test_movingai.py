@@ -472,3 +472,28 @@ def test_cli_scen_with_saved_model(arena, arena_planner, tmp_path, capsys):
     assert report["total"]["success_rate"] == 1.0 and report["sites"] == arena_planner.graph.m
     assert main(["scen", str(tmp_path / "none.map"), str(arena["scen"])]) == 1
     assert "none.map: map file not found" in capsys.readouterr().err
+
+
+def test_cli_scen_routes_every_free_component(tmp_path, capsys):
+    """A map of two closed rooms: each scenario is routed in the room that holds it, so every
+    one succeeds (the optima from the octile reference)."""
+    from divroute.cli import main
+
+    rows = ["@" * 24] + ["@" + "." * 10 + "@" + "." * 11 + "@"] * 10 + ["@" * 24]
+    rows[5] = rows[5][:16] + "@.@" + rows[5][19:]  # pillars in the right room
+    path = write_map(tmp_path / "rooms.map", rows)
+    free = np.array([[c == "." for c in r] for r in rows])
+    problems = []
+    for (sx, sy), (gx, gy) in [((1, 1), (10, 10)), ((2, 9), (9, 2)), ((12, 1), (22, 10)),
+                               ((13, 10), (21, 1)), ((12, 5), (22, 5))]:
+        dist, _ = octile_distances(free, (sx, sy))
+        assert np.isfinite(dist[gy, gx])
+        problems.append((int(dist[gy, gx] // 4), (sx, sy), (gx, gy), float(dist[gy, gx])))
+    scen = write_scen(tmp_path / "rooms.map.scen", "rooms.map", (24, 12), problems)
+    for method in ("graph", "mesh"):
+        code = main(["scen", str(path), str(scen), "--method", method, "--vertices", "6000",
+                     "--sites", "60", "--json", "-q"])
+        report = json.loads(capsys.readouterr().out)
+        assert code == 0 and report["components"] == 2, report
+        assert report["total"]["success_rate"] == 1.0 and not report["failures"]
+        assert 0.9 < report["total"]["ratio_min"] <= report["total"]["ratio_max"] < 1.6

@@ -175,3 +175,15 @@ def test_read_domain_polygon_files_inflate_and_suffixes(tmp_path):
         read_domain(tmp_path / "hall.txt")
     with pytest.raises(ParameterError, match="inflate must be a finite number >= 0"):
         read_domain(path, inflate=-1)
+
+
+def test_grid_to_domains_one_union_for_many_points():
+    from divroute.maps import raster
+
+    G = room(10, 21)
+    G[:, 10] = False  # two rooms
+    pts = [(5.0, 5.0), (15.0, 5.0), (3.0, 3.0), (10.5, 5.0)]
+    a, b, c, none = raster.grid_to_domains(G, pts, y_down=True)
+    assert a is c and a is not b and none is None
+    assert a.contains((5.0, 5.0)) and b.contains((15.0, 5.0)) and not a.contains((15.0, 5.0))
+    assert a == grid_to_domain(G, y_down=True, component=(5.0, 5.0))

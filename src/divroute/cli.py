@@ -601,17 +601,25 @@ def cmd_scen(args) -> int:
     if suffix == ".npz":
         planner = load(args.map)
     elif suffix == ".map":
-        from .maps.movingai import read_movingai_map
+        from .maps.movingai import scenario_domains
 
         check_scenarios_fit(scenarios, read_movingai_grid(args.map, water=args.water))
-        domain = read_movingai_map(args.map, water=args.water)
-        planner = build(domain, vertices=args.vertices, coords=args.coords,
-                        sites=args.sites if args.method == "graph" else None,
-                        progress=not args.quiet)
+        domains = scenario_domains(args.map, scenarios, water=args.water)
+        if not domains:
+            raise ParameterError(f"{args.scen}: no scenario starts in a free component")
+        # One planner per component that holds a start, the vertices and sites shared by area
+        # (a map's free space is often several islands or closed rooms).
+        area = sum(d.area for d in domains)
+        planner = []
+        for d in domains:
+            share = d.area / area
+            graph = max(10, round(args.sites * share)) if args.method == "graph" else None
+            planner.append(build(d, vertices=max(2000, round(args.vertices * share)),
+                                 coords=args.coords, sites=graph, progress=not args.quiet))
     else:
         raise ParameterError(f"MAP_OR_MODEL must be a Moving AI .map or a model .npz, got "
                              f"{args.map}")
-    if args.method == "graph" and planner.graph is None:
+    if args.method == "graph" and not isinstance(planner, list) and planner.graph is None:
         planner.build_graph(args.sites)
     report = run_scenarios(planner, scenarios, method=args.method,
                            divergence=args.divergence, progress=not args.quiet)

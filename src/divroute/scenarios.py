@@ -93,8 +93,17 @@ def _route_one(planner: Planner, s: Scenario, method: str, divergence: Any) -> d
             "reason": problem}
 
 
+def _planner_for(planners: Sequence[Planner], s: Scenario) -> Planner:
+    """The planner whose domain holds the scenario's start (the first one otherwise, where
+    the query then fails with the reason)."""
+    for p in planners:
+        if p.domain.contains(s.start):
+            return p
+    return planners[0]
+
+
 def run_scenarios(
-    planner: Planner,
+    planner: Planner | Sequence[Planner],
     scenarios: Iterable[Scenario],
     *,
     method: str = "graph",
@@ -106,10 +115,12 @@ def run_scenarios(
 
     Parameters
     ----------
-    planner : Planner
+    planner : Planner, or a sequence of them
         Built on the scenarios' map (for example from
         :func:`divroute.maps.movingai.read_movingai_map`), with a routing graph for
-        ``method="graph"``.
+        ``method="graph"``; or one planner per free component of the map
+        (:func:`divroute.maps.movingai.scenario_domains`), each scenario then routed on the
+        one whose domain holds its start.
     scenarios : iterable of Scenario
     method : str
         Any method of :meth:`Planner.route`.
@@ -147,15 +158,19 @@ def run_scenarios(
     grid distance, so a ratio below 1 is an any-angle path shorter than the best grid path.
     """
     scenarios = list(scenarios)
+    planners = [planner] if isinstance(planner, Planner) else list(planner)
+    if not planners:
+        raise ParameterError("run_scenarios needs at least one planner")
+    planner = planners[0]
     prog = as_progress(progress)
     if warmup and scenarios:
-        _route_one(planner, scenarios[0], method, divergence)
+        _route_one(_planner_for(planners, scenarios[0]), scenarios[0], method, divergence)
     rows = []
     with prog.loop(f"routing {len(scenarios)} scenarios ({method})", len(scenarios),
                    unit="query") as advance:
         for s in scenarios:
             rows.append({"bucket": s.bucket, "line": s.line,
-                         **_route_one(planner, s, method, divergence)})
+                         **_route_one(_planner_for(planners, s), s, method, divergence)})
             advance(1)
     if method == "graph" and planner.graph is not None:
         div_name = planner.graph.divergence.name
@@ -168,9 +183,11 @@ def run_scenarios(
         "map": planner.domain.name,
         "method": method,
         "divergence": div_name,
-        "vertices": int(planner.n_vertices),
-        "coords": int(planner.n_coords),
-        "sites": int(planner.graph.m) if planner.graph is not None else None,
+        "components": len(planners),
+        "vertices": int(sum(p.n_vertices for p in planners)),
+        "coords": int(max(p.n_coords for p in planners)),
+        "sites": (int(sum(p.graph.m for p in planners))
+                  if all(p.graph is not None for p in planners) else None),
         "warmup": bool(warmup and scenarios),
         "total": _stats(rows),
         "buckets": [{"bucket": b, **_stats([r for r in rows if r["bucket"] == b])}
@@ -209,6 +226,8 @@ def scenarios_markdown(report: dict[str, Any], *, max_failures: int = 10) -> str
         means shorter than the best grid path) and the first failures, newline-terminated.
     """
     sites = f", {report['sites']} sites" if report.get("sites") else ""
+    parts = report.get("components", 1)
+    sites += f", {parts} free components" if parts > 1 else ""
     lines = [
         f"**{report.get('map') or 'map'}**: method {report['method']} ({report['divergence']}), "
         f"{report['vertices']:,} vertices, {report['coords']} coords{sites}",

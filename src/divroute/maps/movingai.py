@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from ..domain import Domain
 from ..errors import InvalidDomainError, ModelFileError, ParameterError
-from .raster import grid_to_domain
+from .raster import grid_to_domain, grid_to_domains
 
 #: Terrain letters that are always free, and always blocked; ``W`` depends on ``water=``.
 FREE_TERRAIN = ".GS"
@@ -312,6 +312,26 @@ def read_movingai_map(
     return grid_to_domain(grid.free, cell=1.0, origin=(0.0, 0.0), y_down=True,
                           simplify=simplify, min_hole_area=min_hole_area, component=component,
                           name=grid.path.stem if name is None else name, source=str(grid.path))
+
+
+def scenario_domains(path: str | os.PathLike[str], scenarios: Sequence[Scenario], *,
+                     water: str = "blocked", simplify: float = 0.0,
+                     min_hole_area: float = 0.0) -> list[Domain]:
+    """The free components of a ``.map`` that hold the scenarios' starts, one Domain each
+    (in order of first use), from one union of the cells. Maps often have several
+    components (islands, closed rooms), and each scenario lies within one."""
+    grid = read_movingai_grid(path, water=water)
+    if not grid.free.any():
+        raise InvalidDomainError(f"{grid.path}: the map has no passable cell")
+    found = grid_to_domains(grid.free, [s.start for s in scenarios], cell=1.0,
+                            origin=(0.0, 0.0), y_down=True, simplify=simplify,
+                            min_hole_area=min_hole_area, name=grid.path.stem,
+                            source=str(grid.path))
+    out: list[Domain] = []
+    for d in found:
+        if d is not None and all(d is not e for e in out):
+            out.append(d)
+    return out
 
 
 def _parse_version(p: Path, text: str) -> None:

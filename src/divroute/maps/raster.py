@@ -208,18 +208,9 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
     ParameterError
         A non-boolean grid, a negative or non-finite option, a bad ``component``.
     """
-    G = _as_grid(free, source)
-    h, o = _check_options(cell, origin, yaw, simplify, min_hole_area, inflate, source)
     point = check_component(component, source=source)
-    cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
-             for p in _polygons(free_space(G, source=source))]
-    parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
-    if inflate > 0:
-        grown = shapely.buffer(shapely.MultiPolygon(parts), -float(inflate), join_style="mitre")
-        parts = _polygons(grown)
-        if not parts:
-            raise InvalidDomainError(f"{source}: no free space is left after inflating the "
-                                     f"obstacles by {inflate:g} (robot radius)")
+    parts = _world_parts(free, cell, origin, y_down, yaw, simplify, min_hole_area, inflate,
+                         source)
     if point is None:
         poly = max(parts, key=lambda p: p.area)
     else:
@@ -229,8 +220,53 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
                 f"{source}: the point ({point[0]:g}, {point[1]:g}) is in no free component "
                 f"(it is blocked, unknown, outside the map, or inside the inflated margin)")
         poly = hits[0]
+    return _finish(poly, float(simplify), name, source)
+
+
+def grid_to_domains(free: ArrayLike, points: ArrayLike, *, cell: float = 1.0,
+                    origin: ArrayLike = (0.0, 0.0), y_down: bool = False, yaw: float = 0.0,
+                    simplify: float = 0.0, min_hole_area: float = 0.0, inflate: float = 0.0,
+                    name: str | None = None, source: str = "map") -> list[Domain | None]:
+    """The free component of each point, as in :func:`grid_to_domain`, from one union.
+
+    Returns one entry per point: the Domain of the component containing it (the same object
+    for points in the same component), or None for a point in no component.
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    parts = _world_parts(free, cell, origin, y_down, yaw, simplify, min_hole_area, inflate,
+                         source)
+    made: dict[int, Domain] = {}
+    out: list[Domain | None] = []
+    for x, y in P:
+        hit = next((i for i, p in enumerate(parts) if shapely.intersects_xy(p, x, y)), None)
+        if hit is not None and hit not in made:
+            made[hit] = _finish(parts[hit], float(simplify), name, source)
+        out.append(None if hit is None else made[hit])
+    return out
+
+
+def _world_parts(free: ArrayLike, cell: Any, origin: Any, y_down: bool, yaw: Any,
+                 simplify: Any, min_hole_area: Any, inflate: Any, source: str
+                 ) -> list[shapely.Polygon]:
+    """Rules 1-4 and 7: the free components in world coordinates, obstacles grown."""
+    G = _as_grid(free, source)
+    h, o = _check_options(cell, origin, yaw, simplify, min_hole_area, inflate, source)
+    cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
+             for p in _polygons(free_space(G, source=source))]
+    parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
+    if inflate > 0:
+        grown = shapely.buffer(shapely.MultiPolygon(parts), -float(inflate), join_style="mitre")
+        parts = _polygons(grown)
+        if not parts:
+            raise InvalidDomainError(f"{source}: no free space is left after inflating the "
+                                     f"obstacles by {inflate:g} (robot radius)")
+    return parts
+
+
+def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: str) -> Domain:
+    """Rule 6, then the Domain (its validation errors prefixed by ``source``)."""
     if simplify > 0:
-        poly = shapely.simplify(poly, float(simplify), preserve_topology=True)
+        poly = shapely.simplify(poly, simplify, preserve_topology=True)
         poly = _polygons(shapely.make_valid(poly)) if not poly.is_valid else [poly]
         poly = max(poly, key=lambda p: p.area)
     try:
@@ -240,4 +276,4 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
                                  ) from None
 
 
-__all__ = ["CORNER_CUT", "check_component", "free_space", "grid_to_domain"]
+__all__ = ["CORNER_CUT", "check_component", "free_space", "grid_to_domain", "grid_to_domains"]
