@@ -497,3 +497,24 @@ def test_cli_scen_routes_every_free_component(tmp_path, capsys):
         assert code == 0 and report["components"] == 2, report
         assert report["total"]["success_rate"] == 1.0 and not report["failures"]
         assert 0.9 < report["total"]["ratio_min"] <= report["total"]["ratio_max"] < 1.6
+
+
+def test_cli_plot_of_a_moving_ai_model_reads_like_the_file(arena, tmp_path, capsys,
+                                                            monkeypatch):
+    """A model built from a .map remembers that y points down, and plots invert the y axis."""
+    from divroute.cli import main
+
+    model = tmp_path / "arena.npz"
+    assert main(["build", str(arena["map"]), "--vertices", "3000", "-q", "-o", str(model)]) == 0
+    assert divroute.load(model).params["y_down"] is True
+    import matplotlib.axes
+
+    seen = []
+    real = matplotlib.axes.Axes.invert_yaxis
+    monkeypatch.setattr(matplotlib.axes.Axes, "invert_yaxis",
+                        lambda self: (seen.append(1), real(self))[1])
+    capsys.readouterr()
+    a, b = (0.5, 0.5), (31.5, 31.5)  # cell centres of a scenario known to be free
+    code = main(["plot", str(model), "--to", *map(str, b), "--from", *map(str, a), "-o",
+                 str(tmp_path / "a.png")])
+    assert code == 0 and seen == [1], capsys.readouterr()

@@ -365,6 +365,8 @@ def cmd_build(args) -> int:
         site_method=args.site_method,
         progress=not args.quiet,
     )
+    if Path(args.domain).suffix.lower() == ".map":
+        planner.params["y_down"] = True  # Moving AI: y points down; plots follow the file
     planner.save(args.output)
     if planner.graph is not None:
         st = planner.graph.stats
@@ -556,6 +558,8 @@ def cmd_plot(args) -> int:
                            method=args.method, divergence=args.divergence,
                            show_mesh=args.mesh)
         what = f"{len(paths)} paths"
+    if planner.params.get("y_down"):
+        ax.invert_yaxis()  # a Moving AI map, drawn as its file reads
     save_figure(fig, args.output)
     print(f"wrote {args.output} ({what})")
     return 0
