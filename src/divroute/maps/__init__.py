@@ -22,7 +22,7 @@ import shapely
 
 from ..domain import Domain
 from ..errors import InvalidDomainError, ModelFileError, ParameterError
-from .raster import CORNER_CUT, free_space, grid_to_domain
+from .raster import CORNER_CUT, free_space, grid_to_domain, inflate_parts
 
 ROS_SUFFIXES = (".yaml", ".yml")
 MOVINGAI_SUFFIXES = (".map",)
@@ -36,10 +36,8 @@ def _shrink(dom: Domain, inflate: float, simplify: float, component: Any, source
     """A polygon domain with its obstacles grown by ``inflate`` and simplified."""
     geom = dom.to_shapely()
     if inflate > 0:
-        geom = shapely.buffer(geom, -inflate, join_style="mitre")
-        if geom.is_empty:
-            raise InvalidDomainError(f"{source}: no free space is left after inflating the "
-                                     f"obstacles by {inflate:g} (robot radius)")
+        parts = inflate_parts([geom], inflate, source=source)
+        geom = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
     if simplify > 0:
         geom = shapely.simplify(geom, simplify, preserve_topology=True)
     multi = isinstance(geom, shapely.MultiPolygon)

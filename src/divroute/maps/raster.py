@@ -254,13 +254,18 @@ def _world_parts(free: ArrayLike, cell: Any, origin: Any, y_down: bool, yaw: Any
     cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
              for p in _polygons(free_space(G, source=source))]
     parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
-    if inflate > 0:
-        grown = shapely.buffer(shapely.MultiPolygon(parts), -float(inflate), join_style="mitre")
-        parts = _polygons(grown)
-        if not parts:
-            raise InvalidDomainError(f"{source}: no free space is left after inflating the "
-                                     f"obstacles by {inflate:g} (robot radius)")
-    return parts
+    return inflate_parts(parts, float(inflate), source=source) if inflate > 0 else parts
+
+
+def inflate_parts(parts: list[shapely.Polygon], inflate: float, *, source: str = "map"
+                  ) -> list[shapely.Polygon]:
+    """Rule 4: free space shrunk by the robot radius (obstacles and walls grown, mitred),
+    as the polygons that remain; InvalidDomainError when none does."""
+    grown = _polygons(shapely.buffer(shapely.MultiPolygon(parts), -inflate, join_style="mitre"))
+    if not grown:
+        raise InvalidDomainError(f"{source}: no free space is left after inflating the "
+                                 f"obstacles by {inflate:g} (robot radius)")
+    return grown
 
 
 def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: str) -> Domain:
@@ -276,4 +281,5 @@ def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: st
                                  ) from None
 
 
-__all__ = ["CORNER_CUT", "check_component", "free_space", "grid_to_domain", "grid_to_domains"]
+__all__ = ["CORNER_CUT", "check_component", "free_space", "grid_to_domain", "grid_to_domains",
+           "inflate_parts"]
