@@ -607,8 +607,9 @@ def cmd_scen(args) -> int:
     elif suffix == ".map":
         from .maps.movingai import scenario_domains
 
-        check_scenarios_fit(scenarios, read_movingai_grid(args.map, water=args.water))
-        domains = scenario_domains(args.map, scenarios, water=args.water)
+        grid = read_movingai_grid(args.map, water=args.water)
+        check_scenarios_fit(scenarios, grid)
+        domains = scenario_domains(grid, scenarios)
         if not domains:
             raise ParameterError(f"{args.scen}: no scenario starts in a free component")
         # One planner per component that holds a start, the vertices and sites shared by area

@@ -314,13 +314,12 @@ def read_movingai_map(
                           name=grid.path.stem if name is None else name, source=str(grid.path))
 
 
-def scenario_domains(path: str | os.PathLike[str], scenarios: Sequence[Scenario], *,
-                     water: str = "blocked", simplify: float = 0.0,
-                     min_hole_area: float = 0.0) -> list[Domain]:
-    """The free components of a ``.map`` that hold the scenarios' starts, one Domain each
-    (in order of first use), from one union of the cells. Maps often have several
-    components (islands, closed rooms), and each scenario lies within one."""
-    grid = read_movingai_grid(path, water=water)
+def scenario_domains(grid: MovingAIGrid, scenarios: Sequence[Scenario], *,
+                     simplify: float = 0.0, min_hole_area: float = 0.0) -> list[Domain]:
+    """The free components of a read ``.map`` (:func:`read_movingai_grid`) that hold the
+    scenarios' starts, one Domain each (in order of first use), from one union of the cells.
+    Maps often have several components (islands, closed rooms), and each scenario lies
+    within one."""
     if not grid.free.any():
         raise InvalidDomainError(f"{grid.path}: the map has no passable cell")
     found = grid_to_domains(grid.free, [s.start for s in scenarios], cell=1.0,
