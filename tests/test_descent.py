@@ -1,5 +1,8 @@
 """Paths on the dense mesh: greedy walks and continuous descent (issue: paths)."""
 
+import pickle
+import threading
+
 import numpy as np
 import pytest
 import shapely
@@ -11,6 +14,7 @@ from divroute.descent import MeshDescent, _Tracer, greedy_walk_reference
 from divroute.divergence import get_divergence, naive_distance
 from divroute.errors import OutsideDomainError, ParameterError
 from divroute.path import polyline_length
+from divroute.query import Query, Workspace
 
 PAIRS = 100
 
@@ -25,14 +29,31 @@ def _pairs(planner, count=PAIRS, seed=11):
     return pts[0::2], pts[1::2]
 
 
+def _engine(planner, **kw):
+    return MeshDescent(planner.mesh, planner.coordinates, planner.partition.segment_lengths,
+                       **kw)
+
+
+def _query(planner, start, goal, divergence=None):
+    div = planner.divergence if divergence is None else get_divergence(divergence)
+    return Query.locate(planner.mesh, planner.coordinates, start, goal, div)
+
+
+def _route(engine, q, ws, method, **options):
+    if method == "mesh":
+        return engine.route_mesh(q, ws)
+    return engine.route_descent(q, ws, **options)
+
+
 @pytest.mark.parametrize("method", ["mesh", "descent"])
 @pytest.mark.parametrize("divergence", ["kl", "hellinger"])
 def test_every_path_arrives_inside_with_right_endpoints(planner, method, divergence):
     poly = planner.domain.to_shapely().buffer(1e-9 * planner.domain.diameter)
     shapely.prepare(poly)
+    engine, ws = _engine(planner), Workspace(planner.n_vertices)
     starts, goals = _pairs(planner)
     for s, g in zip(starts, goals):
-        r = planner.route(s, g, method=method, divergence=divergence)
+        r = _route(engine, _query(planner, s, g, divergence), ws, method)
         assert r.reached
         assert r.method == method
         np.testing.assert_array_equal(r.points[0], s)
@@ -40,23 +61,27 @@ def test_every_path_arrives_inside_with_right_endpoints(planner, method, diverge
         assert poly.covers(shapely.LineString(r.points)), f"path leaves the domain: {s}->{g}"
         assert r.length == pytest.approx(polyline_length(r.points), rel=1e-12)
         assert r.length >= np.linalg.norm(g - s) * (1 - 1e-12)
-        assert r.hops >= 0 and r.evaluated >= 1 and r.seconds >= 0
+        assert r.hops >= 0 and r.evaluated >= 1
+        assert r.seconds == 0.0  # the facade times every method with one clock
         assert r.hops == len(r.points) - 1 or method == "mesh"
 
 
 @pytest.mark.parametrize("divergence", ["kl", "hellinger"])
 def test_mesh_walk_matches_plain_reference(planner, divergence):
-    """The numba walk against the plain-Python walk: same vertices, same N, same stuck."""
+    """The numba walk against the plain-Python walk: same vertices, same N, same stuck, and
+    the workspace's stamps name exactly the vertices evaluated."""
     div = get_divergence(divergence)
-    engine = planner._descent
+    engine, ws = _engine(planner), Workspace(planner.n_vertices)
+    mesh = planner.mesh
     starts, goals = _pairs(planner, 30, seed=5)
-    tri, W = planner.mesh.locate(np.concatenate([starts, goals]))
-    F = planner.mesh.triangles
+    tri, W = mesh.locate(np.concatenate([starts, goals]))
+    F = mesh.triangles
     for i in range(30):
         y = np.maximum(W[30 + i] @ planner.coordinates[F[tri[30 + i]]], 1e-300)
-        s_cand = engine._end_vertices(tri[i])
-        g_set = engine._ring_vertices(tri[30 + i])
-        path, ev, stuck = engine.walk(div, y, s_cand, g_set)
+        s_cand = mesh.interior_corners(tri[i])
+        g_set = mesh.interior_corners(tri[30 + i], ring=True)
+        path, ev, stuck = engine.walk(div, y, s_cand, g_set, ws)
+        touched = set(ws.touched("mesh").tolist())
         calls = set()
 
         def dist(v, y=y, calls=calls):
@@ -73,6 +98,7 @@ def test_mesh_walk_matches_plain_reference(planner, divergence):
             assert abs(da - db) <= 1e-12 * abs(db), (i, da, db)
             continue
         assert ev == ref_ev == len(calls)
+        assert touched == calls
         assert stuck == ref_stuck
         # Greedy steps strictly lower d_f, except inside the recorded escapes.
         d = naive_distance(div, y, planner.coordinates[path])
@@ -83,21 +109,20 @@ def test_mesh_walk_matches_plain_reference(planner, divergence):
 def test_route_result_evaluated_is_independent_count():
     p = divroute.build("holes3", vertices=5000, coords=20)
     starts, goals = _pairs(p, 20, seed=2)
-    engine = p._descent
+    engine, ws = _engine(p), Workspace(p.n_vertices)
     for s, g in zip(starts, goals):
-        r = p.route(s, g, method="mesh")
-        tri, W = p.mesh.locate(np.stack([s, g]))
-        y = np.maximum(W[1] @ p.coordinates[p.mesh.triangles[tri[1]]], 1e-300)
+        q = _query(p, s, g)
+        r = engine.route_mesh(q, ws)
         seen = set()
 
-        def dist(v, y=y, seen=seen):
+        def dist(v, y=q.target, seen=seen):
             seen.add(v)
             return naive_distance("kl", y, p.coordinates[[v]])[0]
 
         path, _, _ = greedy_walk_reference(lambda v: engine.neighbours(v).tolist(), dist,
-                                           engine._end_vertices(tri[0]),
-                                           engine._ring_vertices(tri[1]))
-        assert r.evaluated == len(seen)
+                                           p.mesh.interior_corners(q.start_tri),
+                                           p.mesh.interior_corners(q.goal_tri, ring=True))
+        assert r.evaluated == len(seen) == len(ws.touched("mesh"))
         assert r.vertices.tolist() == path
 
 
@@ -126,37 +151,153 @@ def test_descent_evaluated_counts_every_evaluation(monkeypatch):
         return out
 
     starts, goals = _pairs(p, 15, seed=9)
+    engine, ws = _engine(p), Workspace(p.n_vertices)
     for s, g in zip(starts, goals):
         counts["n"] = 0
+        q = _query(p, s, g)
         monkeypatch.setattr(_Tracer, "coef", coef)
         monkeypatch.setattr(_Tracer, "value", value)
         monkeypatch.setattr(MeshDescent, "vertex_distance", vd)
         monkeypatch.setattr(MeshDescent, "walk", walk)
-        r = p.route(s, g, method="descent")
+        r = engine.route_descent(q, ws)
         monkeypatch.undo()
         # Every gradient/value evaluation, every vertex distance and the walk's own count.
         assert r.evaluated == counts["n"]
+
+
+def _same(a, b):
+    return (np.array_equal(a.points, b.points) and np.array_equal(a.vertices, b.vertices)
+            and a.evaluated == b.evaluated and a.stuck == b.stuck and a.reached == b.reached)
+
+
+def test_workspace_stamps_belong_to_one_query():
+    """Nothing k-sized is reset between queries: a query in a used workspace (after other
+    queries and other engines) equals the same query in a fresh one."""
+    from divroute.baselines.graphsearch import MeshSearch
+
+    p = divroute.build("holes5", vertices=5000, coords=20)
+    mesh_engine, full_named = _engine(p), _engine(p, engine_name="full")
+    search = MeshSearch(p.mesh)
+    starts, goals = _pairs(p, 12, seed=4)
+    queries = [_query(p, s, g) for s, g in zip(starts, goals)]
+    fresh = [(mesh_engine.route_mesh(q, Workspace(p.n_vertices)),
+              mesh_engine.route_descent(q, Workspace(p.n_vertices))) for q in queries]
+    ws = Workspace(p.n_vertices)
+    for rnd in range(2):
+        for q, (rm, rd) in zip(queries[::-1] if rnd else queries, fresh[::-1] if rnd else fresh):
+            assert _same(mesh_engine.route_mesh(q, ws), rm)
+            assert len(ws.touched("mesh")) == rm.evaluated
+            search.search(q, ws, heuristic=True)
+            assert len(ws.touched("mesh")) == 0 and len(ws.touched("astar")) > 0
+            assert _same(mesh_engine.route_descent(q, ws), rd)
+            r = full_named.route_mesh(q, ws)
+            assert r.method == "full" and _same(r, rm) and len(ws.touched("full")) == rm.evaluated
+
+
+@pytest.mark.slow
+def test_threads_share_one_engine():
+    """8 threads, each with its own workspace, route on one engine: the results are the
+    sequential ones (the numba kernels release the GIL)."""
+    p = divroute.build("office", vertices=6000, coords=20)
+    engine = _engine(p)
+    starts, goals = _pairs(p, 40, seed=8)
+    jobs = [(_query(p, s, g, div), method) for s, g in zip(starts, goals)
+            for div in ("kl", "hellinger") for method in ("mesh", "descent")]
+    ws = Workspace(p.n_vertices)
+    want = [_route(engine, q, ws, method) for q, method in jobs]
+    got = [None] * len(jobs)
+
+    def work(offset):
+        own = Workspace(p.n_vertices)
+        for i in range(offset, len(jobs), 8):
+            got[i] = _route(engine, *jobs[i][:1], own, jobs[i][1])
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(_same(a, b) for a, b in zip(got, want))
+
+
+def test_engine_pickles_without_its_cache():
+    p = divroute.build("spiral", vertices=4000, coords=12)
+    engine, ws = _engine(p), Workspace(p.n_vertices)
+    s, g = _pairs(p, 1, seed=1)
+    q = _query(p, s[0], g[0])
+    r = engine.route_mesh(q, ws)
+    assert engine.nbytes > 0
+    copy = pickle.loads(pickle.dumps(engine))
+    assert copy.nbytes == 0 and copy.engine_name == "mesh"
+    assert _same(copy.route_mesh(q, Workspace(p.n_vertices)), r)
+
+
+def _kl_custom(x):
+    return -np.log(x)
+
+
+def test_plain_walk_for_a_custom_divergence_stamps_the_workspace():
+    """A custom f (no affine transform) or a target coordinate at 0 takes the plain walk;
+    it still stamps what it evaluated, and a custom KL finds the built-in KL's path."""
+    from divroute.divergence import custom
+
+    p = divroute.build("holes3", vertices=4000, coords=12)
+    engine, ws = _engine(p), Workspace(p.n_vertices)
+    div = custom(_kl_custom, name="kl-custom")
+    assert div.transform is None
+    for s, g in zip(*_pairs(p, 6, seed=3)):
+        r = engine.route_mesh(_query(p, s, g, div), ws)
+        assert r.reached and len(ws.touched("mesh")) == r.evaluated
+        assert r.vertices.tolist() == engine.route_mesh(_query(p, s, g), ws).vertices.tolist()
+        q = _query(p, s, g)
+        y = q.target.copy()
+        y[0] = 0.0  # the plain walk, with +inf where the target has no coordinate
+        path, ev, _ = engine.walk(q.divergence, y, p.mesh.interior_corners(q.start_tri),
+                                  p.mesh.interior_corners(q.goal_tri, ring=True), ws)
+        assert len(ws.touched("mesh")) == ev and len(path) >= 1
+
+
+def test_final_leg_goes_through_a_corner_when_the_straight_leg_leaves():
+    """From a vertex behind a wall, the last leg runs through a corner of the goal's triangle
+    (the walk says the straight one leaves the mesh); with no corner joined to the vertex,
+    through the triangle's first corner."""
+    outer = [[0, 0], [4, 0], [4, 4], [0, 4]]
+    wall = [[1, 1.9], [1, 2.1], [3, 2.1], [3, 1.9]]
+    p = divroute.build(divroute.Domain(outer, [wall]), vertices=2000, coords=8)
+    engine, mesh = _engine(p), p.mesh
+    V, F = mesh.vertices, mesh.triangles
+    goal = np.array([2.0, 2.3])
+    tri = int(mesh.locate(goal)[0][0])
+    below = int(np.argmin(np.linalg.norm(V - [2.0, 1.7], axis=1)))
+    leg = engine._final_leg(below, tri, goal)
+    assert len(leg) == 2 and leg[0][0].tolist() == V[F[tri][0]].tolist()
+    np.testing.assert_array_equal(leg[1][0], goal)
+    near = int(F[tri][1])
+    assert len(engine._final_leg(near, tri, goal)) == 1  # straight
 
 
 def test_no_stall_next_to_target():
     """Decisions in float64: walks end at the target even when neighbouring distances differ
     by less than float32 resolution, and never cycle."""
     p = divroute.build("disk", vertices=20000, coords=12)
+    engine, ws = _engine(p), Workspace(p.n_vertices)
     rng = np.random.default_rng(3)
     for _ in range(40):
         g = rng.uniform(-0.5, 0.5, 2)
         s = g + rng.normal(scale=0.02, size=2)
-        r = p.route(s, g, method="mesh")
+        r = engine.route_mesh(_query(p, s, g), ws)
         assert r.reached and len(set(r.vertices.tolist())) == len(r.vertices)
         d64 = naive_distance("kl", p.coordinates_at(g), p.coordinates[r.vertices])
         assert np.all(np.diff(d64) < 0) or r.stuck
 
 
+@pytest.mark.slow
 def test_l2_is_trapped_on_the_spiral_and_kl_is_not():
     p = divroute.build("spiral", vertices=5000, coords=30)
     pts = gallery.points_inside(p.domain, 201, seed=3)
     target, sources = pts[0], pts[1:]
-    trapped = {div: sum(p.route(s, target, method="descent", divergence=div).stuck > 0
+    engine, ws = _engine(p), Workspace(p.n_vertices)
+    trapped = {div: sum(engine.route_descent(_query(p, s, target, div), ws).stuck > 0
                         for s in sources) for div in ("kl", "l2")}
     assert trapped["kl"] == 0
     assert trapped["l2"] > 20
@@ -175,10 +316,11 @@ def test_disk_descent_matches_closed_form_path():
     order = np.argsort(th)
     theta = th[order]
     fprime = get_divergence("kl").derivative
+    engine, ws = _engine(p), Workspace(p.n_vertices)
     for start, goal in [((-0.6, 0.3), (0.4, -0.2)), ((0.5, 0.5), (-0.3, -0.4))]:
         goal_c = complex(*goal)
         y = disk_harmonic_measure(goal_c, theta)
-        r = p.route(start, goal, method="descent")
+        r = engine.route_descent(_query(p, start, goal), ws)
 
         def grad(z, y=y):
             phi = disk_harmonic_measure(z, theta)

@@ -91,3 +91,71 @@ def test_bad_parameters():
 def test_large_mesh_count():
     m = triangulate(gallery.get("office"), 60_000)
     assert abs(m.n_vertices - 60_000) <= 0.15 * 60_000
+
+
+def test_barycentric_one_formula_two_forms():
+    """The vectorised weights and the descent's scalar form are the same operations: equal
+    bit for bit, unclipped; Mesh.barycentric clips and renormalises them."""
+    from divroute.mesh import barycentric, barycentric_point
+
+    m = triangulate(gallery.get("holes3"), 2000)
+    rng = np.random.default_rng(4)
+    tri = rng.integers(0, len(m.triangles), 300)
+    T = m.vertices[m.triangles[tri]]
+    Z = T.mean(axis=1) + rng.normal(scale=0.05, size=(300, 2))  # some outside
+    W = barycentric(T, Z)
+    for i in range(300):
+        np.testing.assert_array_equal(barycentric_point(T[i], Z[i]), W[i])
+    np.testing.assert_allclose(np.einsum("ij,ijk->ik", W, T), Z, atol=1e-12)
+    assert (W < 0).any()
+    C = m.barycentric(Z, tri)
+    assert np.all(C >= 0) and np.allclose(C.sum(1), 1)
+    inside = np.all(W >= 0, axis=1)
+    np.testing.assert_allclose(C[inside], W[inside], atol=1e-15)
+    np.testing.assert_array_equal(m.barycentric(T[:, 1], tri), np.tile([0, 1, 0], (300, 1)))
+
+
+def test_nearest_interior_corner_and_interior_corners():
+    m = triangulate(gallery.get("office"), 3000)
+    F, V, B = m.triangles, m.vertices, m.is_boundary
+    rng = np.random.default_rng(1)
+    tri = np.concatenate([rng.integers(0, len(F), 200),
+                          np.flatnonzero(B[F].all(axis=1))])  # all corners on the boundary
+    W = rng.dirichlet(np.ones(3), len(tri))
+    got = m.nearest_interior_corner(tri, W)
+    for t, w, v in zip(tri, W, got):
+        p = w @ V[F[t]]
+        cand = [c for c in F[t] if not B[c]] or list(F[t])
+        assert v == min(cand, key=lambda c: np.linalg.norm(V[c] - p))
+    assert m.nearest_interior_corner(int(tri[0]), W[0]).shape == (1,)
+    T = m.topology
+    for t in tri[:50]:
+        inner = m.interior_corners(t)
+        ring = m.interior_corners(t, ring=True)
+        around = set(F[t].tolist()).union(*(T.neighbours(v).tolist() for v in F[t]))
+        want_ring = sorted(v for v in around if not B[v]) or sorted(F[t].tolist())
+        assert ring.tolist() == want_ring
+        want = [c for c in F[t] if not B[c]]
+        assert inner.tolist() == (want if want else want_ring)
+
+
+def test_find_triangles_never_raises_and_pickle_drops_caches():
+    import pickle
+
+    m = triangulate(gallery.get("holes3"), 2000)
+    hole_pt = np.asarray(gallery.get("holes3").to_shapely().interiors[0].centroid.coords)[0]
+    V = m.vertices
+    e = m.topology.boundary_edges[0]
+    edge_pt = 0.5 * (V[e[0]] + V[e[1]])
+    out = edge_pt + 1e-3 * m.tolerance * (V[e[1]] - V[e[0]])[::-1] * [1, -1]
+    tri, moved = m.find_triangles([[1e3, 1e3], hole_pt, V[5], edge_pt, out], m.tolerance)
+    assert tri[0] == -1 and tri[1] == -1 and tri[2] >= 0 and tri[3] >= 0 and tri[4] >= 0
+    assert 5 in m.triangles[tri[2]]
+    assert np.linalg.norm(moved[4] - out) <= m.tolerance
+    assert m.tolerance == pytest.approx(1e-9 * np.hypot(*np.ptp(V, axis=0)))
+    m.locate(V[:3])
+    _ = m.topology, m.adjacency
+    copy = pickle.loads(pickle.dumps(m))
+    assert set(copy.__dict__) == {"vertices", "triangles", "loop_vertices", "loop_arclength",
+                                  "loops", "info"}
+    np.testing.assert_array_equal(copy.locate(V[:3])[0], m.locate(V[:3])[0])

@@ -38,15 +38,9 @@ class CriticalPoints:
 
 
 def link_order(mesh) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-    """Neighbours of every vertex in counter-clockwise angular order (CSR: ptr, nbr, row)."""
-    A = mesh.adjacency
-    k = mesh.n_vertices
-    rows = np.repeat(np.arange(k), np.diff(A.indptr))
-    nbr = A.indices.astype(np.int64)
-    d = mesh.vertices[nbr] - mesh.vertices[rows]
-    angle = np.arctan2(d[:, 1], d[:, 0])
-    order = np.lexsort((angle, rows))
-    return A.indptr.astype(np.int64), nbr[order], rows[order]
+    """Neighbours of every vertex in counter-clockwise angular order (CSR: ptr, nbr, row),
+    as kept by the mesh's topology (:attr:`divroute.topology.Topology.link_order`)."""
+    return mesh.topology.link_order
 
 
 def critical_points(mesh, values: NDArray[np.float64]) -> CriticalPoints:

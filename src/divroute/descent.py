@@ -31,12 +31,17 @@ Continuous descent (``method="descent"``)
       vertex, which leaves the saddle's stable curve, and resumes;
     * as a last resort, after ``max_steps`` or a non-decreasing run, it finishes with the
       greedy mesh walk; ``stuck`` counts these fallbacks.
+
+Whether a straight leg (to or from a query point) "stays inside" is decided by walking it
+through the mesh (:func:`divroute.walk.segment_inside`, the closed meshed domain to 1e-9 of
+its diagonal), never by a shared geometry, so one engine serves many threads, each with its
+own :class:`divroute.query.Workspace`.
 """
 
 from __future__ import annotations
 
 import heapq
-import time
+import threading
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +49,10 @@ from numpy.typing import NDArray
 from ._jit import njit_dot
 from .divergence import Divergence, affine_transform, affine_weights, naive_distance
 from .errors import NoPathError
+from .mesh import barycentric_point as _bary
 from .path import PathResult, polyline_length
+from .query import Query, Workspace
+from .walk import segment_inside
 
 # --------------------------------------------------------------------------- greedy walk
 
@@ -204,41 +212,59 @@ def greedy_walk_reference(neighbours, distance, starts, goals) -> tuple[list[int
 class MeshDescent:
     """Lazy, float64 distance evaluation on the mesh, and the two mesh path methods.
 
+    Read-only after construction, except for the cache of per-divergence transforms (guarded
+    by a lock); the per-query scratch comes from the caller's :class:`Workspace`, so threads
+    can share one engine.
+
     Parameters
     ----------
     mesh : Mesh
     coordinates : (k, n) float64
     segment_lengths : (n,) for the L2 baseline
+    engine_name : str, the key of this engine's queries in a workspace
+        (``ws.touched(engine_name)``): "mesh" for the reduced coordinates, "full" for the
+        full Poisson kernel
     """
 
-    def __init__(self, mesh, coordinates: NDArray[np.float64], segment_lengths=None) -> None:
+    def __init__(self, mesh, coordinates: NDArray[np.float64], segment_lengths=None, *,
+                 engine_name: str = "mesh") -> None:
         self.mesh = mesh
         self.Phi = coordinates
         self.segment_lengths = segment_lengths
-        A = mesh.adjacency
-        self.indptr = A.indptr.astype(np.int64)
-        self.indices = A.indices.astype(np.int64)
-        k = mesh.n_vertices
-        self._dist = np.empty(k)
-        self._stamp = np.zeros(k, np.int64)
-        self._seen = np.zeros(k, np.int64)
-        self._parent = np.zeros(k, np.int64)
-        self._qid = 0
-        self._epoch = 0
+        self.engine_name = engine_name
+        T = mesh.topology
+        self.indptr = T.indptr
+        self.indices = T.indices
+        self._init_cache()
+
+    def _init_cache(self) -> None:
         self._transforms: dict[str, tuple] = {}
+        self._lock = threading.Lock()
+
+    def __getstate__(self) -> dict:
+        """Without the transform cache and its lock (rebuilt on demand)."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("_transforms", "_lock")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._init_cache()
 
     @property
     def nbytes(self) -> int:
-        total = sum(T.nbytes + (0 if r is None else r.nbytes)
-                    for T, r in self._transforms.values())
-        return total + self._dist.nbytes + 3 * self._stamp.nbytes
+        """Bytes of the cached transforms (the topology and gradients belong to the mesh)."""
+        return int(sum(T.nbytes + (0 if r is None else r.nbytes)
+                       for T, r in list(self._transforms.values())))
 
     def transform(self, div: Divergence):
         """float64, row-major transform of the affine form (cached per divergence)."""
-        if div.name not in self._transforms:
-            T, row = affine_transform(div, self.Phi, self.segment_lengths)
-            self._transforms[div.name] = (np.ascontiguousarray(T), row)
-        return self._transforms[div.name]
+        hit = self._transforms.get(div.name)
+        if hit is None:
+            with self._lock:
+                hit = self._transforms.get(div.name)
+                if hit is None:
+                    T, row = affine_transform(div, self.Phi, self.segment_lengths)
+                    hit = self._transforms[div.name] = (np.ascontiguousarray(T), row)
+        return hit
 
     def neighbours(self, v: int) -> NDArray[np.int64]:
         return self.indices[self.indptr[v]:self.indptr[v + 1]]
@@ -247,85 +273,69 @@ class MeshDescent:
         return naive_distance(div, y, self.Phi[np.atleast_1d(v)], self.segment_lengths)
 
     # -- the greedy walk -----------------------------------------------------------------
-    def walk(self, div: Divergence, y: NDArray[np.float64], starts, goals) -> tuple:
+    def walk(self, div: Divergence, y: NDArray[np.float64], starts, goals, ws: Workspace
+             ) -> tuple:
         """Greedy walk from the lowest of the vertices ``starts`` to any of ``goals``:
-        (vertices, evaluated, stuck)."""
+        (vertices, evaluated, stuck).  The evaluated vertices are stamped in ``ws`` under
+        this engine's name."""
         goals = np.asarray(goals, dtype=np.int64)
         starts = np.atleast_1d(np.asarray(starts, dtype=np.int64))
         if not len(starts):  # the kernel would read starts[0] out of bounds (a segfault)
             raise NoPathError("the greedy walk has no start vertex")
+        qid = ws.new_query(self.engine_name)
         if div.transform is None or np.any(y <= 0):
+            def distance(v):
+                ws.stamp[v] = qid
+                return self.vertex_distance(div, y, v)[0]
+
             path, ev, stuck = greedy_walk_reference(
-                lambda v: self.neighbours(v).tolist(),
-                lambda v: self.vertex_distance(div, y, v)[0], starts, goals)
+                lambda v: self.neighbours(v).tolist(), distance, starts, goals)
             return np.asarray(path, np.int64), ev, stuck
         T, row = self.transform(div)
         a, w = affine_weights(div, y, self.segment_lengths)
-        self._qid += 1
         has_row = row is not None
         r = row if has_row else np.zeros(1)
-        path, counters, self._epoch = _walk_kernel(
+        path, counters, ws.epoch = _walk_kernel(
             self.indptr, self.indices, T, r, has_row, float(a), np.ascontiguousarray(w),
-            starts, goals, self._dist, self._stamp, self._seen, self._parent, self._qid,
-            self._epoch)
+            starts, goals, ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
         return path, int(counters[0]), int(counters[1])
 
-    def _end_vertices(self, tri: int) -> NDArray[np.int64]:
-        """Interior vertices of a triangle, or of its one-ring if it has none."""
-        V = self.mesh.triangles[tri]
-        inner = V[~self.mesh.is_boundary[V]]
-        if len(inner):
-            return inner
-        return self._ring_vertices(tri)
-
-    def _final_leg(self, v: int, goal_tri: int, goal_point, segment_inside) -> list:
-        """Points from vertex v (next to the goal's triangle) to the goal, inside the domain:
-        straight when that segment is inside, else through the nearest corner of the goal's
-        triangle that v is joined to (an edge), then straight across that triangle."""
+    def _final_leg(self, v: int, tri: int, point) -> list:
+        """Points from vertex v (next to triangle ``tri``, which holds ``point``) to the
+        point, inside the domain: straight when the mesh walk finds that segment inside,
+        else through the nearest corner of ``tri`` that v is joined to (an edge), then
+        straight across that triangle."""
         V, F = self.mesh.vertices, self.mesh.triangles
-        goal = np.asarray(goal_point, float)[None]
-        if segment_inside(V[v], goal[0]):
-            return [goal]
-        corners = F[goal_tri]
+        point = np.asarray(point, float)[None]
+        if segment_inside(self.mesh, point[0], V[v], tri):
+            return [point]
+        corners = F[tri]
         linked = [c for c in corners if c == v or c in set(self.neighbours(v).tolist())]
         c = min(linked, key=lambda c: np.linalg.norm(V[c] - V[v])) if linked else corners[0]
-        return [V[c][None], goal]
+        return [V[c][None], point]
 
-    def _ring_vertices(self, tri: int) -> NDArray[np.int64]:
-        """Interior vertices adjacent to (or of) the triangle's corners; the corners themselves
-        where there are none (in a corridor about one triangle wide every vertex near it is on
-        the boundary, and the walk needs somewhere to start and end)."""
-        V = self.mesh.triangles[tri]
-        ring = np.unique(np.concatenate([V] + [self.neighbours(v) for v in V]))
-        inner = ring[~self.mesh.is_boundary[ring]]
-        return inner if len(inner) else V.astype(np.int64)
-
-    def route_mesh(self, div: Divergence, y: NDArray[np.float64], start_point, goal_point,
-                   start_tri: int, goal_tri: int, segment_inside) -> PathResult:
-        t0 = time.perf_counter()
+    def route_mesh(self, q: Query, ws: Workspace) -> PathResult:
+        """The greedy mesh walk for query q (``seconds`` is left to the caller's clock)."""
         # The walk ends on any interior vertex of, or next to, the goal's triangle: the
         # lowest vertex near the goal need not be a corner of its triangle.
-        goals = self._ring_vertices(goal_tri)
-        verts, evaluated, stuck = self.walk(div, y, self._end_vertices(start_tri), goals)
+        mesh = self.mesh
+        goals = mesh.interior_corners(q.goal_tri, ring=True)
+        verts, evaluated, stuck = self.walk(q.divergence, q.target,
+                                            mesh.interior_corners(q.start_tri), goals, ws)
         reached = int(verts[-1]) in set(goals.tolist())
         if not reached:
-            raise NoPathError(f"no path on the mesh from {tuple(start_point)} to "
-                              f"{tuple(goal_point)}: they are not connected")
+            raise NoPathError(f"no path on the mesh from {tuple(q.start)} to "
+                              f"{tuple(q.goal)}: they are not connected")
         # The walk may start on a vertex next to the start's triangle, not of it: the first
         # leg, like the last, goes through a corner when the straight one would leave.
-        first = self._final_leg(int(verts[0]), start_tri, start_point, segment_inside)[::-1]
-        pts = [*first, self.mesh.vertices[verts]]
-        pts += self._final_leg(verts[-1], goal_tri, goal_point, segment_inside)
+        first = self._final_leg(int(verts[0]), q.start_tri, q.start)[::-1]
+        pts = [*first, mesh.vertices[verts]]
+        pts += self._final_leg(int(verts[-1]), q.goal_tri, q.goal)
         P = np.concatenate(pts)
-        return PathResult(P, polyline_length(P), len(verts) - 1, evaluated, stuck,
-                          time.perf_counter() - t0, reached, "mesh", verts)
+        return PathResult(P, polyline_length(P), len(verts) - 1, evaluated, stuck, 0.0,
+                          reached, self.engine_name, verts)
 
     # -- continuous descent ----------------------------------------------------------------
-    def _triangle_data(self):
-        if not hasattr(self, "_tri_cache"):
-            self._tri_cache = triangle_data(self.mesh)
-        return self._tri_cache
-
     def _coefficients(self, div: Divergence, phi, y):
         """``c_j`` with ``grad d = sum_j c_j grad phi_j`` (chain rule)."""
         if div.name == "l2":
@@ -335,22 +345,23 @@ class MeshDescent:
         with np.errstate(all="ignore"):
             return div.derivative(np.maximum(phi, 1e-300) / y)
 
-    def route_descent(self, div: Divergence, y, start_point, goal_point, start_tri: int,
-                      goal_tri: int, segment_inside, *, max_steps: int | None = None
+    def route_descent(self, q: Query, ws: Workspace, *, max_steps: int | None = None
                       ) -> PathResult:
-        """Continuous gradient descent from ``start_point`` (rules in the module docstring)."""
-        t0 = time.perf_counter()
+        """Continuous gradient descent for query q (rules in the module docstring;
+        ``seconds`` is left to the caller's clock)."""
+        div, y = q.divergence, q.target
+        start_tri, goal_tri = q.start_tri, q.goal_tri
         tracer = _Tracer(self, div, y)
         m = self.mesh
         V, F = m.vertices, m.triangles
-        _, _, vt_ptr, vt_idx, _ = self._triangle_data()
-        goal = np.asarray(goal_point, dtype=np.float64)
+        vt_ptr, vt_idx = m.topology.vt_ptr, m.topology.vt_idx
+        goal = np.asarray(q.goal, dtype=np.float64)
         goal_corners = set(F[goal_tri].tolist())
         goal_zone = set(np.concatenate([vt_idx[vt_ptr[v]:vt_ptr[v + 1]]
                                         for v in F[goal_tri]]).tolist())
         goal_ring = set(F[sorted(goal_zone)].ravel().tolist())
         max_steps = max_steps or 20 * int(np.sqrt(len(F))) + 1000
-        state = ("tri", int(start_tri), np.asarray(start_point, dtype=np.float64))
+        state = ("tri", int(start_tri), np.asarray(q.start, dtype=np.float64))
         pts = [state[2]]
         reached, reason, last_tri = False, "max-steps", int(start_tri)
         escapes = 0
@@ -359,21 +370,23 @@ class MeshDescent:
             if kind == "tri":
                 _, t, z = state
                 last_tri = t
-                if t == goal_tri or (t in goal_zone and segment_inside(z, goal)):
+                if t == goal_tri or (t in goal_zone and segment_inside(m, z, goal, t)):
                     reached = True
                     break
                 state = tracer.triangle_step(t, z)
             elif kind == "edge":
                 _, ea, eb, z = state
                 last_tri = int(tracer._edge_triangles(ea, eb)[0])
-                if (ea in goal_corners or eb in goal_corners) and segment_inside(z, goal):
+                if (ea in goal_corners or eb in goal_corners) and segment_inside(
+                        m, z, goal, last_tri):
                     reached = True
                     break
                 state = tracer.edge_step(ea, eb, z)
             else:
                 v = state[1]
                 last_tri = int(vt_idx[vt_ptr[v]])
-                if v in goal_corners or (v in goal_ring and segment_inside(V[v], goal)):
+                if v in goal_corners or (v in goal_ring and segment_inside(
+                        m, V[v], goal, last_tri)):
                     reached = True
                     break
                 state = tracer.vertex_step(v)
@@ -398,20 +411,20 @@ class MeshDescent:
             # Last resort: the greedy mesh walk from here (counted as stuck).
             stuck += 1
             z = pts[-1]
-            starts = self._end_vertices(last_tri)
-            goals = self._ring_vertices(goal_tri)
-            verts, ev, st = self.walk(div, y, starts, goals)
+            starts = m.interior_corners(last_tri)
+            goals = m.interior_corners(goal_tri, ring=True)
+            verts, ev, st = self.walk(div, y, starts, goals, ws)
             evaluated += ev
             stuck += st
             # From z to the walk's first vertex, through a corner of z's triangle if need be.
-            lead = self._final_leg(int(verts[0]), last_tri, z, segment_inside)[::-1][1:]
+            lead = self._final_leg(int(verts[0]), last_tri, z)[::-1][1:]
             pts.extend(p[0] for p in lead)
             pts.extend(V[verts])
-            pts.extend(p[0] for p in self._final_leg(verts[-1], goal_tri, goal, segment_inside))
+            pts.extend(p[0] for p in self._final_leg(int(verts[-1]), goal_tri, goal))
             reached = int(verts[-1]) in set(goals.tolist())
         P = _dedupe(np.asarray(pts))
-        return PathResult(P, polyline_length(P), len(P) - 1, evaluated, stuck,
-                          time.perf_counter() - t0, reached, "descent",
+        return PathResult(P, polyline_length(P), len(P) - 1, evaluated, stuck, 0.0, reached,
+                          "descent",
                           info={"edge_steps": tracer.edge_steps, "line_searches":
                                 tracer.line_searches, "escapes": escapes,
                                 "fallback": reason if stuck > escapes else ""})
@@ -430,7 +443,9 @@ class _Tracer:
         self.e = engine
         self.div = div
         self.y = y
-        self.G, self.nbr, self.vt_ptr, self.vt_idx, self.h = engine._triangle_data()
+        T = engine.mesh.topology
+        self.G = engine.mesh.barycentric_gradients
+        self.nbr, self.vt_ptr, self.vt_idx = T.nbr, T.vt_ptr, T.vt_idx
         self.V = engine.mesh.vertices
         self.F = engine.mesh.triangles
         self.Phi = engine.Phi
@@ -626,14 +641,6 @@ class _Tracer:
         return ("stuck", "vertex-minimum")
 
 
-def _bary(T, z):
-    a, b, c = T
-    det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])
-    l1 = ((z[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (z[1] - a[1])) / det
-    l2 = ((b[0] - a[0]) * (z[1] - a[1]) - (z[0] - a[0]) * (b[1] - a[1])) / det
-    return np.array([1.0 - l1 - l2, l1, l2])
-
-
 def _corner_opposite(tri, a, b) -> int:
     for i in range(3):
         if tri[i] != a and tri[i] != b:
@@ -641,57 +648,6 @@ def _corner_opposite(tri, a, b) -> int:
     raise AssertionError("edge not in triangle")
 
 
-def _slide(V, a, b, z, direction) -> int:
-    """The end of edge ab that ``direction`` points to from z (along the edge)."""
-    e = V[b] - V[a]
-    return int(b) if float(e @ direction) >= 0 else int(a)
-
-
 def _dedupe(P):
     keep = np.r_[True, np.any(np.abs(np.diff(P, axis=0)) > 0, axis=1)]
     return P[keep]
-
-
-def triangle_data(mesh):
-    """Per-triangle constants of the descent.
-
-    Returns
-    -------
-    G : (t, 3, 2) gradients of the barycentric coordinates (constant per triangle)
-    nbr : (t, 3) the triangle across the edge opposite each corner, -1 on the boundary
-    vt_ptr, vt_idx : CSR lists of the triangles around each vertex
-    h : mean edge length
-    """
-    V, F = mesh.vertices, mesh.triangles
-    P = V[F]
-    area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
-             - (P[:, 2, 0] - P[:, 0, 0]) * (P[:, 1, 1] - P[:, 0, 1]))
-    G = np.empty((len(F), 3, 2))
-    for i in range(3):
-        e = P[:, (i + 2) % 3] - P[:, (i + 1) % 3]
-        G[:, i, 0] = -e[:, 1] / area2
-        G[:, i, 1] = e[:, 0] / area2
-    # Strategy: key each directed edge (a, b) of corner i by min/max; the two triangles that
-    # share an undirected edge meet in a sort.
-    k = len(V)
-    a = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    b = np.concatenate([F[:, 2], F[:, 0], F[:, 1]])
-    corner = np.repeat(np.arange(3), len(F))
-    tri = np.tile(np.arange(len(F)), 3)
-    key = np.minimum(a, b) * k + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    nbr = -np.ones((len(F), 3), dtype=np.int64)
-    i1, i2 = order[same], order[same + 1]
-    nbr[tri[i1], corner[i1]] = tri[i2]
-    nbr[tri[i2], corner[i2]] = tri[i1]
-    counts = np.bincount(F.ravel(), minlength=k)
-    vt_ptr = np.concatenate([[0], np.cumsum(counts)])
-    vt_idx = np.argsort(F.ravel(), kind="stable") // 3
-    h = float(np.mean(np.linalg.norm(P[:, 1] - P[:, 0], axis=1)))
-    return G, nbr, vt_ptr, vt_idx, h
-
-
-ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic",
-                 "full", "diffusion")

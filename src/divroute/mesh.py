@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 
 import numpy as np
@@ -10,6 +10,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
+from .topology import Topology, vertex_graph
 
 MIN_VERTICES = 100
 MAX_VERTICES = 5_000_000
@@ -139,6 +140,11 @@ class Mesh:
     def n_vertices(self) -> int:
         return len(self.vertices)
 
+    def __getstate__(self) -> dict:
+        """The mesh without its caches (topology, point locator, trees): rebuilt on demand,
+        so it pickles small (and matplotlib's triangulation does not pickle at all)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
     @cached_property
     def boundary(self) -> NDArray[np.int64]:
         """Sorted indices of all boundary vertices."""
@@ -151,25 +157,47 @@ class Mesh:
         return mask
 
     @cached_property
+    def topology(self) -> Topology:
+        """Edges, vertex graph, boundary edges, triangle neighbours, vertex-to-triangle lists
+        and link order, derived once (:class:`divroute.topology.Topology`)."""
+        return Topology.from_triangles(self.vertices, self.triangles)
+
+    @property
     def edges(self) -> NDArray[np.int64]:
-        """(e, 2) unique undirected edges, smaller index first."""
-        F = self.triangles
-        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-        E.sort(axis=1)
-        return np.unique(E, axis=0)
+        """(e, 2) unique undirected edges, smaller index first, in lexicographic order."""
+        return self.topology.edges
 
     @cached_property
     def adjacency(self) -> sp.csr_matrix:
-        """(k, k) symmetric CSR matrix of Euclidean edge lengths (the mesh graph)."""
-        E = self.edges
-        w = np.linalg.norm(self.vertices[E[:, 0]] - self.vertices[E[:, 1]], axis=1)
+        """(k, k) symmetric CSR matrix of Euclidean edge lengths (the mesh graph), sharing
+        the topology's arrays."""
+        T = self.topology
         k = self.n_vertices
-        A = sp.coo_matrix(
-            (np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(k, k)
-        )
-        A = A.tocsr()
-        A.sort_indices()
-        return A
+        return sp.csr_matrix((T.lengths, T.indices, T.indptr), shape=(k, k))
+
+    @cached_property
+    def tolerance(self) -> float:
+        """Rounding tolerance of the mesh's geometric predicates (the segment walk): 1e-9 of
+        the bounding box's diagonal, and at least a few ulps of the coordinates (a domain
+        far from the origin)."""
+        V = self.vertices
+        diagonal = float(np.hypot(*(V.max(axis=0) - V.min(axis=0))))
+        return max(1e-9 * diagonal, 16 * np.finfo(np.float64).eps * float(np.abs(V).max()))
+
+    @cached_property
+    def barycentric_gradients(self) -> NDArray[np.float64]:
+        """(t, 3, 2) the constant gradient of each corner's barycentric coordinate in each
+        triangle (``grad lambda_i``: the edge opposite corner i turned inwards, over twice
+        the area)."""
+        P = self.vertices[self.triangles]
+        area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
+                 - (P[:, 2, 0] - P[:, 0, 0]) * (P[:, 1, 1] - P[:, 0, 1]))
+        G = np.empty((len(P), 3, 2))
+        for i in range(3):
+            e = P[:, (i + 2) % 3] - P[:, (i + 1) % 3]
+            G[:, i, 0] = -e[:, 1] / area2
+            G[:, i, 1] = e[:, 0] / area2
+        return G
 
     @cached_property
     def triangle_areas(self) -> NDArray[np.float64]:
@@ -189,15 +217,9 @@ class Mesh:
         """Boundary edges (each in one triangle): their STRtree, vertex pairs and triangles."""
         import shapely
 
-        F = self.triangles
-        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-        owner = np.tile(np.arange(len(F)), 3)
-        key = np.sort(E, axis=1)
-        _, inv, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-        once = count[inv.ravel()] == 1
-        E, owner = E[once], owner[once]
-        lines = shapely.linestrings(self.vertices[E])
-        return shapely.STRtree(lines), E, owner
+        T = self.topology
+        lines = shapely.linestrings(self.vertices[T.boundary_edges])
+        return shapely.STRtree(lines), T.boundary_edges, T.boundary_owner
 
     @cached_property
     def snap_distance(self) -> float:
@@ -230,6 +252,27 @@ class Mesh:
             If any point is farther outside the mesh; the message names the first one.
         """
         P = _as_points(points)
+        tri, Q = self.find_triangles(P, self.snap_distance)
+        far = np.flatnonzero(tri < 0)
+        if len(far):
+            x, y = P[far[0]]
+            more = f" (and {len(far) - 1} more)" if len(far) > 1 else ""
+            raise OutsideDomainError(f"point ({x:.6g}, {y:.6g}) is outside the domain{more}")
+        bary = self.barycentric(Q, tri)
+        return tri, bary
+
+    def find_triangles(self, points: ArrayLike, snap: float
+                       ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Containing triangles of points (N, 2), without raising: a point outside the mesh
+        but within ``snap`` of its boundary gets the triangle of its nearest boundary edge
+        and is moved onto that edge; a point farther out gets -1.
+
+        Returns
+        -------
+        tri : (N,) int64
+        moved : (N, 2) float64, the points, those snapped moved onto the boundary
+        """
+        P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         tri = np.asarray(self._trifinder(P[:, 0], P[:, 1]), dtype=np.int64)
         bad = np.flatnonzero(tri < 0)
         Q = P
@@ -239,13 +282,8 @@ class Mesh:
             tree, E, owner = self._boundary_edges
             near, dist = tree.query_nearest(shapely.points(P[bad]), return_distance=True,
                                             all_matches=False)
-            far = bad[near[0][dist > self.snap_distance]]
-            if len(far):
-                x, y = P[far[0]]
-                more = f" (and {len(far) - 1} more)" if len(far) > 1 else ""
-                raise OutsideDomainError(f"point ({x:.6g}, {y:.6g}) is outside the domain"
-                                         f"{more}")
-            e = near[1]
+            close = dist <= snap
+            bad, e = bad[near[0][close]], near[1][close]
             a, b = self.vertices[E[e, 0]], self.vertices[E[e, 1]]
             d = b - a
             t = np.clip(np.einsum("ij,ij->i", P[bad] - a, d) / np.einsum("ij,ij->i", d, d),
@@ -253,30 +291,48 @@ class Mesh:
             Q = P.copy()
             Q[bad] = a + t[:, None] * d
             tri[bad] = owner[e]
-        bary = self.barycentric(Q, tri)
-        return tri, bary
+        return tri, Q
 
     def barycentric(self, points: ArrayLike, tri: ArrayLike) -> NDArray[np.float64]:
-        """Barycentric weights of ``points`` in the triangles ``tri`` (clipped to >= 0)."""
-        P = np.asarray(points, dtype=np.float64)
-        T = self.vertices[self.triangles[np.asarray(tri)]]
-        a, b, c = T[:, 0], T[:, 1], T[:, 2]
-        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
-        l1 = (P[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (P[:, 1] - a[:, 1])
-        l2 = (b[:, 0] - a[:, 0]) * (P[:, 1] - a[:, 1]) - (P[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
-        l1, l2 = l1 / det, l2 / det
-        W = np.stack([1.0 - l1 - l2, l1, l2], axis=1)
+        """Barycentric weights of ``points`` in the triangles ``tri`` (clipped to >= 0 and
+        renormalised: a point rounded just outside its triangle gets weights on its edge)."""
+        P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        W = barycentric(self.vertices[self.triangles[np.asarray(tri)]], P)
         W = np.clip(W, 0.0, None)
         return W / W.sum(axis=1, keepdims=True)
 
-    def interpolation_matrix(self, points: ArrayLike) -> sp.csr_matrix:
-        """(N, k) sparse matrix of barycentric weights: values at points = M @ vertex values."""
-        tri, W = self.locate(points)
-        N = len(tri)
-        rows = np.repeat(np.arange(N), 3)
-        return sp.csr_matrix(
-            (W.ravel(), (rows, self.triangles[tri].ravel())), shape=(N, self.n_vertices)
-        )
+    def nearest_interior_corner(self, tri: ArrayLike, weights: ArrayLike) -> NDArray[np.int64]:
+        """For points given by triangles ``tri`` (N,) and barycentric weights (N, 3): the
+        nearest (Euclidean) corner of each triangle that is not on the boundary, or the
+        nearest corner when all three are (a triangle in a corner or a narrow corridor).
+
+        The mesh vertex that carries a point's geodesics and potentials (site graphs, the
+        entry legs of graph routes, the harmonic baseline's target)."""
+        tri = np.atleast_1d(np.asarray(tri, dtype=np.int64))
+        W = np.asarray(weights, dtype=np.float64).reshape(-1, 3)
+        C = self.triangles[tri]
+        T = self.vertices[C]
+        P = np.einsum("ij,ijk->ik", W, T)
+        d = np.linalg.norm(T - P[:, None, :], axis=2)
+        on_b = self.is_boundary[C]
+        d = np.where(on_b & ~on_b.all(axis=1, keepdims=True), np.inf, d)
+        return C[np.arange(len(C)), np.argmin(d, axis=1)]
+
+    def interior_corners(self, tri: int, *, ring: bool = False) -> NDArray[np.int64]:
+        """The interior (non-boundary) corners of triangle ``tri``; with ``ring``, the interior
+        vertices among its corners and their neighbours.  Widened where there are none:
+        corners -> ring -> the corners themselves (in a corridor about one triangle wide every
+        vertex near a point may be on the boundary, and a walk needs somewhere to start and
+        end)."""
+        C = self.triangles[tri]
+        if not ring:
+            inner = C[~self.is_boundary[C]]
+            if len(inner):
+                return inner
+        T = self.topology
+        around = np.unique(np.concatenate([C] + [T.neighbours(v) for v in C]))
+        inner = around[~self.is_boundary[around]]
+        return inner if len(inner) else C.astype(np.int64)
 
     def min_angle(self, *, exclude_input_corners: bool = True) -> float:
         """Smallest triangle angle in degrees (optionally ignoring angles at sharp input
@@ -289,6 +345,33 @@ class Mesh:
             f"Mesh(vertices={self.n_vertices}, triangles={len(self.triangles)}, "
             f"boundary_vertices={len(self.boundary)}, loops={len(self.loop_vertices)})"
         )
+
+
+def barycentric(T: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
+    """Barycentric weights (..., 3) of points (..., 2) in triangles T (..., 3, 2), unclipped
+    (negative outside).  :func:`barycentric_point` is the same formula for one point."""
+    T = np.asarray(T, dtype=np.float64)
+    P = np.asarray(points, dtype=np.float64)
+    a, b, c = T[..., 0, :], T[..., 1, :], T[..., 2, :]
+    det = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (c[..., 0] - a[..., 0]) * (
+        b[..., 1] - a[..., 1])
+    l1 = ((P[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
+          - (c[..., 0] - a[..., 0]) * (P[..., 1] - a[..., 1])) / det
+    l2 = ((b[..., 0] - a[..., 0]) * (P[..., 1] - a[..., 1])
+          - (P[..., 0] - a[..., 0]) * (b[..., 1] - a[..., 1])) / det
+    return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+def barycentric_point(T: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:
+    """:func:`barycentric` of one point z (2,) in one triangle T (3, 2), in Python floats:
+    the descent evaluates it at every move, where numpy's per-call overhead would dominate
+    (3 us against 1 us).  The same operations in the same order, so bit-identical."""
+    (ax, ay), (bx, by), (cx, cy) = np.asarray(T, dtype=np.float64).tolist()
+    zx, zy = float(z[0]), float(z[1])
+    det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+    l1 = ((zx - ax) * (cy - ay) - (cx - ax) * (zy - ay)) / det
+    l2 = ((bx - ax) * (zy - ay) - (zx - ax) * (by - ay)) / det
+    return np.array([1.0 - l1 - l2, l1, l2])
 
 
 def _as_points(points: ArrayLike) -> NDArray[np.float64]:
@@ -514,9 +597,9 @@ def _locality_order(k: int, F: NDArray[np.int64]) -> NDArray[np.int64]:
     """A vertex order in which mesh neighbours have nearby indices (reverse Cuthill-McKee)."""
     from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    A = sp.csr_matrix((np.ones(len(E), dtype=np.int8), (E[:, 0], E[:, 1])), shape=(k, k))
-    return np.asarray(reverse_cuthill_mckee(A + A.T, symmetric_mode=True), dtype=np.int64)
+    indptr, indices = vertex_graph(k, F)
+    A = sp.csr_matrix((np.ones(len(indices), dtype=np.int8), indices, indptr), shape=(k, k))
+    return np.asarray(reverse_cuthill_mckee(A, symmetric_mode=True), dtype=np.int64)
 
 
 def _min_angle(V, F, sharp=None) -> float:

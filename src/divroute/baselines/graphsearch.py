@@ -9,7 +9,6 @@ counting heuristic exactly (tested).
 from __future__ import annotations
 
 import heapq
-import time
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +16,7 @@ from numpy.typing import NDArray
 from .._jit import njit
 from ..errors import NoPathError
 from ..path import PathResult, polyline_length
+from ..query import Query, Workspace
 
 
 @njit
@@ -79,45 +79,40 @@ def _search(indptr, indices, weights, V, sources, source_cost, goals, goal_cost,
 
 
 class MeshSearch:
-    """Dijkstra / A* on a mesh's edge graph with Euclidean edge lengths."""
+    """Dijkstra / A* on a mesh's edge graph with Euclidean edge lengths.
+
+    Read-only: the graph is the mesh topology's CSR, the per-query scratch comes from the
+    caller's :class:`Workspace` (under the key "astar" or "dijkstra").
+    """
 
     def __init__(self, mesh) -> None:
         self.mesh = mesh
-        A = mesh.adjacency
-        self.indptr = A.indptr.astype(np.int64)
-        self.indices = A.indices.astype(np.int64)
-        self.weights = A.data.astype(np.float64)
-        k = mesh.n_vertices
-        self._dist = np.empty(k)
-        self._stamp = np.zeros(k, np.int64)
-        self._parent = np.zeros(k, np.int64)
-        self._qid = 0
+        T = mesh.topology
+        self.indptr, self.indices, self.weights = T.indptr, T.indices, T.lengths
 
-    def search(self, start_point, goal_point, start_tri: int, goal_tri: int, *,
-               heuristic: bool) -> PathResult:
+    def search(self, q: Query, ws: Workspace, *, heuristic: bool) -> PathResult:
         """The shortest path start -> (a corner of the start triangle) -> mesh edges -> (a
-        corner of the goal triangle) -> goal; straight legs inside the two triangles."""
-        t0 = time.perf_counter()
+        corner of the goal triangle) -> goal; straight legs inside the two triangles
+        (``seconds`` is left to the caller's clock)."""
         V, F = self.mesh.vertices, self.mesh.triangles
-        s_vert, g_vert = F[start_tri].astype(np.int64), F[goal_tri].astype(np.int64)
-        s_cost = np.linalg.norm(V[s_vert] - start_point, axis=1)
-        g_cost = np.linalg.norm(V[g_vert] - goal_point, axis=1)
-        self._qid += 1
+        start, goal = np.asarray(q.start, float), np.asarray(q.goal, float)
+        s_vert, g_vert = F[q.start_tri].astype(np.int64), F[q.goal_tri].astype(np.int64)
+        s_cost = np.linalg.norm(V[s_vert] - start, axis=1)
+        g_cost = np.linalg.norm(V[g_vert] - goal, axis=1)
+        name = "astar" if heuristic else "dijkstra"
+        qid = ws.new_query(name)
         best, cost, n_eval = _search(self.indptr, self.indices, self.weights, V, s_vert, s_cost,
-                                     g_vert, g_cost, float(goal_point[0]), float(goal_point[1]),
-                                     bool(heuristic), self._dist, self._stamp,
-                                     self._parent, self._qid)
+                                     g_vert, g_cost, float(goal[0]), float(goal[1]),
+                                     bool(heuristic), ws.dist, ws.stamp, ws.parent, qid)
         if best < 0:
-            raise NoPathError(f"no path from {tuple(start_point)} to {tuple(goal_point)}")
+            raise NoPathError(f"no path from {tuple(start)} to {tuple(goal)}")
         path = [int(best)]
-        while self._parent[path[-1]] >= 0:
-            path.append(int(self._parent[path[-1]]))
+        while ws.parent[path[-1]] >= 0:
+            path.append(int(ws.parent[path[-1]]))
         verts = np.asarray(path[::-1], dtype=np.int64)
-        P = np.concatenate([np.asarray(start_point, float)[None], V[verts],
-                            np.asarray(goal_point, float)[None]])
-        return PathResult(P, polyline_length(P), len(verts) - 1, int(n_eval), 0,
-                          time.perf_counter() - t0, True, "astar" if heuristic else "dijkstra",
-                          verts, info={"cost": float(cost)})
+        P = np.concatenate([start[None], V[verts], goal[None]])
+        return PathResult(P, polyline_length(P), len(verts) - 1, int(n_eval), 0, 0.0, True,
+                          name, verts, info={"cost": float(cost)})
 
 
 def reference_search(adjacency: dict, V: NDArray, sources: dict, goals: dict, goal_point,

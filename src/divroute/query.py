@@ -1,0 +1,145 @@
+"""One route query, checked and located once, and the per-thread scratch that answers it.
+
+A :class:`Query` is what every route method receives: the start and goal points (checked to
+lie strictly inside the domain), their triangles and barycentric weights, the divergence and
+the target's reduced coordinates, all computed once before any method runs.
+
+A :class:`Workspace` holds the per-query scratch (stamp arrays, distances, parents) of the
+mesh walks and searches.  The model itself is read-only after build or load; each thread
+routes with its own workspace (:class:`PerThread`), so several threads can share one planner.
+The numba kernels release the GIL, and k-sized scratch shared between threads would be
+overwritten mid-query (a review measured 29 of 80 A* routes silently wrong that way).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .coordinates import COORD_FLOOR
+from .divergence import Divergence
+
+
+@dataclass(frozen=True, eq=False)
+class Query:
+    """A route request, checked and located.
+
+    Attributes
+    ----------
+    start, goal : (2,) float64, strictly inside the domain
+    start_tri, goal_tri : int, the mesh triangles holding them
+    start_weights, goal_weights : (3,) float64, barycentric weights in those triangles
+    divergence : Divergence
+    target : (n,) float64, the goal's reduced coordinates, floored at ``COORD_FLOOR``
+    """
+
+    start: NDArray[np.float64]
+    goal: NDArray[np.float64]
+    start_tri: int
+    goal_tri: int
+    start_weights: NDArray[np.float64]
+    goal_weights: NDArray[np.float64]
+    divergence: Divergence
+    target: NDArray[np.float64]
+
+    @classmethod
+    def locate(cls, mesh, coordinates, start, goal, divergence: Divergence) -> Query:
+        """Locate two points already checked to be inside; interpolate the goal's
+        coordinates."""
+        tri, W = mesh.locate(np.stack([start, goal]))
+        y = np.maximum(W[1] @ coordinates[mesh.triangles[tri[1]]], COORD_FLOOR)
+        return cls(np.asarray(start, np.float64), np.asarray(goal, np.float64), int(tri[0]),
+                   int(tri[1]), W[0], W[1], divergence, y)
+
+
+class Workspace:
+    """Per-thread scratch for queries on a mesh of k vertices.
+
+    ``stamp[v] == qid`` marks the vertices whose ``dist`` (and ``parent``) belong to the
+    current query, so nothing k-sized is reset between queries; ``seen`` / ``epoch`` do the
+    same for the escapes of the greedy walk.  ``last`` remembers, per engine, the ``qid`` of
+    its latest query, so the vertices it evaluated can be read back afterwards
+    (:meth:`touched`).
+    """
+
+    def __init__(self, k: int) -> None:
+        self.dist = np.empty(k)
+        self.stamp = np.zeros(k, np.int64)
+        self.seen = np.zeros(k, np.int64)
+        self.parent = np.zeros(k, np.int64)
+        self.qid = 0
+        self.epoch = 0
+        self.last: dict[str, int] = {}
+        self._objects: dict = {}
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.dist.nbytes + self.stamp.nbytes + self.seen.nbytes + self.parent.nbytes)
+
+    def new_query(self, engine: str) -> int:
+        """A fresh query id for ``engine`` (stamps of older queries become stale)."""
+        self.qid += 1
+        self.last[engine] = self.qid
+        return self.qid
+
+    def touched(self, engine: str) -> NDArray[np.int64]:
+        """The vertices stamped by ``engine``'s latest query in this workspace (empty when a
+        later query of another engine has reused the stamps)."""
+        qid = self.last.get(engine)
+        if qid is None or qid != self.qid:
+            return np.zeros(0, np.int64)
+        return np.flatnonzero(self.stamp == qid)
+
+    def cached(self, key, factory):
+        """A per-thread object (for example a prepared shapely geometry, which GEOS does not
+        let two threads use at once), made by ``factory()`` on first use."""
+        obj = self._objects.get(key)
+        if obj is None:
+            obj = self._objects[key] = factory()
+        return obj
+
+
+class PerThread:
+    """One object per thread, made by ``factory()`` on first use in that thread."""
+
+    def __init__(self, factory) -> None:
+        self._factory = factory
+        self._local = threading.local()
+
+    def get(self):
+        obj = getattr(self._local, "obj", None)
+        if obj is None:
+            obj = self._local.obj = self._factory()
+        return obj
+
+
+class LazyCache:
+    """Objects built once per key on first use, safely under concurrent first use (one
+    thread builds, the others wait for it).  Not pickled with its owner: rebuilt on demand."""
+
+    def __init__(self) -> None:
+        self._items: dict = {}
+        self._lock = threading.RLock()
+
+    def get(self, key, factory):
+        try:
+            return self._items[key]
+        except KeyError:
+            pass
+        with self._lock:
+            if key not in self._items:
+                self._items[key] = factory()
+            return self._items[key]
+
+    def peek(self, key):
+        return self._items.get(key)
+
+    def values(self):
+        return list(self._items.values())
+
+    def pop(self, key) -> None:
+        with self._lock:
+            self._items.pop(key, None)
