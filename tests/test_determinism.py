@@ -19,7 +19,8 @@ SCRIPT = textwrap.dedent("""
     import json, sys
     import divroute
     out, seed = sys.argv[1], int(sys.argv[2])
-    p = divroute.build("holes3", vertices=4000, coords=14, sites=60, seed=seed)
+    p = divroute.build("holes3", vertices=4000, coords=14, sites=60, site_method="random",
+                       seed=seed)
     p.save(out)
     p.export_table(out + ".table.npz")
     paths = {m: p.route((0.15, 0.2), (0.85, 0.8), method=m).points.tolist()
@@ -39,15 +40,20 @@ def _run(tmp_path, name, seed):
     return out, json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_two_processes_write_identical_bytes_and_paths(tmp_path):
     a, paths_a = _run(tmp_path, "a", seed=3)
     b, paths_b = _run(tmp_path, "b", seed=3)
     assert _digest(a) == _digest(b)
     assert _digest(a.with_name("a.npz.table.npz")) == _digest(b.with_name("b.npz.table.npz"))
     assert paths_a == paths_b  # exact floats, every method
-    c, _ = _run(tmp_path, "c", seed=4)  # another seed picks other random choices
-    # fps sites do not depend on the seed; the file differs only through the stored seed.
-    assert _digest(c) != _digest(a)
+    c, _ = _run(tmp_path, "c", seed=4)  # another seed picks other random sites
+    # The seed changes the content, not only the seed stored in the header: the sites and
+    # their graph differ; the mesh and the coordinates, which draw nothing, do not.
+    with np.load(a) as za, np.load(c) as zc:
+        differ = {k for k in za.files if not np.array_equal(za[k], zc[k])}
+    assert {"graph_points", "graph_edges", "graph_coords"} <= differ, differ
+    assert not differ & {"vertices", "triangles", "coordinates"}, differ
 
 
 def test_same_process_builds_save_identically(tmp_path):

@@ -526,3 +526,37 @@ def test_get_divergence_names():
     assert get_divergence("kullback-leibler") is get_divergence("kl")
     assert get_divergence("chi-squared") is get_divergence("chi2")
     assert get_divergence(lambda x: -np.log(x)).name == "custom"
+
+
+@pytest.mark.parametrize("name", ["kl", "chi2"])
+def test_field_evaluator_shared_by_threads(name):
+    # No output buffer on the evaluator: threads computing fields at once (the product
+    # releases the GIL) each get their own, equal to the sequential ones bit for bit.
+    import threading
+
+    rng = np.random.default_rng(5)
+    Phi = rng.dirichlet(np.ones(12), size=60_000)
+    fe = FieldEvaluator(Phi, name)
+    targets = Phi[rng.choice(len(Phi), 16, replace=False)]
+    expect = [fe.field(y) for y in targets]
+    wrong = []
+
+    def work(k):
+        for _ in range(20):
+            for i in range(k, len(targets), 4):
+                if not np.array_equal(fe.field(targets[i]), expect[i]):
+                    wrong.append(i)
+
+    import sys
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # switch threads often: a shared buffer fails ~10 % here
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert wrong == []

@@ -80,9 +80,14 @@ def test_export_load_route_identical(tmp_path):
         a = p.graph.greedy_route(int(s), int(t))
         b = table.route(int(s), int(t))
         assert b.vertices.tolist() == a.tolist()
-    np.testing.assert_array_equal(table.D, p.graph.D)
+    # The table keeps no m x m matrix; the rows it computes are the verified ones, bit for bit.
+    assert not any(isinstance(v, np.ndarray) and v.shape == (150, 150)
+                   for v in vars(table).values())
+    for t in range(150):
+        np.testing.assert_array_equal(table.row(t), p.graph.D[t])
     pts = gallery.points_inside(p.domain, 2, seed=4)
     r = table.route(pts[0], pts[1])
+    assert r.reached and r.method == "table"
     np.testing.assert_array_equal(r.points[0], pts[0])
     np.testing.assert_array_equal(r.points[-1], pts[1])
     with pytest.raises(ModelFileError):

@@ -12,10 +12,30 @@ zero is 0.  So KL (``f(0) = +inf``) is ``+inf`` at boundary vertices for every i
 the walker is never drawn onto the boundary.  No numpy warning is raised on the way.  Interior
 coordinates are floored at :data:`divroute.coordinates.COORD_FLOOR` (1e-300) by the coordinate
 solver, so their logarithms stay finite (>= -690.8).
+
+Pickling and saving, by name
+----------------------------
+A built-in divergence pickles as its name (unpickling calls :func:`get_divergence`), since
+its lambdas cannot be pickled.  A custom divergence pickles as a dataclass whose ``f``
+follows pickle's rule for functions: a module-level function by reference, anything else
+not at all (cloudpickle, which Dask uses, pickles lambdas by value).
+
+A model file stores a divergence as JSON (:func:`describe`): a built-in by its name, a
+custom one by the importable name ``"module:qualname"`` of its function plus ``name``,
+``f0`` and ``fstar0``.  Saving refuses, with :class:`ParameterError`, a function that cannot
+be named: a lambda, a function defined inside another, a callable object, a builtin.
+Loading (:func:`from_description`) imports the module with :mod:`importlib` and accepts only
+a plain Python function (``types.FunctionType``) whose ``__module__`` and ``__qualname__``
+are those stored, so a file cannot name ``os.system`` or ``builtins.eval``; anything else is
+refused with an error naming the function.  Importing a module runs its code: load models
+only from sources you would take the named module from.
 """
 
 from __future__ import annotations
 
+import importlib
+import sys
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -65,6 +85,16 @@ class Divergence:
 
     def __repr__(self) -> str:
         return f"Divergence({self.name!r})"
+
+    def __reduce_ex__(self, protocol):
+        # A built-in's lambdas cannot be pickled: it travels as its name.
+        if _BUILTIN.get(self.name) == self:
+            return (get_divergence, (self.name,))
+        return super().__reduce_ex__(protocol)
+
+    @property
+    def is_builtin(self) -> bool:
+        return _BUILTIN.get(self.name) == self
 
 
 def _kl(x):
@@ -182,6 +212,109 @@ def get_divergence(spec: str | Callable | Divergence) -> Divergence:
     return custom(spec)
 
 
+def function_name(f) -> str:
+    """The importable name ``"module:qualname"`` of a plain module-level function.
+
+    Raises
+    ------
+    ParameterError
+        For a lambda, a function defined inside another, a callable object or a builtin,
+        or a function that its module no longer holds under its name: none could be found
+        again by name.
+    """
+    what = getattr(f, "__qualname__", None) or type(f).__name__
+    if not isinstance(f, types.FunctionType):
+        raise ParameterError(
+            f"the divergence function {what!r} is a {type(f).__name__}, not a plain Python "
+            "function, so it cannot be saved by name: define f with def at module level")
+    mod, qual = f.__module__, f.__qualname__
+    if f.__name__ == "<lambda>":
+        raise ParameterError(
+            f"the divergence function {qual!r} is a lambda, which has no importable name: "
+            "define f with def at module level to save it")
+    if "<locals>" in qual.split("."):
+        raise ParameterError(
+            f"the divergence function {qual!r} is defined inside another function, so it "
+            "cannot be imported by name: define it at module level to save it")
+    obj = sys.modules.get(mod) if isinstance(mod, str) else None
+    for part in qual.split(".") if obj is not None else ():
+        obj = getattr(obj, part, None)
+    if obj is not f:
+        raise ParameterError(
+            f"the divergence function {mod}:{qual} is not what its module holds under that "
+            "name (redefined or decorated?), so it cannot be saved by name")
+    return f"{mod}:{qual}"
+
+
+def import_function(name: str) -> types.FunctionType:
+    """The function that :func:`function_name` named: imported, and checked to be a plain
+    Python function whose ``__module__`` and ``__qualname__`` are exactly ``name``'s.
+
+    Raises
+    ------
+    ParameterError
+        A malformed name, a module that does not import, or an object that is not such a
+        function (``os:system``, ``builtins:eval``, a class, ...); the message names it.
+    """
+    if not isinstance(name, str) or name.count(":") != 1:
+        raise ParameterError(f"divergence function {name!r} is not a 'module:qualname' name")
+    mod, qual = name.split(":")
+    if not all(p.isidentifier() for p in mod.split(".") + qual.split(".")):
+        raise ParameterError(f"divergence function {name!r} is not a 'module:qualname' name")
+    try:
+        obj = importlib.import_module(mod)
+    except Exception as exc:  # noqa: BLE001 - importing runs the module's code
+        raise ParameterError(f"divergence function {name}: cannot import module {mod!r} "
+                             f"({type(exc).__name__}: {exc})") from None
+    for part in qual.split("."):
+        obj = getattr(obj, part, None)
+    if (not isinstance(obj, types.FunctionType) or obj.__module__ != mod
+            or obj.__qualname__ != qual):
+        got = "nothing" if obj is None else f"a {type(obj).__name__}"
+        if isinstance(obj, types.FunctionType):
+            got = f"the function {obj.__module__}:{obj.__qualname__}"
+        raise ParameterError(f"divergence function {name}: the name gives {got}, not a plain "
+                             "Python function of that module and name")
+    return obj
+
+
+def describe(div: Divergence) -> str | dict:
+    """A JSON-ready description of a divergence: a built-in's name, or for one made by
+    :func:`custom` ``{"function": "module:qualname", "name", "f0", "fstar0"}``.
+
+    Raises ParameterError when it cannot be described (see :func:`function_name`).
+    """
+    if div.is_builtin:
+        return div.name
+    if div.transform is not None or div.fprime is not None or div.term is not None:
+        raise ParameterError(f"divergence {div.name!r} was assembled by hand: only the "
+                             f"built-ins ({', '.join(NAMES)}) and divergences made by custom(f) "
+                             "can be saved")
+    return {"function": function_name(div.f), "name": div.name, "f0": float(div.f0),
+            "fstar0": float(div.fstar0)}
+
+
+def from_description(desc) -> Divergence:
+    """The divergence :func:`describe` described (a custom f is imported by
+    :func:`import_function` and checked again by :func:`custom`).  Raises ParameterError."""
+    if isinstance(desc, str):
+        if desc in _BUILTIN:
+            return _BUILTIN[desc]
+        raise ParameterError(f"divergence {desc!r} is not one of {', '.join(NAMES)}")
+    if not isinstance(desc, dict) or set(desc) != {"function", "name", "f0", "fstar0"}:
+        raise ParameterError(f"divergence description {desc!r:.80} is neither a name nor a "
+                             "{function, name, f0, fstar0} mapping")
+    name, f0, fstar0 = desc["name"], desc["f0"], desc["fstar0"]
+    if (not isinstance(name, str) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in (f0, fstar0))):
+        raise ParameterError(f"divergence description {desc!r:.80} has a bad name, f0 or fstar0")
+    f = import_function(desc["function"])
+    try:
+        return custom(f, name=name, f0=float(f0), fstar0=float(fstar0))
+    except ParameterError as exc:
+        raise ParameterError(f"divergence function {desc['function']}: {exc}") from None
+
+
 def _terms(div: Divergence, y: NDArray[np.float64], Z: NDArray[np.float64]):
     """Elementwise ``y_j f(z_j / y_j)`` with the zero conventions of the module docstring."""
     with np.errstate(all="ignore"):
@@ -199,7 +332,8 @@ def _terms(div: Divergence, y: NDArray[np.float64], Z: NDArray[np.float64]):
     return T
 
 
-def termwise_distance(div: Divergence | str, y: ArrayLike, Z: ArrayLike) -> NDArray[np.float64]:
+def termwise_distance(div: Divergence | str, y: ArrayLike, Z: ArrayLike,
+                      segment_lengths: ArrayLike | None = None) -> NDArray[np.float64]:
     """``d_f(y, z)`` for every row z of Z, summed from terms that are each >= 0.
 
     For coordinate vectors that both sum to one, adding ``c (z_j - y_j)`` to every term leaves
@@ -207,12 +341,13 @@ def termwise_distance(div: Divergence | str, y: ArrayLike, Z: ArrayLike) -> NDAr
     is non-negative (f is convex with f(1) = 0).  So no cancellation happens, and two vectors
     that differ only in components far below the float64 resolution of the large ones (1e-25
     against 0.5) still get a positive distance, accurate to rounding of the small terms.
+    ``segment_lengths`` weigh ``"l2"`` (:func:`l2_distance`), whose terms are all >= 0.
     """
     div = get_divergence(div)
     y = np.asarray(y, dtype=np.float64)
     Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
     if not div.is_divergence:
-        return naive_distance(div, y, Z)
+        return naive_distance(div, y, Z, segment_lengths)
     slope = float(div.derivative(np.array([1.0]))[0])
     with np.errstate(all="ignore"):
         T = _terms(div, y, Z) - slope * (Z - y)
@@ -365,7 +500,6 @@ class FieldEvaluator:
         if self.div.transform is not None:
             T, self.row = affine_transform(self.div, self.Phi, self.segment_lengths)
             self.T = np.asfortranarray(T, dtype=np.float32)
-        self._out = None
 
     @property
     def nbytes(self) -> int:
@@ -386,9 +520,9 @@ class FieldEvaluator:
             # forms would meet 0 * inf, so use the elementwise formula.
             return naive_distance(self.div, y, self.Phi, self.segment_lengths)
         a, w = affine_weights(self.div, y, self.segment_lengths)
-        if self._out is None:
-            self._out = np.empty(self.shape[0], dtype=np.float32)
-        d = np.full(self.shape[0], a)
+        # The product's output is allocated per call: several threads share one evaluator
+        # (np.matmul releases the GIL), so a buffer kept on self would be overwritten.
+        out = np.empty(self.shape[0], dtype=np.float32)
         aw = np.abs(w)
         if self.div.transform != "square":
             # One product: weights are scaled by the largest and kept at least the smallest
@@ -400,9 +534,14 @@ class FieldEvaluator:
             v = np.where(v > 0, np.maximum(v, _F32_TINY), np.where(v < 0, np.minimum(
                 v, -_F32_TINY), 0.0))
             with _single_threaded_blas():
-                np.matmul(self.T, v.astype(np.float32), out=self._out)
-            d += M * self._out.astype(np.float64)
+                np.matmul(self.T, v.astype(np.float32), out=out)
+            # (M x out) + a in place: the bits of a + M x out, with one k-sized temporary
+            # fewer than the per-call output costs.
+            d = out.astype(np.float64)
+            d *= M
+            d += a
         else:
+            d = None
             # chi2's weights 1/y span up to 300 orders of magnitude when the target has
             # coordinates at the 1e-300 floor, and each term can dominate some row: sum in
             # groups spanning at most 1e30 (float32 holds 1e-38..3e38), each scaled by its
@@ -413,12 +552,20 @@ class FieldEvaluator:
                 group = remaining & (aw >= 1e-30 * M)
                 with _single_threaded_blas():
                     if group.all():
-                        np.matmul(self.T, (w / M).astype(np.float32), out=self._out)
-                        part = self._out
+                        np.matmul(self.T, (w / M).astype(np.float32), out=out)
+                        part = out
                     else:
                         part = self.T[:, group] @ (w[group] / M).astype(np.float32)
-                d += M * part.astype(np.float64)
+                part = part.astype(np.float64)
+                part *= M
+                if d is None:  # a + M x part, as above
+                    d = part
+                    d += a
+                else:
+                    d += part
                 remaining &= ~group
+            if d is None:  # pragma: no cover - y > 0 gives chi2 weights 1 / y > 0
+                d = np.full(self.shape[0], a)
         if self.row is not None:
             d += self.row
         # Every divergence (and l2) is >= 0: float32 rounding leaves values near the target

@@ -4,7 +4,6 @@ values": m x n coordinates plus the adjacency)."""
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -12,14 +11,11 @@ from numpy.typing import NDArray
 
 from ._jit import njit
 from .divergence import get_divergence
-from .errors import ModelFileError, NoPathError, ParameterError
-from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
+from .errors import ModelFileError, NoPathError, OutsideDomainError, ParameterError
 from .path import PathResult, polyline_length
-from .sitegraph import SiteGraph, site_distances
-
-TABLE_KIND = "routing-table"
-TABLE_VERSION = 1
-
+from .query import PerThread
+from .schema import TABLE_KIND, TABLE_VERSION, read_table, save_table  # noqa: F401
+from .sitegraph import SiteDistances, SiteGraph, edge_csr
 
 
 @njit
@@ -119,22 +115,54 @@ def site_path_points(graph: SiteGraph, sites: NDArray[np.int64]) -> NDArray[np.f
 
 
 class RoutingTable:
-    """A self-contained routing table: sites, float32 coordinates, CSR adjacency and edge
-    polylines.  ``route(s, t)`` with site indices or (x, y) points (a point enters and leaves
-    through its nearest site, in a straight line)."""
+    """A self-contained routing table: sites, float32 coordinates, CSR adjacency, edge
+    polylines and the domain, written by :meth:`save` and read by :func:`load_table`.
+
+    ``route(start, goal)`` takes site indices or (x, y) points.  A point enters (and the goal
+    leaves) through the nearest of its :attr:`CANDIDATES` nearest sites whose straight segment
+    to it lies inside the domain; when none does, the route returns ``reached=False`` with
+    ``info["reason"]``, never a path through a wall.  Points outside the domain raise
+    :class:`OutsideDomainError`.
+
+    No m x m matrix is kept: a route computes the distances ``d_f(t, .)`` of its target t
+    with :class:`divroute.sitegraph.SiteDistances` (m x n work), the function that made the
+    verified matrix of the planner's graph, so every decision is bit-for-bit the one
+    :func:`check_greedy` verified.
+
+    A table read from a version-1 file holds no domain: it routes between sites only.
+    """
+
+    #: How many nearest sites a point may enter through.
+    CANDIDATES = 16
 
     def __init__(self, points, coords, indptr, indices, edges, polylines, divergence,
-                 augmented=None):
+                 augmented=None, *, segment_lengths=None, domain=None):
         self.points = np.asarray(points, dtype=np.float64)
         self.coords = np.asarray(coords, dtype=np.float32)
         self.divergence = get_divergence(divergence)
-        self.D = site_distances(self.divergence, self.coords)
-        self.graph = SiteGraph(self.points, self.coords, self.D, np.asarray(edges, np.int64),
-                               np.zeros(len(edges), bool) if augmented is None else
-                               np.asarray(augmented, bool), list(polylines), self.divergence)
-        if not (np.array_equal(self.graph.indptr, indptr) and
-                np.array_equal(self.graph.indices, indices)):
+        self.edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        self.augmented = (np.zeros(len(self.edges), bool) if augmented is None
+                          else np.asarray(augmented, bool))
+        self.polylines = [np.asarray(q, dtype=np.float64) for q in polylines]
+        m = len(self.points)
+        if (self.points.ndim != 2 or self.points.shape[1] != 2 or self.coords.ndim != 2
+                or len(self.coords) != m or len(self.polylines) != len(self.edges)
+                or len(self.augmented) != len(self.edges)
+                or self.edges.size and (self.edges.min() < 0 or self.edges.max() >= m)):
+            raise ParameterError("routing table: inconsistent points, coordinates, edges and "
+                                 "polylines")
+        self.indptr, self.indices, self.edge_index = edge_csr(self.edges, m)
+        if not (np.array_equal(self.indptr, indptr) and np.array_equal(self.indices, indices)):
             raise ModelFileError("routing table: the adjacency does not match its edges")
+        self._degree = np.diff(self.indptr)
+        # CSR entries keyed a * m + b, ascending: a route's edges are found in one search.
+        self._keys = np.repeat(np.arange(m, dtype=np.int64), np.diff(self.indptr)) * m \
+            + self.indices
+        self.segment_lengths = (None if segment_lengths is None
+                                else np.asarray(segment_lengths, dtype=np.float64))
+        self.distances = SiteDistances(self.divergence, self.coords, self.segment_lengths)
+        self.domain = domain
+        self._geometry = PerThread(self._prepare) if domain is not None else None
 
     @property
     def m(self) -> int:
@@ -145,7 +173,79 @@ class RoutingTable:
         """Real values a robot stores: coordinates plus site positions."""
         return int(self.coords.size + self.points.size)
 
-    def _site(self, p) -> tuple[int, NDArray | None]:
+    @property
+    def degree(self) -> NDArray[np.int64]:
+        return self._degree
+
+    def neighbours(self, s: int) -> NDArray[np.int64]:
+        return self.indices[self.indptr[s]:self.indptr[s + 1]]
+
+    def row(self, t: int) -> NDArray[np.float64]:
+        """``d_f(t, s)`` for every site s: row t of the graph's verified matrix."""
+        return self.distances.row(int(t))
+
+    def edge_polyline(self, a: int, b: int) -> NDArray[np.float64]:
+        """The polyline of edge ab, oriented from a to b."""
+        return self.path_points(np.array([a, b]))
+
+    def path_points(self, sites) -> NDArray[np.float64]:
+        """The polyline along the edges of a site sequence."""
+        sites = np.asarray(sites, dtype=np.int64)
+        if len(sites) < 2:
+            return self.points[sites]
+        a, b = sites[:-1], sites[1:]
+        pos = np.minimum(np.searchsorted(self._keys, a * self.m + b), len(self._keys) - 1)
+        if not np.all(self._keys[pos] == a * self.m + b):
+            i = int(np.flatnonzero(self._keys[pos] != a * self.m + b)[0])
+            raise ParameterError(f"sites {a[i]} and {b[i]} are not joined")
+        e = self.edge_index[pos]
+        forward = self.edges[e, 0] == a
+        parts = [self.points[sites[:1]]]
+        parts += [(self.polylines[k] if f else self.polylines[k][::-1])[1:]
+                  for k, f in zip(e.tolist(), forward.tolist())]
+        return np.concatenate(parts)
+
+    # -- the domain ----------------------------------------------------------------------
+    def _prepare(self):
+        """This thread's prepared polygons: the domain, and the domain grown by 1e-9 of its
+        diameter (rounding on the boundary counts as inside).  GEOS prepared geometries must
+        not be used by two threads at once (libgeos/geos issue 825)."""
+        import shapely
+
+        exact = shapely.from_wkb(shapely.to_wkb(self.domain.to_shapely()))
+        # Buffered at the origin and by at least a few ulps of the coordinates, as the
+        # planner's segment test: far from the origin GEOS returned an empty polygon.
+        lo = np.asarray(self.domain.bounds[:2])
+        grow = max(1e-9 * self.domain.diameter,
+                   8 * np.finfo(np.float64).eps * float(np.abs(self.domain.bounds).max()))
+        grown = shapely.transform(shapely.transform(exact, lambda c: c - lo).buffer(grow),
+                                  lambda c: c + lo)
+        shapely.prepare(exact)
+        shapely.prepare(grown)
+        return exact, grown
+
+    def segments_inside(self, p, Q) -> NDArray[np.bool_]:
+        """Whether each straight segment from point p to Q[i] lies inside the domain (to
+        1e-9 x diameter)."""
+        import shapely
+
+        Q = np.asarray(Q, dtype=np.float64).reshape(-1, 2)
+        P = np.broadcast_to(np.asarray(p, dtype=np.float64), Q.shape)
+        same = np.all(P == Q, axis=1)
+        geoms = shapely.linestrings(np.stack([P, Q], axis=1))
+        if same.any():  # a zero-length segment is its point
+            geoms[same] = shapely.points(Q[same])
+        return np.asarray(shapely.covers(self._geometry.get()[1], geoms), dtype=bool)
+
+    def visible_site(self, p) -> int:
+        """The nearest of the :attr:`CANDIDATES` sites nearest point p whose straight segment
+        to p lies inside the domain, or -1."""
+        d = np.linalg.norm(self.points - np.asarray(p, dtype=np.float64), axis=1)
+        order = np.argsort(d, kind="stable")[:self.CANDIDATES]
+        hit = np.flatnonzero(self.segments_inside(p, self.points[order]))
+        return int(order[hit[0]]) if len(hit) else -1
+
+    def _end(self, p, what: str) -> tuple[int, NDArray | None]:
         if isinstance(p, (int, np.integer)) and not isinstance(p, bool):
             if not 0 <= int(p) < self.m:
                 raise ParameterError(f"site index {p} is out of range 0..{self.m - 1}")
@@ -156,57 +256,133 @@ class RoutingTable:
             P = np.empty(0)
         if P.shape != (2,) or not np.all(np.isfinite(P)):
             raise ParameterError(f"a route end is a site index or an (x, y) point, got {p!r}")
-        return int(np.argmin(np.linalg.norm(self.points - P, axis=1))), P
+        if self.domain is None:
+            raise ParameterError(
+                "this routing table holds no domain (it was read from a version-1 file), so a "
+                "route between (x, y) points cannot be checked to stay inside: route between "
+                "site indices, or export the table again from its model (planner.export_table "
+                "or `divroute export MODEL.npz -o TABLE.npz`)")
+        import shapely
+
+        if not shapely.contains_xy(self._geometry.get()[0], P[0], P[1]):
+            on = self.domain.boundary_distance(P[None])[0] <= 1e-12 * self.domain.diameter
+            where = "on the boundary of" if on else "outside"
+            raise OutsideDomainError(f"{what} ({P[0]:.6g}, {P[1]:.6g}) is {where} the domain "
+                                     "(or in a hole)")
+        return -1, P
 
     def route(self, start, goal) -> PathResult:
+        """Greedy route from ``start`` to ``goal`` (site indices or (x, y) points).
+
+        Returns
+        -------
+        PathResult
+            ``method="table"``, ``vertices`` the sites visited.  ``reached=False`` with
+            ``info["reason"]`` when a point sees none of its nearest sites or greedy routing
+            does not arrive (a corrupt table); the points then end where the route stopped.
+
+        Raises
+        ------
+        ParameterError
+            A bad route end, or (x, y) points on a table without a domain.
+        OutsideDomainError
+            A point outside the domain, in a hole or on the boundary.
+        """
         t0 = time.perf_counter()
-        s, ps = self._site(start)
-        t, pg = self._site(goal)
-        sites = route_sites(self.graph, s, t)
-        pts = site_path_points(self.graph, sites)
-        if ps is not None:
-            pts = np.concatenate([ps[None], pts])
-        if pg is not None:
-            pts = np.concatenate([pts, pg[None]])
-        return PathResult(pts, polyline_length(pts), len(sites) - 1, len(sites) - 1 + int(
-            self.graph.degree[sites[:-1]].sum()), 0, time.perf_counter() - t0, True, "table",
-            sites)
+        s, ps = self._end(start, "start")
+        t, pg = self._end(goal, "goal")
+        info = {}
+        for p, what in ((ps, "start"), (pg, "goal")):
+            if p is None:
+                continue
+            site = self.visible_site(p)
+            if site < 0:
+                reason = (f"the {what} ({p[0]:.6g}, {p[1]:.6g}) sees none of its "
+                          f"{min(self.CANDIDATES, self.m)} nearest sites in a straight line")
+                return self._result(ps[None] if ps is not None else self.points[[s]],
+                                    np.zeros(0, np.int64), t0, False, {"reason": reason})
+            info["entry_site" if what == "start" else "exit_site"] = site
+            if what == "start":
+                s = site
+            else:
+                t = site
+        buf = np.empty(self.m + 1, np.int64)
+        n, status = _greedy_row(self.indptr, self.indices, self.row(t), s, t, buf)
+        sites = buf[:n].copy()
+        parts = [ps[None]] if ps is not None else []
+        parts.append(self.path_points(sites))
+        if status == 0:
+            if pg is not None:
+                parts.append(pg[None])
+        else:
+            info["reason"] = (f"greedy routing is stuck at site {int(sites[-1])} on the way to "
+                              f"site {t}" if status == 1 else
+                              f"greedy routing did not arrive at site {t} within {self.m} hops")
+        pts = np.concatenate(parts)
+        keep = np.ones(len(pts), bool)  # a point on its site appears once
+        np.any(pts[1:] != pts[:-1], axis=1, out=keep[1:])
+        return self._result(pts[keep], sites, t0, status == 0, info)
+
+    def _result(self, pts, sites, t0, reached, info) -> PathResult:
+        hops = max(len(sites) - 1, 0)
+        evaluated = hops + int(self._degree[sites[:-1]].sum()) if len(sites) else 0
+        return PathResult(pts, polyline_length(pts), hops, evaluated, 0,
+                          time.perf_counter() - t0, bool(reached), "table", sites, info=info)
 
     def save(self, path):
-        g = self.graph
-        poly, poly_off = pack_list([np.asarray(p) for p in g.polylines])
-        arrays = {"points": self.points, "coords": self.coords, "indptr": g.indptr,
-                  "indices": g.indices, "edges": g.edges, "augmented": g.augmented,
-                  "polylines": np.asarray(poly, float).reshape(-1, 2),
-                  "polyline_offsets": poly_off}
-        return save_npz(path, TABLE_KIND, TABLE_VERSION,
-                        {"divergence": self.divergence.name}, arrays)
+        """Write the table (file version :data:`divroute.schema.TABLE_VERSION`)."""
+        return save_table(self, path)
 
     def __repr__(self) -> str:
         return (f"<RoutingTable m={self.m} sites, n={self.coords.shape[1]} coords, "
-                f"{len(self.graph.edges)} edges, {self.n_values:,} real values>")
+                f"{len(self.edges)} edges, {self.n_values:,} real values"
+                f"{'' if self.domain is not None else ', no domain'}>")
 
 
-def table_from_graph(graph: SiteGraph) -> RoutingTable:
+@njit
+def _greedy_row(indptr, indices, row, s, t, buf):
+    """Greedy route s -> t on the distances ``row = d_f(t, .)`` into buf: (sites written,
+    status) with status 0 arrived, 1 stuck (no strictly closer neighbour), 2 out of hops
+    (len(buf) - 1; distances strictly decrease, so only a corrupt table gets there)."""
+    cur = s
+    n = 0
+    buf[n] = cur
+    n += 1
+    while cur != t:
+        best = -1
+        dbest = row[cur]
+        for p in range(indptr[cur], indptr[cur + 1]):
+            u = indices[p]
+            if row[u] < dbest:
+                dbest = row[u]
+                best = u
+        if best < 0:
+            return n, 1
+        if n >= len(buf):
+            return n, 2
+        cur = best
+        buf[n] = cur
+        n += 1
+    return n, 0
+
+
+def table_from_graph(graph: SiteGraph, domain=None) -> RoutingTable:
+    """The routing table of a site graph; ``domain`` lets it route between points."""
     return RoutingTable(graph.points, graph.coords, graph.indptr, graph.indices, graph.edges,
-                        graph.polylines, graph.divergence, graph.augmented)
+                        graph.polylines, graph.divergence, graph.augmented,
+                        segment_lengths=graph.segment_lengths, domain=domain)
 
 
 def load_table(path) -> RoutingTable:
     """Read a routing table written by :meth:`RoutingTable.save` or
-    :meth:`divroute.planner.Planner.export_table`."""
-    if not isinstance(path, (str, os.PathLike)):
-        raise ParameterError(f"expected a file path, got {type(path).__name__}")
-    header, a = load_npz(path, TABLE_KIND, (TABLE_VERSION,))
-    require(a, path, ["points", "coords", "indptr", "indices", "edges", "polylines",
-                      "polyline_offsets"])
+    :meth:`divroute.planner.Planner.export_table` (any version of
+    :data:`divroute.schema.TABLE_VERSIONS`; see :mod:`divroute.schema`)."""
+    t = read_table(path)
     try:
-        polylines = unpack_list(a["polylines"], a["polyline_offsets"])
-        return RoutingTable(a["points"], a["coords"], a["indptr"], a["indices"], a["edges"],
-                            polylines, header.get("divergence", "kl"), a.get("augmented"))
-    except ModelFileError:
-        raise
-    except (ValueError, IndexError, TypeError, KeyError, ParameterError) as exc:
+        return RoutingTable(t.points, t.coords, t.indptr, t.indices, t.edges, t.polylines,
+                            t.divergence, t.augmented, segment_lengths=t.segment_lengths,
+                            domain=t.domain)
+    except (ModelFileError, ParameterError, ValueError, IndexError, TypeError) as exc:
         raise ModelFileError(f"{path}: corrupt routing table ({exc})") from exc
 
 
@@ -238,7 +414,8 @@ def mesh_geodesic(mesh, a: int, b: int) -> NDArray[np.int64]:
 
 
 def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps",
-                    seed: int = 0, segments_inside, coordinates_at) -> SiteGraph:
+                    seed: int = 0, segments_inside, coordinates_at,
+                    segment_lengths=None) -> SiteGraph:
     """Choose sites (a count with ``method`` "fps" or "random", or (m, 2) points) and build
     the augmented Delaunay graph of :mod:`divroute.sitegraph`."""
     from .sitegraph import (
@@ -269,52 +446,67 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         points = check_sites(sites, domain)
         C = coordinates_at(points)
         tri, W = mesh.locate(points)
-        # The nearest corner of each site's triangle carries its geodesics.
-        vert = mesh.triangles[tri, np.argmax(np.where(mesh.is_boundary[mesh.triangles[tri]],
-                                                      -1.0, W), axis=1)]
+        # The nearest interior corner of each site's triangle carries its geodesics.
+        vert = mesh.nearest_interior_corner(tri, W)
     C = np.maximum(C, np.finfo(np.float32).tiny)
-
-    def inside(P, Q):
-        return segments_inside(P, Q)
 
     def geodesic(a, b):
         path = mesh_geodesic(mesh, int(vert[a]), int(vert[b]))
         return np.concatenate([points[[a]], mesh.vertices[path], points[[b]]])
 
-    return build_site_graph(points, C, div, inside=inside, geodesic=geodesic, vertices=vert)
+    return build_site_graph(points, C, div, inside=segments_inside, geodesic=geodesic,
+                            vertices=vert, segment_lengths=segment_lengths)
 
 
 def entry_site(graph: SiteGraph, p, segments_inside, *, candidates: int = 16) -> int:
-    """The nearest site that sees point p (straight segment inside the domain), or -1."""
-    d = np.linalg.norm(graph.points - p, axis=1)
-    order = np.argsort(d)[:candidates]
-    ok = segments_inside(np.repeat(np.asarray(p, float)[None], len(order), 0),
-                         graph.points[order])
-    hit = np.flatnonzero(ok)
-    return int(order[hit[0]]) if len(hit) else -1
+    """The nearest site that sees point p, or -1: ``segments_inside(P, Q)`` tells which
+    straight segments P[i] Q[i] stay inside the domain."""
+    p = np.asarray(p, float)
+    order = np.argsort(np.linalg.norm(graph.points - p, axis=1))[:candidates]
+    # Nearest first, in growing batches: the nearest site is usually visible, and one walk
+    # costs less than all the candidates' at once (0.37 against 0.83 ms a graph route on the
+    # office at k = 200k, point location included); the answer is the same.
+    lo = 0
+    for hi in (1, 4, len(order)):
+        hi = min(hi, len(order))
+        if hi > lo:
+            ok = segments_inside(np.repeat(p[None], hi - lo, 0), graph.points[order[lo:hi]])
+            hit = np.flatnonzero(ok)
+            if len(hit):
+                return int(order[lo + hit[0]])
+            lo = hi
+    return -1
 
 
-def route_points(graph: SiteGraph, mesh, start, goal, segments_inside) -> PathResult:
+def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
     """Start -> the nearest site that sees it -> greedy route -> the site nearest the goal
-    that sees it -> goal.  A point that sees no site within its 16 nearest joins the nearest
-    site along the mesh's shortest path."""
-    t0 = time.perf_counter()
+    that sees it -> goal, for query q (:class:`divroute.query.Query`).  Visibility is the mesh
+    walk's (:func:`divroute.walk.segments_inside`, from the point's triangle).  A point that
+    sees no site within its 16 nearest joins the nearest site along the mesh's shortest path
+    from its nearest interior corner.  ``ws`` (a workspace) is accepted for the uniform
+    engine call; greedy routing needs no per-query scratch.  ``seconds`` is left to the
+    caller's clock."""
+    from .walk import segments_inside
+
     legs = []
     ends = []
-    for p in (start, goal):
-        s = entry_site(graph, p, segments_inside)
+    for p, tri, W in ((q.start, q.start_tri, q.start_weights),
+                      (q.goal, q.goal_tri, q.goal_weights)):
+        p = np.asarray(p, float)
+
+        def inside(P, Q, tri=tri):
+            return segments_inside(mesh, P, Q, np.full(len(P), tri, dtype=np.int64))
+
+        s = entry_site(graph, p, inside)
         if s < 0:
-            s = int(np.argmin(np.linalg.norm(graph.points - p, axis=1)))
-            tri, W = mesh.locate(np.asarray(p, float)[None])
-            v = int(mesh.triangles[tri[0]][int(np.argmax(np.where(
-                mesh.is_boundary[mesh.triangles[tri[0]]], -1.0, W[0])))])
             if graph.vertices is None:
                 raise NoPathError(f"point {tuple(p)} sees no site")
+            s = int(np.argmin(np.linalg.norm(graph.points - p, axis=1)))
+            v = int(mesh.nearest_interior_corner(tri, W)[0])
             path = mesh_geodesic(mesh, v, int(graph.vertices[s]))
-            legs.append(np.concatenate([np.asarray(p, float)[None], mesh.vertices[path],
-                                        graph.points[[s]]]))
+            legs.append(np.concatenate([p[None], mesh.vertices[path], graph.points[[s]]]))
         else:
-            legs.append(np.stack([np.asarray(p, float), graph.points[s]]))
+            legs.append(np.stack([p, graph.points[s]]))
         ends.append(s)
     sites = route_sites(graph, ends[0], ends[1])
     middle = site_path_points(graph, sites)
@@ -322,6 +514,6 @@ def route_points(graph: SiteGraph, mesh, start, goal, segments_inside) -> PathRe
     keep = np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]
     pts = pts[keep]
     evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
-    return PathResult(pts, polyline_length(pts), len(sites) - 1, evaluated, 0,
-                      time.perf_counter() - t0, True, "graph", sites,
+    return PathResult(pts, polyline_length(pts), len(sites) - 1, evaluated, 0, 0.0, True,
+                      "graph", sites,
                       info={"entry_site": ends[0], "exit_site": ends[1]})

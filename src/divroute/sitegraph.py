@@ -1,5 +1,6 @@
-"""The discrete routing graph (paper section 7): sites, their constrained Delaunay graph, and
-its augmentation until greedy routing on ``d_f`` reaches every target (Definitions 3 and 4).
+"""The discrete routing graph (paper section 7): sites, the edges of their Delaunay
+triangulation that lie inside the domain, and the augmentation until greedy routing on
+``d_f`` reaches every target (Definitions 3 and 4).
 
 Rules, each deliberate:
 
@@ -31,7 +32,14 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .divergence import Divergence, distance_matrix, termwise_distance
+from ._jit import HAVE_NUMBA, njit
+from .divergence import (
+    Divergence,
+    affine_transform,
+    affine_weights,
+    naive_distance,
+    termwise_distance,
+)
 from .errors import NoPathError, OutsideDomainError, ParameterError
 
 SITE_METHODS = ("fps", "random")
@@ -97,6 +105,8 @@ class SiteGraph:
     polylines : list of (p_i, 2) arrays, the path each edge follows (2 points if straight)
     divergence : Divergence
     stats : dict of timings and counts
+    segment_lengths : (n,) or None, the partition's segment lengths that ``D`` was computed
+        with (they weigh ``"l2"``; None: equal weights)
     """
 
     points: NDArray[np.float64]
@@ -108,20 +118,13 @@ class SiteGraph:
     divergence: Divergence
     vertices: NDArray[np.int64] | None = None
     stats: dict = field(default_factory=dict)
+    segment_lengths: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         self._build_csr()
 
     def _build_csr(self) -> None:
-        m = len(self.points)
-        E = self.edges
-        rows = np.r_[E[:, 0], E[:, 1]]
-        cols = np.r_[E[:, 1], E[:, 0]]
-        eid = np.r_[np.arange(len(E)), np.arange(len(E))]
-        order = np.lexsort((cols, rows))
-        self.indices = cols[order].astype(np.int64)
-        self.edge_index = eid[order].astype(np.int64)
-        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=m))])
+        self.indptr, self.indices, self.edge_index = edge_csr(self.edges, len(self.points))
 
     @property
     def m(self) -> int:
@@ -193,33 +196,126 @@ class SiteGraph:
                 f"{int(self.augmented.sum())}, max degree={int(self.degree.max(initial=0))})")
 
 
+def edge_csr(edges, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """``(indptr, indices, edge_index)``: the symmetric CSR adjacency of undirected edges
+    (e, 2) on m nodes, neighbours sorted, and per entry the index of its edge."""
+    E = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    rows = np.r_[E[:, 0], E[:, 1]]
+    cols = np.r_[E[:, 1], E[:, 0]]
+    eid = np.r_[np.arange(len(E)), np.arange(len(E))]
+    order = np.lexsort((cols, rows))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=m))]).astype(np.int64)
+    return indptr, cols[order].astype(np.int64), eid[order].astype(np.int64)
+
+
 #: Site distances below this are recomputed term by term (see :func:`site_distances`).
 REFINE_BELOW = 1e-9
 
 
-def site_distances(div: Divergence, coords) -> NDArray[np.float64]:
-    """``D[t, s] = d_f(t, s)`` between sites, from their float32 coordinates.
+class SiteDistances:
+    """Rows ``d_f(t, .)`` of the site distance matrix, one target at a time (m x n work).
 
+    The routing graph's matrix (:func:`site_distances`) is made of these rows, and a routing
+    table computes the row of its current target with the same object, so both hold the
+    same bits: a robot makes exactly the decisions that :func:`divroute.routing.check_greedy`
+    verified, without the m x m matrix.
+
+    Parameters
+    ----------
+    div : Divergence
+    coords : (m, n) site coordinates, rounded to float32
+    segment_lengths : (n,) optional, the partition's segment lengths (``"l2"`` weighs by them
+        as the mesh methods do)
+
+    Notes
+    -----
     The float32 values are cast to float64 and renormalised to sum to one: float32 rounding
     leaves row sums off by ~1e-8, and KL between vectors whose sums differ can come out
-    negative (-1.6e-8 was seen between two nearby sites).  Rounding residues below zero are
-    set to 0 and the diagonal is exactly 0.
+    negative (-1.6e-8 was seen between two nearby sites).  A built-in divergence is affine in
+    a transform of the coordinates (:func:`divroute.divergence.affine_transform`), so a row is
+    ``a + r + sum_j w_j T[:, j]``, summed over j in order by :func:`_add_columns` (one
+    rounding per product and per sum, no reassociation, no BLAS: the bits do not depend on
+    the BLAS library, its threads or the memory layout).  A target with a zero coordinate,
+    or a custom f, takes the elementwise formula.
+    Entries below :data:`REFINE_BELOW` are recomputed from non-negative terms, rounding
+    residues below zero are set to 0 and the diagonal is exactly 0.
     """
-    C = np.asarray(coords, dtype=np.float32).astype(np.float64)
-    C /= C.sum(axis=1, keepdims=True)
-    D = distance_matrix(div, C)
-    # Strategy: the product form subtracts terms of size ~1 and loses everything below
-    # ~1e-16; two sites whose coordinates differ only in components of 1e-25 (neighbours in a
-    # long corridor, far from every other segment) then come out at 0 or -1e-16. Entries
-    # below REFINE_BELOW are recomputed from non-negative terms, which keeps them.
-    np.fill_diagonal(D, np.inf)
-    rows = np.flatnonzero((D < REFINE_BELOW).any(axis=1))
-    for a in rows:
-        cols = np.flatnonzero(D[a] < REFINE_BELOW)
-        D[a, cols] = termwise_distance(div, C[a], C[cols])
-    np.maximum(D, 0.0, out=D)
-    np.fill_diagonal(D, 0.0)
-    return D
+
+    def __init__(self, div: Divergence, coords, segment_lengths=None) -> None:
+        C = np.asarray(coords, dtype=np.float32).astype(np.float64)
+        C /= C.sum(axis=1, keepdims=True)
+        self.div = div
+        self.C = C
+        self.segment_lengths = (None if segment_lengths is None
+                                else np.asarray(segment_lengths, dtype=np.float64))
+        self._TT = self._r = None
+        # The affine form needs the target's coordinates all > 0 (its weights take logs and
+        # reciprocals); targets with a zero take the elementwise formula.
+        self._affine = np.zeros(len(C), bool)
+        if div.transform is not None:
+            T, r = affine_transform(div, C, self.segment_lengths)
+            self._TT = np.ascontiguousarray(T.T)  # (n, m): column j is contiguous
+            self._r = r
+            self._affine = (C > 0).all(axis=1)
+
+    @property
+    def m(self) -> int:
+        return len(self.C)
+
+    def row(self, t: int) -> NDArray[np.float64]:
+        """``d_f(t, s)`` for every site s, (m,) float64."""
+        y = self.C[t]
+        if not self._affine[t]:
+            d = naive_distance(self.div, y, self.C, self.segment_lengths)
+        else:
+            a, w = affine_weights(self.div, y, self.segment_lengths)
+            d = np.full(self.m, a) if self._r is None else a + self._r
+            _add_columns(self._TT, np.ascontiguousarray(w, dtype=np.float64), d)
+        # Strategy: the affine form subtracts terms of size ~1 and loses everything below
+        # ~1e-16; two sites whose coordinates differ only in components of 1e-25 (neighbours
+        # in a long corridor, far from every other segment) then come out at 0 or -1e-16.
+        # Entries below REFINE_BELOW are recomputed from non-negative terms, which keeps them.
+        d[t] = np.inf
+        cols = np.flatnonzero(d < REFINE_BELOW)
+        if len(cols):
+            d[cols] = termwise_distance(self.div, y, self.C[cols], self.segment_lengths)
+        np.maximum(d, 0.0, out=d)
+        d[t] = 0.0
+        return d
+
+    def matrix(self) -> NDArray[np.float64]:
+        """The (m, m) matrix ``D[t, s] = d_f(t, s)``, row by row."""
+        D = np.empty((self.m, self.m))
+        for t in range(self.m):
+            D[t] = self.row(t)
+        return D
+
+
+def site_distances(div: Divergence, coords, segment_lengths=None) -> NDArray[np.float64]:
+    """``D[t, s] = d_f(t, s)`` between sites, from their float32 coordinates: the rows of
+    :class:`SiteDistances` (see there for the rules)."""
+    return SiteDistances(div, coords, segment_lengths).matrix()
+
+
+def _add_columns_plain(TT, w, out):
+    """``out += sum_j w[j] TT[j]``, j in order: the reference of the compiled kernel."""
+    for j in range(len(w)):
+        out += TT[j] * w[j]
+
+
+@njit
+def _add_columns(TT, w, out):
+    """``out[i] += TT[j, i] * w[j]`` for j in order: vectorised over i, never reassociated
+    (numba without fastmath), so bit-for-bit :func:`_add_columns_plain`."""
+    n, m = TT.shape
+    for j in range(n):
+        wj = w[j]
+        for i in range(m):
+            out[i] += TT[j, i] * wj
+
+
+if not HAVE_NUMBA:  # pragma: no cover - the plain loop is as exact and nearly as fast
+    _add_columns = _add_columns_plain  # noqa: F811
 
 
 def _polyline_length(P) -> float:
@@ -267,8 +363,9 @@ def delaunay_edges(points: NDArray[np.float64], inside) -> NDArray[np.int64]:
 
 
 def build_site_graph(points, coords, div: Divergence, *, inside, geodesic,
-                     vertices=None, progress=None) -> SiteGraph:
-    """Initial constrained Delaunay graph plus augmentation (module docstring rules).
+                     vertices=None, progress=None, segment_lengths=None) -> SiteGraph:
+    """Initial graph (Delaunay edges inside the domain) plus augmentation (module docstring
+    rules).
 
     Parameters
     ----------
@@ -277,12 +374,15 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesic,
     div : the divergence
     inside : callable(P, Q) -> bool array, whether segments P[i]Q[i] lie in the domain
     geodesic : callable(a, b) -> (p, 2) polyline inside the domain from site a to site b
+    segment_lengths : (n,) optional, the partition's segment lengths (weights of ``"l2"``)
     """
     points = np.asarray(points, dtype=np.float64)
     m = len(points)
     C32 = np.asarray(coords, dtype=np.float32)
+    if segment_lengths is not None:
+        segment_lengths = np.asarray(segment_lengths, dtype=np.float64)
     t0 = time.perf_counter()
-    D = site_distances(div, C32)
+    D = site_distances(div, C32, segment_lengths)
     t_dist = time.perf_counter() - t0
     off = D + np.eye(m)
     if np.any(off <= 0):
@@ -346,7 +446,8 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesic,
         else:
             polylines.append(np.asarray(geodesic(int(a), int(b)), dtype=np.float64))
     g = SiteGraph(points, C32, D, edges, augmented, polylines, div,
-                  None if vertices is None else np.asarray(vertices, dtype=np.int64))
+                  None if vertices is None else np.asarray(vertices, dtype=np.int64),
+                  segment_lengths=segment_lengths)
     g.stats = {"distance_seconds": t_dist, "delaunay_seconds": t_delaunay,
                "augment_seconds": t_aug, "delaunay_edges": int(len(E0)),
                "augmented_edges": int(augmented.sum()), "geodesic_edges": int(geodesic_edges),
