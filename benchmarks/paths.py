@@ -36,6 +36,7 @@ from divroute import gallery  # noqa: E402
 from divroute.coordinates import HarmonicSolver, full_poisson_kernel  # noqa: E402
 from divroute.descent import MeshDescent  # noqa: E402
 from divroute.divergence import get_divergence  # noqa: E402
+from divroute.query import Query, Workspace  # noqa: E402
 
 RESULTS = HERE / "results"
 
@@ -130,11 +131,11 @@ def convergence(name, k, ns, sources_count=6, seed=3):
     rows = []
     for div_name in ("kl", "hellinger"):
         div = get_divergence(div_name)
-        tri, W = base.mesh.locate(np.vstack([target[None], sources]))
-        y = np.maximum(W[0] @ K[base.mesh.triangles[tri[0]]], 1e-300)
-        full_paths = [full.route_descent(div, y, s, target, int(t), int(tri[0]),
-                                         base.segment_inside).points
-                      for s, t in zip(sources, tri[1:])]
+        ws = Workspace(base.n_vertices)
+        full_paths = []
+        for s in sources:
+            q = Query.locate(base.mesh, K, s, target, div)
+            full_paths.append(full.route_descent(q, ws).points)
         for n in ns:
             p = divroute.build(name, vertices=k, coords=n)
             hd = [shapely.hausdorff_distance(

@@ -72,6 +72,74 @@ def test_plain_twin_and_dijkstra_astar_agree(planner):
         assert rd.length >= np.linalg.norm(g - s) * (1 - 1e-12)
 
 
+def test_mesh_search_engine_with_workspaces(planner):
+    """MeshSearch directly: the plain twin's cost and N, the topology's CSR, the scratch of
+    the caller's workspace (stamped under "astar" / "dijkstra"), and the same answers from a
+    used workspace, another one and 4 threads at once."""
+    import threading
+
+    from divroute.baselines.graphsearch import MeshSearch
+    from divroute.query import Query, Workspace
+
+    V, F = planner.mesh.vertices, planner.mesh.triangles
+    T = planner.mesh.topology
+    engine = MeshSearch(planner.mesh)
+    assert engine.indices is T.indices and engine.weights is T.lengths
+    adj = {v: list(zip(T.neighbours(v).tolist(),
+                       T.lengths[T.indptr[v]:T.indptr[v + 1]].tolist())) for v in range(len(V))}
+    pts = gallery.points_inside(planner.domain, 24, seed=6)
+    queries = [Query.locate(planner.mesh, planner.coordinates, s, g, planner.divergence)
+               for s, g in zip(pts[0::2], pts[1::2])]
+    ws = Workspace(planner.n_vertices)
+    first = {}
+    for q in queries:
+        src = {int(c): float(np.linalg.norm(V[c] - q.start)) for c in F[q.start_tri]}
+        dst = {int(c): float(np.linalg.norm(V[c] - q.goal)) for c in F[q.goal_tri]}
+        for method in ("dijkstra", "astar"):
+            r = engine.search(q, ws, heuristic=method == "astar")
+            _, cost, n = reference_search(adj, V, src, dst, q.goal, method == "astar")
+            assert r.method == method and r.seconds == 0.0
+            assert r.length == pytest.approx(cost, rel=1e-12) and r.evaluated == n
+            assert len(ws.touched(method)) == n
+            first[id(q), method] = r
+    out = {}
+
+    def work(offset):
+        own = Workspace(planner.n_vertices)
+        for q in queries[offset::4]:
+            for method in ("astar", "dijkstra"):
+                out[id(q), method] = engine.search(q, own, heuristic=method == "astar")
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for key, r in first.items():
+        again = engine.search(queries[[id(q) for q in queries].index(key[0])], ws,
+                              heuristic=key[1] == "astar")
+        for other in (again, out[key]):
+            np.testing.assert_array_equal(other.points, r.points)
+            assert other.evaluated == r.evaluated
+
+
+@pytest.mark.slow
+def test_mesh_search_between_two_components_has_no_path():
+    from divroute.baselines.graphsearch import MeshSearch
+    from divroute.divergence import get_divergence
+    from divroute.errors import NoPathError
+    from divroute.mesh import Mesh
+    from divroute.query import Query, Workspace
+
+    V = np.array([[0, 0], [1, 0], [0, 1], [3, 0], [4, 0], [3, 1]], float)
+    mesh = Mesh(V, np.array([[0, 1, 2], [3, 4, 5]]), (), (), None)
+    w = np.full(3, 1 / 3)
+    q = Query(np.array([0.3, 0.3]), np.array([3.3, 0.3]), 0, 1, w, w, get_divergence("kl"),
+              np.ones(2))
+    with pytest.raises(NoPathError, match="no path"):
+        MeshSearch(mesh).search(q, Workspace(6), heuristic=True)
+
+
 def test_optimal_is_shortest_and_straight_when_visible():
     for name in ("nonconvex", "spiral", "holes5", "office"):
         p = divroute.build(name, vertices=4000, coords=20, sites=80)
@@ -115,7 +183,8 @@ def test_harmonic_fresh_solve_equals_green_function():
     p = divroute.build("holes3", vertices=4000, coords=12)
     a, b = gallery.points_inside(p.domain, 2, seed=0)
     p.route(a, b, method="harmonic")  # builds the planner
-    h = p._harmonic
+    h = p.peek_engine("harmonic")
+    assert h.solver is p.solver()  # the build's factor, not a second one
     y = int(np.flatnonzero(~p.mesh.is_boundary)[100])
     u_fresh, _ = h.potential(y, variant="fresh", log_space=False)
     u_green, _ = h.potential(y, variant="green", log_space=False)
@@ -175,3 +244,43 @@ def test_ompl_peer_paths_stay_inside():
                 assert r.info["cuts_a_wall"] or len(r.points) == 1
     with pytest.raises(divroute.ParameterError, match="planner"):
         peers.plan(dom, pts[0], pts[1], planner="rrt-connect")
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    dom = divroute.Domain([[0, 0], [10, 0], [10, 1], [0, 1]], name="corridor")
+    return divroute.build(dom, vertices=3000, coords=8)
+
+
+def test_diffusion_distance_grows_with_geodesic_distance(corridor):
+    """Along a 10 x 1 corridor the diffusion distance is monotone in the geodesic one (a
+    constant or zero embedding is not: it makes every distance 0)."""
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.stats import spearmanr
+
+    from divroute.baselines.diffusion import DiffusionMap
+
+    m = corridor.mesh
+    dm = DiffusionMap(m, corridor.domain.width)
+    E = dm.embedding
+    assert E.shape == (m.n_vertices, 18) and np.isfinite(E).all()
+    g = int(np.argmin(np.linalg.norm(m.vertices - [0.5, 0.5], axis=1)))
+    geo = dijkstra(m.adjacency, indices=g)
+    emb = np.linalg.norm(E - E[g], axis=1)
+    assert spearmanr(geo, emb).statistic > 0.99  # measured 0.9994
+    means = [emb[b].mean() for b in np.array_split(np.argsort(geo), 20)]
+    assert np.all(np.diff(means) > 0) and means[-1] > 50 * means[0]  # measured 200 x
+
+
+@pytest.mark.parametrize("start, goal, share", [((1, 0.5), (2, 0.5), 0.03),
+                                                ((1, 0.5), (4, 0.5), 0.08),
+                                                ((2, 0.2), (8, 0.8), 0.15)])
+def test_diffusion_search_is_guided_not_breadth_first(corridor, start, goal, share):
+    """Best-first search always arrives, so arriving proves nothing; the embedding shows in
+    how few vertices it evaluates. Measured: 3.4-3.8 per hop of the path, 50, 149 and 306 of
+    the 2922 vertices (1.7, 5.1 and 10.5 %); with a zero embedding the search is breadth-first
+    and evaluates 541, 1183 and 2374."""
+    r = corridor.route(start, goal, method="diffusion")
+    assert r.reached and r.method == "diffusion"
+    assert r.evaluated <= 5 * (r.hops + 2)
+    assert r.evaluated < share * corridor.n_vertices

@@ -7,7 +7,6 @@ Sizes are small (meshes of 1,000-1,500 vertices, built once per module).
 
 from __future__ import annotations
 
-import io
 import json
 import zipfile
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from _files import rewrite_member
 
 import divroute
 from divroute import (
@@ -56,19 +56,6 @@ def bare():
 
 # -- helpers ---------------------------------------------------------------------------------
 
-def rewrite_member(src: Path, dst: Path, member: str, change) -> Path:
-    """Copy the zip ``src`` to ``dst`` with one ``.npy`` member replaced by ``change(array)``."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
-        for info in zin.infolist():
-            data = zin.read(info.filename)
-            if info.filename == f"{member}.npy":
-                buf = io.BytesIO()
-                np.save(buf, change(np.load(io.BytesIO(data))))
-                data = buf.getvalue()
-            zout.writestr(info.filename, data)
-    return dst
-
-
 def rewrite_header(src: Path, dst: Path, **fields) -> Path:
     def change(a):
         return np.array(json.dumps({**json.loads(str(a[()])), **fields}))
@@ -106,7 +93,7 @@ def files(planner, bare, tmp_path_factory):
     f["npy"] = d / "array.npz"
     with open(f["npy"], "wb") as fh:  # an .npy file under an .npz name
         np.save(fh, np.arange(3))
-    f["v2"] = rewrite_header(f["model"], d / "v2.npz", version=2)
+    f["v3"] = rewrite_header(f["model"], d / "v3.npz", version=3)
     f["vstr"] = rewrite_header(f["model"], d / "vstr.npz", version="1")
     f["table_v9"] = rewrite_header(f["table"], d / "table_v9.npz", version=9)
     f["shape"] = rewrite_member(f["model"], d / "shape.npz", "coordinates",
@@ -309,6 +296,9 @@ def domain_files(tmp_path):
 def test_bad_domain_file(domain_files, key, exc, match):
     with pytest.raises(exc, match=match):
         Domain.from_file(domain_files[key])
+    if key == "txt":  # build takes map files too (as `divroute build` does) and says so
+        match = (r"x\.txt: unsupported map suffix '\.txt' \(use \.yaml, \.yml, \.map, "
+                 r"\.geojson, \.json, \.wkt\)")
     with pytest.raises(exc, match=match):  # build reads files the same way
         divroute.build(domain_files[key], vertices=1000, coords=8)
 
@@ -366,7 +356,13 @@ def test_huge_and_tiny_coordinates_route_correctly(offset, scale, unit_optimal):
         assert p.segments_inside(r.points[:-1], r.points[1:]).all(), method
         # independently, back in unit coordinates
         assert unit.covers(shapely.LineString((r.points - offset) / scale)), method
-        assert unit_optimal * (1 - 1e-6) <= r.length / scale <= 2 * unit_optimal, method
+        # Within what each method gives on this 1000-vertex mesh (measured over the five
+        # cases and the unit one: dijkstra/astar <= 1.063 x the optimum, diffusion 1.158,
+        # descent 1.184, full 1.214, harmonic 1.228, mesh 1.278, graph 1.558), not 2 x.
+        bound = {"optimal": 1 + 1e-6, "dijkstra": 1.1, "astar": 1.1, "diffusion": 1.25,
+                 "descent": 1.25, "full": 1.3, "harmonic": 1.3, "mesh": 1.35,
+                 "graph": 1.7}[method]  # fmt: skip
+        assert unit_optimal * (1 - 1e-6) <= r.length / scale <= bound * unit_optimal, method
     assert p.route(a, b, method="optimal").length / scale == pytest.approx(unit_optimal, rel=1e-6)
     assert p.check_greedy()["ok"]
     with pytest.raises(OutsideDomainError, match="outside the domain"):
@@ -651,8 +647,8 @@ BAD_MODEL_FILES = [
      "half_model.npz: unreadable or truncated model file"),
     ("not a zip file", lambda f: f["text"], "text.npz: unreadable or truncated model file"),
     ("another program's .npz", lambda f: f["foreign"], r"not a divroute model file \(no header\)"),
-    ("version 2", lambda f: f["v2"], r"model file version 2 is not supported \(this divroute "
-                                    r"reads 1\)"),
+    ("version 3", lambda f: f["v3"], r"model file version 3 is not supported \(this divroute "
+                                    r"reads 1, 2\)"),
     ("version as a string", lambda f: f["vstr"], "model file version '1' is not supported"),
     ("a routing table", lambda f: f["table"], "not a divroute model file .*'routing-table'"),
     ("object array", lambda f: f["object_model"], "Object arrays cannot be loaded"),
@@ -868,7 +864,7 @@ CLI_USAGE = [
 def _fill(argv, files, maps, tmp_path):
     where = {"model": files["model"], "nograph": files["nograph"], "tmp": tmp_path,
              "maps": maps["open.map"].parent, "dir": files["dir"], "text": files["text"],
-             "half": files["half_model"], "v2": files["v2"], "foreign": files["foreign"],
+             "half": files["half_model"], "v3": files["v3"], "foreign": files["foreign"],
              "object": files["object_model"], "table": files["table"]}
     return [a.format(**where) for a in argv]
 
@@ -923,7 +919,7 @@ CLI_FAILURES = [
     (["inspect", "{dir}"], "is a directory, not a model file"),
     (["inspect", "{text}"], "unreadable or truncated model file"),
     (["inspect", "{half}"], "unreadable or truncated model file"),
-    (["inspect", "{v2}"], "model file version 2 is not supported"),
+    (["inspect", "{v3}"], "model file version 3 is not supported"),
     (["inspect", "{foreign}"], "not a divroute model file (no header)"),
     (["inspect", "{object}"], "Object arrays cannot be loaded"),
     (["inspect", "{table}"], "not a divroute model file (it holds 'routing-table')"),

@@ -17,11 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from . import gallery
+from ._validate import check_int
 from .errors import DivrouteError, ParameterError
+from .methods import names
 from .planner import build
 
-METHODS = ("graph", "mesh", "descent", "astar", "dijkstra", "harmonic", "diffusion", "full",
-           "optimal")
+#: Every registered route method, in the registry's order.
+METHODS = names()
 
 
 def pct(v, q):
@@ -110,26 +112,6 @@ def peer_rows(domain, starts, goals, opt, *, pairs: int = 20, budget: float = 1.
     return rows
 
 
-def evaluated_vertices(planner, method, result):
-    """The mesh vertices (or sites, for "graph") whose distance a query computed, read from the
-    engines' per-query stamps; None where a method evaluates something else (descent:
-    triangles; optimal: visibility nodes)."""
-    if method == "mesh":
-        e = planner._descent
-        return np.flatnonzero(e._stamp == e._qid)
-    if method == "full":
-        e = planner._full
-        return np.flatnonzero(e._stamp == e._qid)
-    if method in ("astar", "dijkstra"):
-        e = planner._search
-        return np.flatnonzero(e._stamp == e._qid)
-    if method == "harmonic":
-        return np.arange(planner.n_vertices)
-    if method == "diffusion":
-        return result.info["evaluated_vertices"]
-    return None
-
-
 def comparison_figure(planner, start, goal, methods, path):
     """Fig. 10: one panel per method, its path in black and the vertices it evaluated in
     blue (sites for the routing graph), with N, length and time in the title."""
@@ -160,13 +142,9 @@ def comparison_figure(planner, start, goal, methods, path):
             del exc
             continue
         plot_domain(planner.domain, ax, linewidth=0.6)
-        ev = evaluated_vertices(planner, method, r)
-        if method == "graph":
-            g = planner.graph
-            ev_pts = g.points[np.unique(np.concatenate([r.vertices] + [
-                g.neighbours(int(s)) for s in r.vertices]))]
-        else:
-            ev_pts = None if ev is None else planner.mesh.vertices[ev]
+        ev = planner.evaluated_vertices(method, r)
+        where = planner.graph.points if method == "graph" else planner.mesh.vertices
+        ev_pts = None if ev is None else where[ev]
         if ev_pts is not None and len(ev_pts):
             ax.scatter(ev_pts[:, 0], ev_pts[:, 1], s=2.0 if method != "graph" else 8.0,
                        c="#4292c6", alpha=0.6, zorder=2, linewidths=0, rasterized=True)
@@ -236,8 +214,7 @@ def run(*, vertices=200_000, coords=30, sites=400, pairs=200, domains=("office",
     ``compare{suffix}.json`` and ``.md`` there (atomically)."""
     from .modelfile import atomic_write
 
-    if isinstance(pairs, bool) or not isinstance(pairs, (int, np.integer)) or pairs < 1:
-        raise ParameterError(f"pairs must be an integer >= 1, got {pairs!r}")
+    check_int(pairs, "pairs", minimum=1)
     if out_dir is not None and Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise ParameterError(f"cannot write to {out_dir}: it is a file, not a folder")
     peer_options = {"pairs": 20, "budget": 1.0}

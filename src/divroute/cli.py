@@ -14,11 +14,16 @@ import textwrap
 from pathlib import Path
 
 from . import __version__
+from .divergence import NAMES as DIVERGENCES
 from .errors import DivrouteError, ModelFileError, ParameterError
+from .maps.movingai import WATER_RULES
+from .maps.ros import UNKNOWN_AS
+from .methods import names as method_names
+from .partition import BASES, RULES
+from .sitegraph import SITE_METHODS
 
-ROUTE_METHODS = ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic",
-                 "full", "diffusion")
-DIVERGENCES = ["kl", "rkl", "hellinger", "chi2", "l2"]
+#: The choices of every option come from the modules that define them.
+ROUTE_METHODS = method_names()
 
 EPILOG = textwrap.dedent("""\
     examples:
@@ -106,7 +111,7 @@ def _parser() -> argparse.ArgumentParser:
         help="number of reduced coordinates (default: 30, or loops + 20 on maps with more "
         "than 10 obstacles)",
     )
-    b.add_argument("--partition", choices=["uniform", "edges"], default="uniform")
+    b.add_argument("--partition", choices=RULES, default="uniform")
     b.add_argument(
         "--max-segment-length",
         type=float,
@@ -114,20 +119,20 @@ def _parser() -> argparse.ArgumentParser:
         metavar="L",
         help="with --partition edges: split edges longer than L",
     )
-    b.add_argument("--basis", choices=["box", "tent", "gaussian"], default="box")
+    b.add_argument("--basis", choices=BASES, default="box")
     b.add_argument(
         "--width", type=float, default=None, help="basis width in segment lengths (tent, gaussian)"
     )
     b.add_argument(
         "--divergence",
-        choices=["kl", "rkl", "hellinger", "chi2", "l2"],
+        choices=DIVERGENCES,
         default="kl",
         help="default divergence of queries (default kl)",
     )
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--sites", type=int, default=None, metavar="M",
                    help="also build the greedy routing graph on M sites")
-    b.add_argument("--site-method", choices=["fps", "random"], default="fps",
+    b.add_argument("--site-method", choices=SITE_METHODS, default="fps",
                    help="site choice: fps (even coverage, default) or random (seeded)")
     mg = b.add_argument_group("map files (ROS .yaml, Moving AI .map, GeoJSON, WKT)")
     mg.add_argument("--inflate", type=float, default=0.0, metavar="R",
@@ -140,9 +145,9 @@ def _parser() -> argparse.ArgumentParser:
     mg.add_argument("--min-hole-area", type=float, default=None, metavar="A",
                     help="drop obstacles smaller than A (default: 4 cells for ROS maps, 0 "
                     "otherwise)")
-    mg.add_argument("--unknown", choices=["obstacle", "free"], default="obstacle",
+    mg.add_argument("--unknown", choices=UNKNOWN_AS, default="obstacle",
                     help="ROS maps: what unknown cells count as (default obstacle)")
-    mg.add_argument("--water", choices=["blocked", "passable"], default="blocked",
+    mg.add_argument("--water", choices=WATER_RULES, default="blocked",
                     help="Moving AI maps: what W (water) cells count as (default blocked)")
     b.set_defaults(func=cmd_build)
 
@@ -199,7 +204,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="a file of routes, one 'x0 y0 x1 y1' per line")
     r.add_argument("-o", "--output", default=None, metavar="FILE",
                    help="write the result here (atomically) instead of printing it")
-    r.add_argument("--method", choices=list(ROUTE_METHODS), default="mesh")
+    r.add_argument("--method", choices=ROUTE_METHODS, default="mesh")
     r.add_argument("--divergence", choices=DIVERGENCES, default=None,
                    help="override the model's divergence")
     r.add_argument("--json", action="store_true", help="same as --format json")
@@ -222,7 +227,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="target point (field and paths)")
     pl.add_argument("--from", dest="sources", nargs=2, type=float, action="append", default=[],
                     metavar=("X", "Y"), help="a source (repeat for several)")
-    pl.add_argument("--method", choices=list(ROUTE_METHODS), default="descent")
+    pl.add_argument("--method", choices=ROUTE_METHODS, default="descent")
     pl.add_argument("--divergence", choices=DIVERGENCES, default=None)
     pl.add_argument("--mesh", action="store_true", help="draw the mesh too")
     pl.add_argument("--graph", action="store_true",
@@ -268,14 +273,14 @@ def _parser() -> argparse.ArgumentParser:
                             """))
     sc.add_argument("map", metavar="MAP_OR_MODEL", help="a Moving AI .map or a model .npz")
     sc.add_argument("scen", metavar="SCEN", help="the .scen file")
-    sc.add_argument("--method", choices=list(ROUTE_METHODS), default="graph")
+    sc.add_argument("--method", choices=ROUTE_METHODS, default="graph")
     sc.add_argument("--divergence", choices=DIVERGENCES, default=None)
     sc.add_argument("--vertices", type=int, default=100_000, metavar="K",
                     help="mesh size when building from a .map (default 100000)")
     sc.add_argument("--coords", type=int, default=None, metavar="N")
     sc.add_argument("--sites", type=int, default=400, metavar="M",
                     help="routing-graph sites when building, for --method graph (default 400)")
-    sc.add_argument("--water", choices=["blocked", "passable"], default="blocked")
+    sc.add_argument("--water", choices=WATER_RULES, default="blocked")
     sc.add_argument("--json", action="store_true", help="JSON instead of markdown")
     sc.add_argument("-o", "--output", default=None, metavar="REPORT",
                     help="write the report here (atomically) instead of printing it")
@@ -327,32 +332,25 @@ def _map_options(args) -> dict:
     return {k: v for k, v in opts.items() if v != defaults[k]}
 
 
-def _load_domain(args):
-    """The domain of `build`: a gallery name as-is, a file through divroute.maps."""
+def _check_map_options(args) -> dict:
+    """The map options of `build`; with a gallery name they are a usage error (exit 2)."""
     from . import gallery
-    from .maps import SUFFIXES, read_domain
 
     opts = _map_options(args)
-    if args.domain in gallery.names():
-        if opts:
-            flags = ", ".join("--" + k.replace("_", "-") for k in opts)
-            raise UsageError(f"{flags} {'applies' if len(opts) == 1 else 'apply'} only to "
-                             f"map files, not to the gallery domain {args.domain!r}")
-        return args.domain
-    if Path(args.domain).suffix.lower() not in SUFFIXES:
-        if not Path(args.domain).exists():
-            raise ParameterError(f"domain {args.domain!r} is neither a gallery domain "
-                                 f"({', '.join(gallery.names())}) nor an existing file")
-    return read_domain(args.domain, **opts)
+    if opts and args.domain in gallery.names():
+        flags = ", ".join("--" + k.replace("_", "-") for k in opts)
+        raise UsageError(f"{flags} {'applies' if len(opts) == 1 else 'apply'} only to "
+                         f"map files, not to the gallery domain {args.domain!r}")
+    return opts
 
 
 def cmd_build(args) -> int:
     from .planner import build
 
     _check_output_dir(args.output)
-    domain = _load_domain(args)
+    opts = _check_map_options(args)
     planner = build(
-        domain,
+        args.domain,
         vertices=args.vertices,
         coords=args.coords,
         partition=args.partition,
@@ -363,10 +361,9 @@ def cmd_build(args) -> int:
         max_segment_length=args.max_segment_length,
         sites=args.sites,
         site_method=args.site_method,
+        map_options=opts,
         progress=not args.quiet,
     )
-    if Path(args.domain).suffix.lower() == ".map":
-        planner.params["y_down"] = True  # Moving AI: y points down; plots follow the file
     planner.save(args.output)
     if planner.graph is not None:
         st = planner.graph.stats
@@ -545,7 +542,7 @@ def cmd_plot(args) -> int:
     fig, ax = plt.subplots(figsize=(9, 7))
     what = ""
     if args.graph:
-        planner._require_graph()
+        planner.require_graph()
         if args.goal is not None:
             plot_routing_tree(planner, tuple(args.goal), ax, divergence=args.divergence)
             what = "routing tree"
@@ -663,92 +660,20 @@ def cmd_gallery(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from . import gallery
-    from .planner import build
+    from .demo import run_demo
 
-    name = args.domain or gallery.DEFAULT
-    if name not in gallery.names():
-        raise ParameterError(f"--domain must be a gallery domain ({', '.join(gallery.names())})"
-                             f", got {name!r}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"cannot write to {out}: it is a file, not a folder")
-    planner = build(name, vertices=args.vertices, coords=args.coords, sites=args.sites,
-                    progress=not args.quiet)
-    out.mkdir(parents=True, exist_ok=True)  # after the build: a refused build leaves nothing
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .plotting import (
-        plot_domain,
-        plot_graph,
-        plot_paths,
-        plot_planner_field,
-        plot_routing_tree,
-        save_figure,
-    )
-
-    pts = gallery.points_inside(planner.domain, 7, seed=1)
-    target, sources = pts[0], pts[1:]
-    for method in ("mesh", "descent", "graph"):  # load the compiled kernels, untimed
-        planner.route(sources[0], target, method=method)
-    fig, ax = plt.subplots(figsize=(9, 6))
-    plot_planner_field(planner, target, ax)
-    ax.set_title(f"{name}: KL distance to the red target (n = {planner.n_coords}, "
-                 f"k = {planner.n_vertices:,})")
-    field_png = out / "field.png"
-    save_figure(fig, field_png)
-    fig, ax = plt.subplots(figsize=(9, 6))
-    paths = plot_paths(planner, target, sources, ax, method="descent")
-    ax.set_title("gradient-descent paths (black) from the green sources; saddles in magenta")
-    paths_png = out / "paths.png"
-    save_figure(fig, paths_png)
-    fig, ax = plt.subplots(figsize=(9, 6))
-    plot_domain(planner.domain, ax)
-    plot_graph(planner.graph, ax)
-    st = planner.graph.stats
-    ax.set_title(f"greedy routing graph: {st['m']} sites, Delaunay edges black, "
-                 f"{st['augmented_edges']} augmented edges red")
-    graph_png = out / "graph.png"
-    save_figure(fig, graph_png)
-    fig, ax = plt.subplots(figsize=(9, 6))
-    plot_routing_tree(planner, target, ax)
-    ax.set_title("routing tree of the red site over its KL field")
-    tree_png = out / "tree.png"
-    save_figure(fig, tree_png)
-    mesh_paths = [planner.route(s, target, method="mesh") for s in sources]
-    graph_paths = [planner.route(s, target, method="graph") for s in sources]
-    check = planner.check_greedy()
-    planner.save(out / "model.npz")
-    lines = [f"# divroute demo: {name}", "", f"`{planner!r}`", "",
-             "| source | method | length | hops | evaluated | stuck | ms |",
-             "|---|---|---|---|---|---|---|"]
-    for s, pd, pm, pg in zip(sources, paths, mesh_paths, graph_paths):
-        for p in (pd, pm, pg):
-            lines.append(f"| ({s[0]:.2f}, {s[1]:.2f}) | {p.method} | {p.length:.3f} | "
-                         f"{p.hops} | {p.evaluated} | {p.stuck} | {p.seconds * 1e3:.2f} |")
-    lines += ["", f"Routing graph: {st['m']} sites, {st['delaunay_edges']} Delaunay and "
-              f"{st['augmented_edges']} augmented edges; greedy check over "
-              f"{check['pairs_checked']:,} ordered pairs: {len(check['violations'])} "
-              f"violations, {len(check['routing_failures'])} routing failures.", "",
-              "![field](field.png)", "", "![paths](paths.png)", "", "![graph](graph.png)", "",
-              "![tree](tree.png)", ""]
-    report = out / "report.md"
-    from .modelfile import atomic_write
-
-    atomic_write(report, lambda fh: fh.write("\n".join(lines).encode()))
+    planner, written, paths, check = run_demo(args.domain, args.out, vertices=args.vertices,
+                                              coords=args.coords, sites=args.sites,
+                                              progress=not args.quiet)
     t = planner.timings
     print(f"{planner!r}")
     print(f"  mesh {t.get('mesh', 0):.2f} s, factor {t.get('factor', 0):.2f} s, "
           f"solve {t.get('solve', 0):.2f} s")
-    for p in paths + mesh_paths + graph_paths:
+    for p in paths:
         print(f"  {p!r}")
     print(f"  greedy check: {check['pairs_checked']:,} pairs, {len(check['violations'])} "
           f"violations")
-    print(f"wrote {field_png}, {paths_png}, {graph_png}, {tree_png}, {report} and "
-          f"{out / 'model.npz'}")
+    print(f"wrote {', '.join(map(str, written[:-1]))} and {written[-1]}")
     return 0
 
 

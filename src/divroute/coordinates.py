@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .errors import ParameterError, ResourceLimitError
+from .errors import ResourceLimitError
 from .laplacian import cotangent_laplacian, dirichlet_split
 from .mesh import Mesh
 from .solvers import CholeskyFactor
@@ -162,10 +162,3 @@ def full_poisson_kernel(
     # normal float32 (1.2e-38), so they stay positive and their logarithms finite (>= -87.3).
     return solver.extend(G, floor=float(np.finfo(np.float32).tiny), dtype=np.float32,
                          block=block, progress=progress, order="F")
-
-
-def check_coordinates(Phi: NDArray, *, atol: float = 1e-9) -> float:
-    """Largest deviation of the row sums from 1 (raises ParameterError on negative values)."""
-    if np.any(Phi < -atol):
-        raise ParameterError("coordinates have negative entries")
-    return float(np.max(np.abs(Phi.sum(axis=1) - 1.0)))

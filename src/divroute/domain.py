@@ -13,6 +13,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from divroute._validate import is_real
 from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
 
 #: Features closer than ``REL_TOL`` times a ring's extent (plus a few ulps of its coordinates'
@@ -302,8 +303,7 @@ class Domain:
             False on the boundary, in a hole and outside.
         """
         P, single = _as_points(points)
-        numeric = isinstance(tol, (int, float, np.integer, np.floating))
-        if isinstance(tol, bool) or not (numeric and 0 <= tol < np.inf):
+        if not (is_real(tol) and 0 <= tol < np.inf):
             raise ParameterError(f"tol must be a finite number >= 0, got {tol!r}")
         inside = shapely.contains_xy(self._polygon, P[:, 0], P[:, 1])
         if tol > 0 and inside.any():

@@ -55,6 +55,8 @@ from shapely.geometry.polygon import orient
 from divroute.domain import Domain
 from divroute.errors import ParameterError
 
+from ._validate import is_integer
+
 DEFAULT = "office"
 """The domain the demo shows when none is named."""
 
@@ -378,7 +380,7 @@ def points_inside(
     >>> bool((np.hypot(P[:, 0], P[:, 1]) < 0.9).all())
     True
     """
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+    if not is_integer(count) or count < 0:
         raise ParameterError(f"count must be a non-negative integer; got {count!r}")
     given = 0.01 * float(domain.width) if margin is None else margin
     try:

@@ -2,90 +2,40 @@
 
 from __future__ import annotations
 
-import os
 import time
-from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import __version__
-from .coordinates import COORD_FLOOR, FULL_KERNEL_LIMIT, HarmonicSolver
+from ._validate import (
+    as_point,
+    check_choice,
+    check_int,
+    check_seed,
+    is_integer,
+    resolve_domain,
+)
+from .coordinates import COORD_FLOOR, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
-from .domain import _WKT_TYPES, Domain, as_domain
-from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
+from .domain import Domain
+from .errors import OutsideDomainError, ParameterError
 from .laplacian import negative_cotangent_weights
 from .mesh import (
     GUARD_FRACTION,
     MAX_VERTICES,
     MIN_VERTICES,
-    BoundaryLoops,
+    SIMPLIFY_FRACTION,
     Mesh,
     mesh_spacing,
     simplified_loops,
     triangulate,
 )
-from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
 from .partition import BASES, RULES, Partition, basis_values, make_partition
 from .progress import as_progress
+from .query import LazyCache, PerThread, Query, Workspace
 
-MODEL_KIND = "model"
-MODEL_VERSION = 1
 MIN_COORDS = 3
-
-
-def _resolve_domain(domain) -> Domain:
-    """A Domain from a Domain, a gallery name, a file path, or anything :func:`as_domain` takes."""
-    if isinstance(domain, (str, Path)) and not str(domain).lstrip().upper().startswith(
-            (*_WKT_TYPES, "{", "[")):
-        from . import gallery
-        from .maps import SUFFIXES, read_domain
-
-        if isinstance(domain, str) and domain in gallery.names():
-            return gallery.get(domain)
-        # A missing file with a map suffix is a missing file (ModelFileError, from the reader).
-        if not Path(domain).exists() and Path(domain).suffix.lower() not in SUFFIXES:
-            raise ParameterError(
-                f"domain {str(domain)!r} is neither a gallery domain "
-                f"({', '.join(gallery.names())}) nor an existing file")
-        if Path(domain).suffix.lower() in SUFFIXES:
-            return read_domain(domain)  # multi-part polygons: the largest part, as in the CLI
-    return as_domain(domain)
-
-
-def _check_path(path) -> None:
-    if not isinstance(path, (str, os.PathLike)):
-        raise ParameterError(f"expected a file path, got {type(path).__name__}")
-
-
-def _check_seed(seed) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
-    return int(seed)
-
-
-#: The keyword options of :meth:`Planner.route`, per method.
-_ROUTE_OPTIONS = {"descent": ("max_steps",), "harmonic": ("variant", "log_space"),
-                  "full": ("memory_limit",)}
-
-
-def _check_route_options(method: str, options: dict) -> None:
-    unknown = sorted(set(options) - set(_ROUTE_OPTIONS.get(method, ())))
-    if unknown:  # an option the method would ignore (or choke on) is a mistake
-        takes = ", ".join(_ROUTE_OPTIONS.get(method, ())) or "no options"
-        raise ParameterError(f"method {method!r} takes {takes}, got "
-                             f"{', '.join(map(repr, unknown))}")
-    steps = options.get("max_steps")
-    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
-                              or steps < 1):
-        raise ParameterError(f"max_steps must be None or an integer >= 1, got {steps!r}")
-    if not isinstance(options.get("log_space", True), (bool, np.bool_)):
-        raise ParameterError(f"log_space must be a bool, got {options['log_space']!r}")
-    limit = options.get("memory_limit")
-    if limit is not None and (isinstance(limit, bool) or
-                              not isinstance(limit, (int, float, np.integer, np.floating))):
-        raise ParameterError(f"memory_limit must be None or a number of bytes, got {limit!r}")
 
 
 #: Coordinates used when ``build`` is given none, and the margin over the loop count.
@@ -119,6 +69,7 @@ def build(
     backend: str = "auto",
     sites=None,
     site_method: str = "fps",
+    map_options: dict | None = None,
     progress=False,
 ) -> Planner:
     """Build a planner: mesh, factor, solve the reduced coordinates.
@@ -150,6 +101,10 @@ def build(
         Also build the greedy routing graph (:meth:`Planner.build_graph`) on this many sites
         (chosen by ``site_method``: ``"fps"`` even coverage, ``"random"`` seeded), or on
         these points.
+    map_options : dict, optional
+        Options of :func:`divroute.maps.read_domain` (``inflate``, ``simplify``,
+        ``min_hole_area``, ``unknown``, ``water``, ``component``) when ``domain`` is a map
+        or polygon file.
     progress : bool
         Progress bars on stderr.
 
@@ -167,25 +122,23 @@ def build(
     True
     """
     prog = as_progress(progress)
-    dom = _resolve_domain(domain)
+    dom = resolve_domain(domain, **(map_options or {}))
+    # Moving AI maps count rows downwards; a model built from one remembers it for plots.
+    y_down = isinstance(domain, (str, Path)) and Path(str(domain)).suffix.lower() == ".map"
     if coords is None:
         coords = default_coords(dom)
-    if isinstance(coords, bool) or not isinstance(coords, (int, np.integer)):
-        raise ParameterError(f"coords must be an integer, got {coords!r}")
+    coords = check_int(coords, "coords")
     if coords < MIN_COORDS:
         raise ParameterError(
             f"coords must be at least {MIN_COORDS} (Theorem 1 needs n >= 3), got {coords}"
         )
-    if partition not in RULES:
-        raise ParameterError(f"partition must be one of {', '.join(RULES)}, got {partition!r}")
-    if basis not in BASES:
-        raise ParameterError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
-    if isinstance(vertices, bool) or not isinstance(vertices, (int, np.integer)):
-        raise ParameterError(f"vertices must be an integer, got {vertices!r}")
+    check_choice(partition, "partition", RULES)
+    check_choice(basis, "basis", BASES)
+    vertices = check_int(vertices, "vertices")
     if not MIN_VERTICES <= vertices <= MAX_VERTICES:
         raise ParameterError(f"vertices must be between {MIN_VERTICES} and {MAX_VERTICES:,}, "
                              f"got {vertices:,}")
-    _check_seed(seed)
+    check_seed(seed)
     div = get_divergence(divergence)
     t_start = time.perf_counter()
     spacing = mesh_spacing(dom.area, int(vertices))
@@ -228,14 +181,17 @@ def build(
         "partition": partition,
         "basis": basis,
         "width": width,
-        "divergence": div.name if div.transform is not None else "custom",
+        "divergence": div.name if div.is_builtin else "custom",  # the function: in the file
         "seed": int(seed),
         "max_segment_length": max_segment_length,
         "min_angle": min_angle,
         "backend": solver.backend,
     }
-    planner = Planner(dom, mesh, part, Phi, params=params, timings=timings)
-    planner._divergence = div
+    if y_down:
+        params["y_down"] = True
+    planner = Planner(dom, mesh, part, Phi, params=params, timings=timings, divergence=div)
+    # The harmonic and full baselines solve with this factor too: keep it (not saved).
+    planner._engines.get("solver", lambda: solver)
     if sites is not None:
         with prog.step("routing graph"):
             planner.build_graph(sites, method=site_method, seed=seed)
@@ -259,6 +215,7 @@ class Planner:
         *,
         params: dict,
         timings: dict | None = None,
+        divergence=None,
     ):
         self.domain = domain
         self.mesh = mesh
@@ -266,12 +223,16 @@ class Planner:
         self.coordinates = coordinates
         self.params = dict(params)
         self.timings = dict(timings or {})
-        self._fields: dict[str, FieldEvaluator] = {}
-        self._divergence = (
-            get_divergence(self.params.get("divergence", "kl"))
-            if self.params.get("divergence", "kl") != "custom"
-            else get_divergence("kl")
-        )
+        self._init_caches()
+        # The default divergence: given, or the built-in that params name.  A custom f is
+        # never guessed (params only say "custom"): it must be given.
+        if divergence is None:
+            name = self.params.get("divergence", "kl")
+            if name == "custom":
+                raise ParameterError("params name a custom divergence: pass its function "
+                                     "as divergence=")
+            divergence = name
+        self._divergence = get_divergence(divergence)
 
     # -- basic facts --------------------------------------------------------------------
     @property
@@ -292,9 +253,16 @@ class Planner:
 
     @property
     def memory_bytes(self) -> int:
-        """Bytes held by the coordinates, the stored field transforms and the mesh."""
+        """Bytes held by the model: the coordinates, the mesh and its topology, the stored
+        field transforms and every engine built so far (the walk's float64 transform, the
+        descent's triangle data, ...), plus the calling thread's workspace."""
         total = self.coordinates.nbytes + self.mesh.vertices.nbytes + self.mesh.triangles.nbytes
+        cached = self.mesh.__dict__  # the mesh's topology and gradients, once built
+        total += int(getattr(cached.get("topology"), "nbytes", 0))
+        total += int(getattr(cached.get("barycentric_gradients"), "nbytes", 0))
         total += sum(f.nbytes for f in self._fields.values())
+        total += sum(int(getattr(e, "nbytes", 0)) for e in self._engines.values())
+        total += self.workspace().nbytes
         return int(total)
 
     def __repr__(self) -> str:
@@ -305,16 +273,52 @@ class Planner:
             f"basis, {self._divergence.name}, {self.memory_bytes / 2**20:.1f} MiB>"
         )
 
+    # -- sharing: threads and processes ---------------------------------------------------
+    def _init_caches(self) -> None:
+        self._fields = LazyCache()    # divergence key -> FieldEvaluator
+        self._engines = LazyCache()   # engine name -> what a route method prepared
+        self._workspaces = PerThread(lambda: Workspace(self.n_vertices))
+
+    def __getstate__(self) -> dict:
+        """The model without its caches (engines, fields, workspaces, the factor): they are
+        rebuilt on demand, so a planner pickles small and Dask can ship it."""
+        state = {k: v for k, v in self.__dict__.items()
+                 if k not in ("_fields", "_engines", "_workspaces")}
+        m = self.mesh  # the mesh's own caches (point locator, trees) stay behind too
+        state["mesh"] = Mesh(m.vertices, m.triangles, m.loop_vertices, m.loop_arclength,
+                             m.loops, m.info)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._init_caches()
+
+    def workspace(self) -> Workspace:
+        """The calling thread's scratch for queries (made on first use)."""
+        return self._workspaces.get()
+
+    def engine(self, key: str, factory):
+        """What a route method prepared for this model under ``key``, built by ``factory()``
+        once (concurrent first uses wait for one build)."""
+        return self._engines.get(key, factory)
+
+    def peek_engine(self, key: str):
+        return self._engines.peek(key)
+
+    def solver(self) -> HarmonicSolver:
+        """The factored Laplacian: the build's, or factored once after a load."""
+        return self.engine("solver", lambda: HarmonicSolver(self.mesh))
+
     # -- queries -----------------------------------------------------------------------
+    def _div(self, divergence):
+        return self._divergence if divergence is None else get_divergence(divergence)
+
     def field_evaluator(self, divergence=None) -> FieldEvaluator:
         """The (cached) fast one-to-all evaluator for a divergence."""
-        div = self._divergence if divergence is None else get_divergence(divergence)
+        div = self._div(divergence)
         key = div.name if div.transform else f"custom-{id(div)}"
-        if key not in self._fields:
-            self._fields[key] = FieldEvaluator(
-                self.coordinates, div, segment_lengths=self.partition.segment_lengths
-            )
-        return self._fields[key]
+        return self._fields.get(key, lambda: FieldEvaluator(
+            self.coordinates, div, segment_lengths=self.partition.segment_lengths))
 
     def coordinates_at(self, points: ArrayLike) -> NDArray[np.float64]:
         """Reduced coordinates at arbitrary points (barycentric interpolation), (N, n).
@@ -334,7 +338,7 @@ class Planner:
 
     def target_coordinates(self, target) -> NDArray[np.float64]:
         """Coordinates of a target given as a vertex index or an (x, y) point."""
-        if isinstance(target, (int, np.integer)) and not isinstance(target, bool):
+        if is_integer(target):
             i = int(target)
             if not 0 <= i < self.n_vertices:
                 raise ParameterError(f"vertex index {i} is out of range 0..{self.n_vertices - 1}")
@@ -353,11 +357,42 @@ class Planner:
         y = self.coordinates_at(P)
         return np.maximum(y, COORD_FLOOR)
 
+    def _geometry(self, grow: str):
+        """The calling thread's prepared copy of the domain's polygon: ``"exact"``, or grown
+        by 1e-9 of its diameter (``"tight"``: rounding on the boundary counts as inside), or
+        also by the mesh's documented departure from the domain (``"mesh"``: 1 % of the
+        mesh spacing, :data:`divroute.mesh.SIMPLIFY_FRACTION`).  GEOS prepared geometries
+        must not be used by two threads at once (libgeos/geos issue 825), so each thread
+        prepares its own."""
+        import shapely
+
+        def make():
+            poly = self.domain.to_shapely()
+            if grow != "exact":
+                # Buffered at the origin and by at least a few ulps of the coordinates: far
+                # from the origin (offset 1e12, extent 10) GEOS returned an empty polygon
+                # for 1e-9 x diameter.
+                lo = np.asarray(self.domain.bounds[:2])
+                amount = max(1e-9 * self.domain.diameter,
+                             8 * np.finfo(np.float64).eps * float(np.abs(self.domain.bounds).max()))
+                if grow == "mesh":
+                    amount += SIMPLIFY_FRACTION * float(self.mesh.info.get("spacing", 0.0))
+                poly = shapely.transform(shapely.transform(poly, lambda c: c - lo)
+                                         .buffer(amount), lambda c: c + lo)
+            else:
+                poly = shapely.from_wkb(shapely.to_wkb(poly))  # a copy of this thread's own
+            shapely.prepare(poly)
+            return poly
+
+        return self.workspace().cached(("geometry", grow), make)
+
     def check_inside(self, point: ArrayLike, *, what="point") -> None:
         """Raise OutsideDomainError unless the points are strictly inside the domain.
 
         ``what`` names the point in the message (a string, or one name per point).
         """
+        import shapely
+
         try:
             P = np.asarray(point, dtype=np.float64).reshape(-1, 2)
         except (TypeError, ValueError) as exc:
@@ -367,7 +402,7 @@ class Planner:
             i = int(np.flatnonzero(~finite)[0])
             name = what if isinstance(what, str) else what[i]
             raise OutsideDomainError(f"{name} ({P[i, 0]}, {P[i, 1]}) is not a finite point")
-        inside = self.domain.contains(P)
+        inside = shapely.contains_xy(self._geometry("exact"), P[:, 0], P[:, 1])
         if not np.all(inside):
             i = int(np.flatnonzero(~inside)[0])
             x, y = P[i]
@@ -395,7 +430,7 @@ class Planner:
             Use the double-precision elementwise formula instead of the float32 product.
         """
         y = self.target_coordinates(target)
-        div = self._divergence if divergence is None else get_divergence(divergence)
+        div = self._div(divergence)
         if exact:
             return naive_distance(div, y, self.coordinates, self.partition.segment_lengths)
         return self.field_evaluator(div).field(y)
@@ -403,7 +438,7 @@ class Planner:
     def distance(self, target, points, *, divergence=None) -> NDArray[np.float64]:
         """Exact (float64) ``d_f(target, z)`` for a few points z (vertex indices or (N, 2))."""
         y = self.target_coordinates(target)
-        div = self._divergence if divergence is None else get_divergence(divergence)
+        div = self._div(divergence)
         pts = np.asarray(points)
         if pts.dtype.kind in "iu" and pts.size and (pts.min() < 0 or pts.max() >= self.n_vertices):
             bad = int(pts.min() if pts.min() < 0 else pts.max())
@@ -412,34 +447,28 @@ class Planner:
         return naive_distance(div, y, np.atleast_2d(Z), self.partition.segment_lengths)
 
     # -- paths -------------------------------------------------------------------------
-    @cached_property
-    def _prepared_domain(self):
-        """The domain grown by 1e-9 of its diameter (rounding on the boundary is inside)."""
-        import shapely
-
-        # Buffered at the origin and by at least a few ulps of the coordinates: far from the
-        # origin (offset 1e12, extent 10) GEOS returned an empty polygon for 1e-9 x diameter.
-        lo = np.asarray(self.domain.bounds[:2])
-        grow = max(1e-9 * self.domain.diameter,
-                   8 * np.finfo(np.float64).eps * float(np.abs(self.domain.bounds).max()))
-        poly = shapely.transform(shapely.transform(self.domain.to_shapely(), lambda c: c - lo)
-                                 .buffer(grow), lambda c: c + lo)
-        shapely.prepare(poly)
-        return poly
-
     def segment_inside(self, p, q) -> bool:
         """Whether the straight segment pq stays inside the domain (to 1e-9 x diameter)."""
-        from shapely.geometry import LineString, Point
+        return bool(self.segments_inside(p, q)[0])
 
-        p, q = np.asarray(p, float), np.asarray(q, float)
-        geom = Point(p) if np.array_equal(p, q) else LineString([p, q])
-        return bool(self._prepared_domain.covers(geom))
+    def segments_inside(self, P, Q) -> NDArray[np.bool_]:
+        """Vectorised :meth:`segment_inside` for segments P[i] Q[i] (a point where P[i] ==
+        Q[i])."""
+        import shapely
 
-    @cached_property
-    def _descent(self):
-        from .descent import MeshDescent
+        P, Q = np.asarray(P, float).reshape(-1, 2), np.asarray(Q, float).reshape(-1, 2)
+        lines = shapely.linestrings(np.stack([P, Q], axis=1))
+        return np.asarray(shapely.covers(self._geometry("tight"), lines), dtype=bool)
 
-        return MeshDescent(self.mesh, self.coordinates, self.partition.segment_lengths)
+    def path_inside(self, points) -> bool:
+        """Whether a polyline stays inside the domain, up to the mesh's documented departure
+        from it (1 % of the mesh spacing, where the meshed boundary simplifies the domain's)
+        and rounding (1e-9 of the diameter)."""
+        import shapely
+
+        P = np.asarray(points, float).reshape(-1, 2)
+        geom = shapely.points(P[0]) if len(P) < 2 else shapely.linestrings(P)
+        return bool(shapely.covers(self._geometry("mesh"), geom))
 
     def route(self, start, goal, *, method: str = "mesh", divergence=None, **options):
         """Plan a path from ``start`` to ``goal``, both (x, y) points inside the domain.
@@ -447,109 +476,61 @@ class Planner:
         Parameters
         ----------
         start, goal : (x, y)
-        method : {"mesh", "descent", "graph", "dijkstra", "astar"}
-            ``"mesh"``: greedy descent on the mesh graph (with escapes from discrete local
-            minima); ``"descent"``: continuous gradient descent across triangles;
-            ``"graph"``: greedy routing on the site graph (:meth:`build_graph`);
-            ``"dijkstra"`` / ``"astar"``: shortest paths on the mesh graph (baselines);
-            ``"optimal"``: the Euclidean shortest path in the polygon (visibility graph);
-            ``"diffusion"``: diffusion-map best-first search (CLL*16);
-            ``"full"``: the greedy walk on full Poisson-kernel coordinates (CGH17);
-            ``"harmonic"``: harmonic potential descent (options ``variant="green"|"fresh"``,
-            ``log_space=True``; see :mod:`divroute.baselines.harmonic`).
+        method : str
+            A name in :data:`divroute.methods.METHODS`: ``"mesh"`` (greedy descent on the
+            mesh graph, escaping discrete local minima), ``"descent"`` (continuous gradient
+            descent across triangles; option ``max_steps``), ``"graph"`` (greedy routing on
+            the site graph, :meth:`build_graph`), the baselines ``"dijkstra"`` /
+            ``"astar"`` (mesh graph), ``"optimal"`` (the Euclidean shortest path),
+            ``"harmonic"`` (options ``variant="green"|"fresh"``, ``log_space=True``),
+            ``"full"`` (CGH17, option ``memory_limit``) and ``"diffusion"`` (CLL*16).
         divergence : optional override of the planner's divergence
+        **options : the method's options (unknown names are refused)
 
         Returns
         -------
         PathResult
+            ``seconds`` is measured the same way for every method: from the checks of the
+            points to the result, without the method's one-off preparation (engines built on
+            first use; ``timings["prepare_<method>"]``).  ``reached`` is False, with
+            ``info["reason"]``, when a path would leave the domain.
 
         Raises
         ------
         OutsideDomainError
             If a point is outside the domain, in a hole or on the boundary.
         """
-        from .descent import ROUTE_METHODS
+        from .methods import get_method
 
-        if method not in ROUTE_METHODS:
-            raise ParameterError(f"method must be one of {', '.join(ROUTE_METHODS)}, got "
-                                 f"{method!r}")
-        _check_route_options(method, options)
-        start = self._query_point(start, "start", check=False)
-        goal = self._query_point(goal, "goal", check=False)
+        strategy = get_method(method)
+        opts = strategy.options(options)
+        t0 = time.perf_counter()
+        start = as_point(start, "start")
+        goal = as_point(goal, "goal")
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
-        div = self._divergence if divergence is None else get_divergence(divergence)
-        if method == "diffusion":
-            from .baselines.diffusion import DiffusionMap
+        div = self._div(divergence)
+        strategy.check(self, div)
+        t1 = time.perf_counter()
+        strategy.prepare(self, opts)
+        prepared = time.perf_counter() - t1
+        if prepared > 1e-3:
+            self.timings.setdefault(f"prepare_{method}", prepared)
+        q = Query.locate(self.mesh, self.coordinates, start, goal, div)
+        result = strategy.solve(self, q, self.workspace(), opts)
+        result.method = method
+        if result.reached and not self.path_inside(result.points):
+            result.reached = False
+            result.info["reason"] = "the path leaves the domain"
+        result.seconds = time.perf_counter() - t0 - prepared
+        return result
 
-            if self._diffusion is None:
-                self._diffusion = DiffusionMap(self.mesh, self.domain.width)
-            tri, _ = self.mesh.locate(np.stack([start, goal]))
-            return self._diffusion.route(start, goal, int(tri[0]), int(tri[1]))
-        if method == "full":
-            return self._route_full(div, start, goal, **options)
-        if method == "harmonic":
-            from .baselines.harmonic import HarmonicPlanner
+    def evaluated_vertices(self, method: str, result) -> NDArray[np.int64] | None:
+        """The mesh vertices (sites, for ``"graph"``) whose distance this thread's latest
+        ``method`` query computed, for figures; None where a method evaluates something
+        else (descent: points in triangles; optimal: visibility nodes)."""
+        from .methods import get_method
 
-            if self._harmonic is None:
-                self._harmonic = HarmonicPlanner(self.mesh, HarmonicSolver(self.mesh))
-            tri, _ = self.mesh.locate(np.stack([start, goal]))
-            return self._harmonic.route(start, goal, int(tri[0]), int(tri[1]), **options)
-        if method == "optimal":
-            from .baselines.optimal import VisibilityGraph
-
-            if self._visibility is None:
-                self._visibility = VisibilityGraph(self.domain, self.segments_inside)
-            return self._visibility.route(start, goal)
-        if method in ("dijkstra", "astar"):
-            from .baselines.graphsearch import MeshSearch
-
-            if self._search is None:
-                self._search = MeshSearch(self.mesh)
-            tri, _ = self.mesh.locate(np.stack([start, goal]))
-            return self._search.search(start, goal, int(tri[0]), int(tri[1]),
-                                       heuristic=method == "astar")
-        if method == "graph":
-            from .routing import route_points
-
-            g = self._require_graph()
-            if not (div is g.divergence or div.transform and div.name == g.divergence.name):
-                raise ParameterError(f"the routing graph was built for divergence "
-                                     f"{g.divergence.name!r}, not {div.name!r}: rebuild it with "
-                                     f"build_graph(m, divergence=...)")
-            return route_points(g, self.mesh, start, goal, self.segments_inside)
-        tri, W = self.mesh.locate(np.stack([start, goal]))
-        y = np.maximum(W[1] @ self.coordinates[self.mesh.triangles[tri[1]]], COORD_FLOOR)
-        engine = self._descent
-        if method == "mesh":
-            return engine.route_mesh(div, y, start, goal, int(tri[0]), int(tri[1]),
-                                     self.segment_inside)
-        return engine.route_descent(div, y, start, goal, int(tri[0]), int(tri[1]),
-                                    self.segment_inside, **options)
-
-    def _route_full(self, div, start, goal, *, memory_limit: int | None = FULL_KERNEL_LIMIT):
-        """CGH17: the greedy mesh walk on full Poisson-kernel coordinates (one per boundary
-        vertex).  Needs about 20 bytes x k x b (the float32 kernel, its float64 copy and
-        transform); refuses up front above ``memory_limit``."""
-        from .coordinates import full_poisson_kernel
-        from .descent import MeshDescent
-        from .errors import ResourceLimitError
-
-        if self._full is None:
-            k, b = self.n_vertices, len(self.mesh.boundary)
-            need = 20 * k * b
-            if memory_limit is not None and need > memory_limit:
-                raise ResourceLimitError(
-                    f"full coordinates need about {need / 2**30:.2f} GiB here ({k:,} vertices "
-                    f"x {b:,} boundary vertices), over the limit of "
-                    f"{memory_limit / 2**30:.2f} GiB")
-            K = full_poisson_kernel(HarmonicSolver(self.mesh), memory_limit=None)
-            self._full = MeshDescent(self.mesh, np.ascontiguousarray(K, dtype=np.float64))
-        tri, W = self.mesh.locate(np.stack([start, goal]))
-        y = np.maximum(W[1] @ self._full.Phi[self.mesh.triangles[tri[1]]], 1e-38)
-        r = self._full.route_mesh(div, y, start, goal, int(tri[0]), int(tri[1]),
-                                  self.segment_inside)
-        r.method = "full"
-        return r
+        return get_method(method).evaluated_vertices(self, self.workspace(), result)
 
     def critical_points(self, target, *, divergence=None):
         """Local minima and saddles of ``d_f(target, .)`` on the mesh (float64 field).
@@ -565,34 +546,8 @@ class Planner:
         return critical_points(self.mesh, self.distance_field(target, divergence=divergence,
                                                               exact=True))
 
-    def _query_point(self, p, what: str, *, check: bool = True) -> NDArray[np.float64]:
-        try:
-            P = np.asarray(p, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
-        if P.shape != (2,):
-            raise ParameterError(f"{what} must be an (x, y) point, got shape {P.shape}")
-        if not np.all(np.isfinite(P)):
-            raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
-        if check:
-            self.check_inside(P, what=what)
-        return P
-
     # -- the routing graph -------------------------------------------------------------
     graph = None
-    _search = None
-    _visibility = None
-    _harmonic = None
-    _full = None
-    _diffusion = None
-
-    def segments_inside(self, P, Q) -> NDArray[np.bool_]:
-        """Vectorised :meth:`segment_inside` for segments P[i] Q[i]."""
-        import shapely
-
-        P, Q = np.asarray(P, float).reshape(-1, 2), np.asarray(Q, float).reshape(-1, 2)
-        lines = shapely.linestrings(np.stack([P, Q], axis=1))
-        return np.asarray(shapely.covers(self._prepared_domain, lines), dtype=bool)
 
     def build_graph(self, sites=400, *, method: str = "fps", seed: int | None = None,
                     divergence=None):
@@ -612,17 +567,19 @@ class Planner:
         """
         from .routing import make_site_graph
 
-        div = self._divergence if divergence is None else get_divergence(divergence)
-        seed = self.params.get("seed", 0) if seed is None else _check_seed(seed)
+        div = self._div(divergence)
+        seed = self.params.get("seed", 0) if seed is None else check_seed(seed)
         self.graph = make_site_graph(self.mesh, self.domain, self.coordinates, div, sites,
                                      method=method, seed=seed,
                                      segments_inside=self.segments_inside,
-                                     coordinates_at=self.coordinates_at)
+                                     coordinates_at=self.coordinates_at,
+                                     segment_lengths=self.partition.segment_lengths)
         self.params["sites"] = int(self.graph.m)
         self.params["site_method"] = method if not hasattr(sites, "__len__") else "points"
         return self.graph
 
-    def _require_graph(self):
+    def require_graph(self):
+        """The routing graph, or a ParameterError saying how to build one."""
         if self.graph is None:
             raise ParameterError("this model has no routing graph: build it with "
                                  "planner.build_graph(m) or `divroute build ... --sites M`")
@@ -633,22 +590,22 @@ class Planner:
         seeded sample; see :func:`divroute.routing.check_greedy`."""
         from .routing import check_greedy
 
-        return check_greedy(self._require_graph(), **options)
+        return check_greedy(self.require_graph(), **options)
 
     def routing_tree(self, target) -> NDArray[np.int64]:
         """Every site's greedy next hop towards ``target`` (a site index, or a point: its
         nearest site); -1 at the target (Fig. 9)."""
-        g = self._require_graph()
-        t = self._nearest_site(target)
-        return g.next_hops(t)
+        g = self.require_graph()
+        return g.next_hops(self._nearest_site(target))
 
     def _nearest_site(self, p) -> int:
-        g = self._require_graph()
-        if isinstance(p, (int, np.integer)) and not isinstance(p, bool):
+        g = self.require_graph()
+        if is_integer(p):
             if not 0 <= int(p) < g.m:
                 raise ParameterError(f"site index {p} is out of range 0..{g.m - 1}")
             return int(p)
-        P = self._query_point(p, "target")  # a point outside would silently pick a site
+        P = as_point(p, "target")
+        self.check_inside(P, what="target")  # a point outside would silently pick a site
         return int(np.argmin(np.linalg.norm(g.points - P, axis=1)))
 
     def export_table(self, path) -> Path:
@@ -656,188 +613,41 @@ class Planner:
         polylines): :func:`divroute.load_table` routes with it, without the mesh."""
         from .routing import table_from_graph
 
-        return table_from_graph(self._require_graph()).save(path)
+        return table_from_graph(self.require_graph(), self.domain).save(path)
 
     # -- files -------------------------------------------------------------------------
     def save(self, path) -> Path:
-        """Write the model as a versioned ``.npz`` (atomic; no pickle)."""
-        d = self.domain
-        holes, hole_off = (
-            pack_list(list(d.holes)) if d.holes else (np.zeros((0, 2)), np.zeros(1, np.int64))
-        )
-        lv, lv_off = pack_list(list(self.mesh.loop_vertices))
-        la, _ = pack_list(list(self.mesh.loop_arclength))
-        ml, ml_off = pack_list(list(self.mesh.loops.loops))
-        p = self.partition
-        meta = {
-            "params": self.params,  # no timings: equal models give equal bytes
-            "domain_name": d.name,
-            "partition_rule": p.rule,
-            "mesh_info": _jsonable(self.mesh.info),
-            "divroute_version": __version__,
-        }
-        arrays = {
-            "domain_outer": d.outer,
-            "domain_holes": np.asarray(holes, float).reshape(-1, 2),
-            "domain_hole_offsets": hole_off,
-            "vertices": self.mesh.vertices,
-            "triangles": self.mesh.triangles,
-            "loop_vertices": lv,
-            "loop_offsets": lv_off,
-            "loop_arclength": la,
-            "mesh_loops": ml,
-            "mesh_loop_offsets": ml_off,
-            "partition_loop": p.loop,
-            "partition_arclength": p.arclength,
-            "partition_points": p.points,
-            "partition_loop_lengths": p.loop_lengths,
-            "coordinates": self.coordinates,
-        }
-        if self.graph is not None:
-            g = self.graph
-            poly, poly_off = pack_list([np.asarray(q) for q in g.polylines])
-            # Fixed dtypes, as load() makes them: a loaded and re-saved model is identical.
-            arrays.update({"graph_points": np.asarray(g.points, np.float64),
-                           "graph_coords": np.asarray(g.coords, np.float32),
-                           "graph_edges": np.asarray(g.edges, np.int64),
-                           "graph_augmented": np.asarray(g.augmented, bool),
-                           "graph_polylines": np.asarray(poly, float).reshape(-1, 2),
-                           "graph_polyline_offsets": poly_off,
-                           "graph_vertices": np.asarray(g.vertices, np.int64)
-                           if g.vertices is not None else np.zeros(0, np.int64)})
-            # Build times are a run's, not the model's: leaving them out keeps equal models
-            # byte-identical.
-            stats = {k: v for k, v in g.stats.items() if not k.endswith("_seconds")}
-            meta["graph"] = {"divergence": g.divergence.name, "stats": stats}
-        return save_npz(path, MODEL_KIND, MODEL_VERSION, meta, arrays)
+        """Write the model as a versioned ``.npz`` (atomic; no pickle; the format and its
+        versions: :mod:`divroute.schema`).  A custom divergence is saved by its function's
+        importable name; a lambda or a local function is refused (ParameterError)."""
+        from . import schema
 
+        return schema.save_model(self, path)
 
-def _jsonable(info: dict) -> dict:
-    out = {}
-    for k, v in info.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.tolist()
-        elif isinstance(v, (np.integer, np.floating)):
-            out[k] = v.item()
-        else:
-            out[k] = v
-    return out
+    @classmethod
+    def _from_parts(cls, parts) -> Planner:
+        """A planner from what :func:`divroute.schema.read_model` read."""
+        planner = cls(parts.domain, parts.mesh, parts.partition, parts.coordinates,
+                      params=parts.params, divergence=parts.divergence)
+        planner.graph = parts.graph
+        return planner
 
 
 def load(path) -> Planner:
-    """Read a model written by :meth:`Planner.save`.
+    """Read a model written by :meth:`Planner.save` (any version that
+    :data:`divroute.schema.MODEL_VERSIONS` lists; older ones are migrated).
 
     Raises
     ------
     ModelFileError
-        Missing, empty, truncated, corrupt or foreign files, or another version.
+        Missing, empty, truncated, corrupt or foreign files, another version, or a custom
+        divergence whose function cannot be imported.
     ParameterError
         A path that is not a str or os.PathLike.
     """
-    _check_path(path)
-    header, a = load_npz(path, MODEL_KIND, (MODEL_VERSION,))
-    for key in ("params", "timings", "mesh_info", "graph"):
-        if not isinstance(header.get(key, {}), dict):
-            raise ModelFileError(f"{path}: corrupt model header ({key} is not a mapping)")
-    require(
-        a,
-        path,
-        [
-            "domain_outer",
-            "domain_holes",
-            "domain_hole_offsets",
-            "vertices",
-            "triangles",
-            "loop_vertices",
-            "loop_offsets",
-            "loop_arclength",
-            "mesh_loops",
-            "mesh_loop_offsets",
-            "partition_loop",
-            "partition_arclength",
-            "partition_points",
-            "partition_loop_lengths",
-            "coordinates",
-        ],
-    )
-    # A member that is not .npy data arrives as bytes; complex or string arrays would be cast
-    # (with a numpy warning) into nonsense.  Every model array is real: bool, int or float.
-    odd = [n for n, v in a.items() if not isinstance(v, np.ndarray) or v.dtype.kind not in "biuf"]
-    if odd:
-        raise ModelFileError(f"{path}: corrupt model ({odd[0]} is not an array of real numbers)")
-    try:
-        holes = unpack_list(a["domain_holes"], a["domain_hole_offsets"])
-        domain = Domain(a["domain_outer"], holes, name=header.get("domain_name"))
-        loops = BoundaryLoops(tuple(unpack_list(a["mesh_loops"], a["mesh_loop_offsets"])))
-        lv = unpack_list(a["loop_vertices"].astype(np.int64), a["loop_offsets"])
-        la = unpack_list(a["loop_arclength"], a["loop_offsets"])
-        info = dict(header.get("mesh_info", {}))
-        if "sharp_corners" in info:
-            sharp = info["sharp_corners"]
-            if not isinstance(sharp, list) or not all(type(v) is int for v in sharp):
-                raise ModelFileError(f"{path}: corrupt model (sharp_corners is not a list of "
-                                     "vertex indices)")
-            info["sharp_corners"] = np.asarray(sharp, dtype=np.int64)
-        mesh = Mesh(
-            np.asarray(a["vertices"], np.float64),
-            np.asarray(a["triangles"], np.int64),
-            tuple(lv),
-            tuple(la),
-            loops,
-            info,
-        )
-        part = Partition(
-            a["partition_loop"].astype(np.int64),
-            a["partition_arclength"],
-            a["partition_points"],
-            a["partition_loop_lengths"],
-            header.get("partition_rule", "uniform"),
-        )
-        Phi = np.asarray(a["coordinates"], np.float64)
-        k = len(mesh.vertices)
-        if (
-            Phi.shape != (k, part.n)
-            or mesh.triangles.ndim != 2
-            or mesh.triangles.shape[1] != 3
-            or mesh.triangles.size
-            and (mesh.triangles.min() < 0 or mesh.triangles.max() >= k)
-        ):
-            raise ModelFileError(f"{path}: corrupt model (inconsistent array shapes)")
-    except ModelFileError:
-        raise
-    except (DivrouteError, ValueError, IndexError, TypeError, KeyError, OverflowError) as exc:
-        raise ModelFileError(f"{path}: corrupt model ({exc})") from exc
-    try:
-        planner = Planner(domain, mesh, part, Phi, params=header.get("params", {}),
-                          timings=header.get("timings", {}))
-    except DivrouteError as exc:  # e.g. an unknown divergence in params
-        raise ModelFileError(f"{path}: corrupt model ({exc})") from exc
-    if "graph_points" in a:
-        from .sitegraph import SiteGraph, site_distances
+    from . import schema
 
-        try:
-            gdiv = get_divergence(header.get("graph", {}).get("divergence", "kl"))
-            C = np.asarray(a["graph_coords"], np.float32)
-            verts = a["graph_vertices"].astype(np.int64)
-            P, E = np.asarray(a["graph_points"], np.float64), a["graph_edges"].astype(np.int64)
-            aug = a["graph_augmented"].astype(bool)
-            polylines = unpack_list(a["graph_polylines"], a["graph_polyline_offsets"])
-            m = len(P)
-            # Edges to sites that do not exist would only fail later, inside a route.
-            if (P.shape != (m, 2) or C.shape != (m, planner.n_coords) or E.ndim != 2
-                    or E.shape[1] != 2 or E.size and (E.min() < 0 or E.max() >= m)
-                    or len(aug) != len(E) or len(polylines) != len(E)
-                    or len(verts) and (len(verts) != m or verts.min() < 0 or verts.max() >= k)
-                    or not (np.isfinite(C).all() and (C >= 0).all() and (C.sum(axis=1) > 0).all())):
-                raise ModelFileError(f"{path}: corrupt routing graph (inconsistent arrays)")
-            planner.graph = SiteGraph(
-                P, C, site_distances(gdiv, C), E, aug, polylines, gdiv,
-                verts if len(verts) else None, header.get("graph", {}).get("stats", {}))
-        except ModelFileError:
-            raise
-        except (DivrouteError, ValueError, IndexError, KeyError, TypeError) as exc:
-            raise ModelFileError(f"{path}: corrupt routing graph ({exc})") from exc
-    return planner
+    return Planner._from_parts(schema.read_model(path))
 
 
 __all__ = ["build", "load", "Planner", "OutsideDomainError"]

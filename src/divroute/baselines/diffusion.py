@@ -49,11 +49,13 @@ class DiffusionMap:
         self.eigenvalues = vals
         self.preprocessing_seconds = time.perf_counter() - t0
 
-    def route(self, start_point, goal_point, start_tri: int, goal_tri: int) -> PathResult:
-        t0 = time.perf_counter()
+    def route(self, q) -> PathResult:
+        """Best-first search on embedding distances from the start's triangle to the goal's
+        nearest corner (:class:`divroute.query.Query` q)."""
         m = self.mesh
         V, F = m.vertices, m.triangles
-        goal_corners = F[goal_tri]
+        start_point, goal_point = q.start, q.goal
+        goal_corners = F[q.goal_tri]
         g = int(goal_corners[np.argmin(np.linalg.norm(V[goal_corners] - goal_point, axis=1))])
         E = self.embedding
         Eg = E[g]
@@ -63,7 +65,7 @@ class DiffusionMap:
             return float(d @ d)
 
         A = m.adjacency
-        start_corners = F[start_tri]
+        start_corners = F[q.start_tri]
         parent, heap, counter = {}, [], 0
         for v in start_corners:
             v = int(v)
@@ -91,7 +93,7 @@ class DiffusionMap:
         P = np.concatenate([np.asarray(start_point, float)[None], V[verts],
                             np.asarray(goal_point, float)[None]])
         return PathResult(P, polyline_length(P), len(verts) - 1, len(parent), 0,
-                          time.perf_counter() - t0, True, "diffusion", verts,
+                          0.0, True, "diffusion", verts,
                           info={"preprocessing_seconds": self.preprocessing_seconds,
                                 "diffusion_time": self.t,
                                 "evaluated_vertices": np.fromiter(parent, dtype=np.int64)})

@@ -18,11 +18,12 @@ right-hand side add only terms of one sign.
 
 from __future__ import annotations
 
-import time
+import threading
 
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import ParameterError
 from ..laplacian import cotangent_laplacian
 from ..path import PathResult, polyline_length
 from ..solvers import CholeskyFactor
@@ -31,12 +32,20 @@ VARIANTS = ("green", "fresh")
 
 
 class HarmonicPlanner:
+    """Harmonic potential descent on a mesh, with the build's factor of ``L_II``.
+
+    Read-only after construction, except that the factor's solves are serialised by a lock
+    (CHOLMOD keeps its workspace in one shared ``common`` object, so two threads must not
+    solve with one factor at once).
+    """
+
     def __init__(self, mesh, solver) -> None:
         self.mesh = mesh
         self.solver = solver  # divroute.coordinates.HarmonicSolver (pre-factored L_II)
         self._pos = np.full(mesh.n_vertices, -1, dtype=np.int64)
         self._pos[solver.interior] = np.arange(len(solver.interior))
-        self._L = None
+        self._L = cotangent_laplacian(mesh.vertices, mesh.triangles).tocsr()
+        self._lock = threading.Lock()
 
     def potential(self, y: int, *, variant: str = "green", log_space: bool = True):
         """The descent key per vertex (lower is closer): ``-log G`` or ``u``."""
@@ -45,12 +54,11 @@ class HarmonicPlanner:
         if variant == "green":
             e = np.zeros(len(self.solver.interior))
             e[self._pos[y]] = 1.0
-            G_int = self.solver.factor.solve(e)
+            with self._lock:
+                G_int = self.solver.factor.solve(e)
             G = np.zeros(k)
             G[self.solver.interior] = np.maximum(G_int, 0.0)
         elif variant == "fresh":
-            if self._L is None:
-                self._L = cotangent_laplacian(m.vertices, m.triangles).tocsr()
             inner = self.solver.interior[self.solver.interior != y]
             L_II = self._L[inner][:, inner]
             # u = 1 on the boundary, 0 at y: G-form with the sink at y.
@@ -66,8 +74,6 @@ class HarmonicPlanner:
                     return -np.log(np.clip(1.0 - u, 0.0, None)), u
             return u, u
         else:
-            from ..errors import ParameterError
-
             raise ParameterError(f"variant must be one of {', '.join(VARIANTS)}, got "
                                  f"{variant!r}")
         if log_space:
@@ -75,17 +81,15 @@ class HarmonicPlanner:
                 return -np.log(G), G
         return 1.0 - G / G[y], G
 
-    def route(self, start_point, goal_point, start_tri: int, goal_tri: int, *,
-              variant: str = "green", log_space: bool = True) -> PathResult:
-        t0 = time.perf_counter()
+    def route(self, q, *, variant: str = "green", log_space: bool = True) -> PathResult:
+        """Descend the potential of the goal's nearest interior corner from the start's
+        triangle (:class:`divroute.query.Query` q)."""
         m = self.mesh
         V, F = m.vertices, m.triangles
-        corners = F[goal_tri]
-        inner = corners[~m.is_boundary[corners]]
-        cand = inner if len(inner) else corners
-        y = int(cand[np.argmin(np.linalg.norm(V[cand] - goal_point, axis=1))])
+        start_point, goal_point = q.start, q.goal
+        y = int(m.nearest_interior_corner(q.goal_tri, q.goal_weights)[0])
         key, _ = self.potential(y, variant=variant, log_space=log_space)
-        s_cand = F[start_tri]
+        s_cand = F[q.start_tri]
         cur = int(s_cand[np.argmin(key[s_cand])])
         path = [cur]
         A = m.adjacency
@@ -105,5 +109,5 @@ class HarmonicPlanner:
             pts.append(np.asarray(goal_point, float)[None])
         P = np.concatenate(pts)
         return PathResult(P, polyline_length(P), len(verts) - 1, m.n_vertices, stuck,
-                          time.perf_counter() - t0, bool(reached), "harmonic", verts,
+                          0.0, bool(reached), "harmonic", verts,
                           info={"variant": variant, "log_space": log_space})

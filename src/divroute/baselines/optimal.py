@@ -9,7 +9,6 @@ domain (shapely, vectorised); each query adds the start's and goal's visibility.
 from __future__ import annotations
 
 import heapq
-import time
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,32 +37,34 @@ class VisibilityGraph:
     ----------
     domain : Domain
     segments_inside : callable(P, Q) -> bool array, whether segments P[i] Q[i] lie inside
+        (used once, to join the reflex vertices).
+
+    Read-only after construction: each query passes its own segment test, since the
+    prepared GEOS geometry behind one cannot be used by two threads at once.
     """
 
     def __init__(self, domain, segments_inside) -> None:
         self.domain = domain
-        self.inside = segments_inside
         self.nodes = reflex_vertices(domain)
         r = len(self.nodes)
         i, j = np.triu_indices(r, 1)
-        ok = self.inside(self.nodes[i], self.nodes[j]) if len(i) else np.zeros(0, bool)
+        ok = segments_inside(self.nodes[i], self.nodes[j]) if len(i) else np.zeros(0, bool)
         self.adj: list[list[tuple[int, float]]] = [[] for _ in range(r)]
         for a, b in zip(i[ok], j[ok]):
             w = float(np.hypot(*(self.nodes[a] - self.nodes[b])))
             self.adj[a].append((int(b), w))
             self.adj[b].append((int(a), w))
 
-    def route(self, start, goal) -> PathResult:
-        t0 = time.perf_counter()
+    def route(self, start, goal, segments_inside) -> PathResult:
+        """The shortest path from start to goal; ``segments_inside`` as in the constructor."""
         s = np.asarray(start, dtype=np.float64)
         g = np.asarray(goal, dtype=np.float64)
-        if self.inside(s[None], g[None])[0]:
+        if segments_inside(s[None], g[None])[0]:
             P = np.stack([s, g])
-            return PathResult(P, polyline_length(P), 1, 2, 0, time.perf_counter() - t0, True,
-                              "optimal")
+            return PathResult(P, polyline_length(P), 1, 2, 0, 0.0, True, "optimal")
         r = len(self.nodes)
-        vs = self.inside(np.repeat(s[None], r, 0), self.nodes) if r else np.zeros(0, bool)
-        vg = self.inside(np.repeat(g[None], r, 0), self.nodes) if r else np.zeros(0, bool)
+        vs = segments_inside(np.repeat(s[None], r, 0), self.nodes) if r else np.zeros(0, bool)
+        vg = segments_inside(np.repeat(g[None], r, 0), self.nodes) if r else np.zeros(0, bool)
         dg = np.linalg.norm(self.nodes - g, axis=1)
         # Dijkstra from the start (node -1) to the goal (node r).
         dist = {-1: 0.0}
@@ -97,5 +98,5 @@ class VisibilityGraph:
             chain.append(parent[chain[-1]])
         chain = chain[::-1]
         P = np.array([s if v == -1 else g if v == r else self.nodes[v] for v in chain])
-        return PathResult(P, polyline_length(P), len(P) - 1, len(done), 0,
-                          time.perf_counter() - t0, True, "optimal")
+        return PathResult(P, polyline_length(P), len(P) - 1, len(done), 0, 0.0, True,
+                          "optimal")

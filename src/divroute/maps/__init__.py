@@ -20,6 +20,7 @@ from typing import Any
 
 import shapely
 
+from .._validate import check_path, is_real
 from ..domain import Domain
 from ..errors import InvalidDomainError, ModelFileError, ParameterError
 from .raster import CORNER_CUT, free_space, grid_to_domain, inflate_parts
@@ -83,14 +84,12 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     ParameterError
         A bad option.
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise ParameterError(f"expected a file path, got {type(path).__name__}")
+    check_path(path)
     p = Path(path)
     suffix = p.suffix.lower()
     for key, val in (("inflate", inflate), ("simplify", simplify),
                      ("min_hole_area", min_hole_area)):
-        if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))
-                                or not val >= 0 or val == float("inf")):
+        if val is not None and not (is_real(val) and 0 <= val < float("inf")):
             raise ParameterError(f"{key} must be a finite number >= 0, got {val!r}")
     if suffix in ROS_SUFFIXES:
         from .ros import read_ros_map

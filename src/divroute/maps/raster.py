@@ -33,6 +33,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from .._validate import is_real
 from ..domain import Domain
 from ..errors import InvalidDomainError, ParameterError
 
@@ -150,8 +151,7 @@ def _check_options(cell: Any, origin: Any, yaw: Any, simplify: Any, min_hole_are
                    inflate: Any, source: str) -> tuple[float, tuple[float, float]]:
     for key, val in (("cell", cell), ("yaw", yaw), ("simplify", simplify),
                      ("min_hole_area", min_hole_area), ("inflate", inflate)):
-        if isinstance(val, bool) or not isinstance(val, (int, float, np.number)) \
-                or not np.isfinite(val):
+        if not is_real(val) or not np.isfinite(val):
             raise ParameterError(f"{source}: {key} must be a finite number, got {val!r}")
     if cell <= 0:
         raise ParameterError(f"{source}: the cell size must be positive, got {cell!r}")

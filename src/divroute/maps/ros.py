@@ -37,6 +37,7 @@ import shapely
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from .._validate import check_bool
 from ..domain import Domain
 from ..errors import DivrouteError, InvalidDomainError, ModelFileError, ParameterError
 from .raster import check_component, grid_to_domain
@@ -165,8 +166,7 @@ def classify_pixels(
     """
     A = _as_pixels(pixels)
     m = _check_mode(mode, ParameterError, "mode")
-    if not isinstance(negate, (bool, np.bool_)):
-        raise ParameterError(f"negate must be a bool, got {negate!r}")
+    check_bool(negate, "negate")
     occ, fre = _check_thresholds(occupied_thresh, free_thresh, ParameterError, "")
     full = float(np.iinfo(A.dtype).max)
     X = A.astype(np.float64) * (255.0 / full) if full != 255.0 else A.astype(np.float64)

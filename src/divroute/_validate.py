@@ -1,0 +1,117 @@
+"""One set of argument checks for the API, the command line and the service.
+
+Each check raises :class:`ParameterError` (or the exception given) with a message that names
+the parameter, what it expected and what it got, and returns the value in its plain Python
+type.  ``bool`` is never an integer here (``True`` is a mistake for ``coords``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OutsideDomainError, ParameterError
+
+
+def is_integer(value) -> bool:
+    """An int or numpy integer, but not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def is_real(value) -> bool:
+    """An int, float or numpy number, but not a bool."""
+    return (isinstance(value, (int, float, np.integer, np.floating))
+            and not isinstance(value, (bool, np.bool_)))
+
+
+def check_int(value, name: str, *, minimum: int | None = None, allow_none: bool = False):
+    """``value`` as an int (>= ``minimum``), or None when ``allow_none``."""
+    if value is None and allow_none:
+        return None
+    if not is_integer(value) or (minimum is not None and value < minimum):
+        expected = ("None or " if allow_none else "") + "an integer" + (
+            f" >= {minimum}" if minimum is not None else "")
+        raise ParameterError(f"{name} must be {expected}, got {value!r}")
+    return int(value)
+
+
+def check_real(value, name: str, *, what: str = "a number", allow_none: bool = False,
+               finite: bool = False):
+    """``value`` as a float, or None when ``allow_none``."""
+    if value is None and allow_none:
+        return None
+    if not is_real(value) or (finite and not np.isfinite(value)):
+        expected = ("None or " if allow_none else "") + what
+        raise ParameterError(f"{name} must be {expected}, got {value!r}")
+    return float(value)
+
+
+def check_bool(value, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{name} must be a bool, got {value!r}")
+    return bool(value)
+
+
+def check_choice(value, name: str, choices: Iterable[str]) -> str:
+    choices = list(choices)
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def check_path(path, exc=ParameterError) -> None:
+    if not isinstance(path, (str, os.PathLike)):
+        raise exc(f"expected a file path, got {type(path).__name__}")
+
+
+def check_seed(seed) -> int:
+    return check_int(seed, "seed", minimum=0)
+
+
+def as_point(p, what: str) -> np.ndarray:
+    """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'."""
+    try:
+        P = np.asarray(p, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
+    if P.shape != (2,):
+        raise ParameterError(f"{what} must be an (x, y) point, got shape {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
+    return P
+
+
+def resolve_domain(domain, **map_options):
+    """A Domain from a Domain, a gallery name, a map or polygon file, WKT or GeoJSON text, a
+    shapely geometry or a GeoJSON dict.  ``map_options`` (inflate, simplify, unknown, ...)
+    go to :func:`divroute.maps.read_domain` and apply only to files.
+
+    The API (``divroute.build``) and the command line (``divroute build``) both come here, so
+    a name means the same to both.
+    """
+    from . import gallery
+    from .domain import _WKT_TYPES, as_domain
+    from .maps import SUFFIXES, read_domain
+
+    options = {k: v for k, v in map_options.items() if v is not None}
+    is_name = (isinstance(domain, (str, Path)) and str(domain) != ""
+               and not str(domain).lstrip().upper().startswith((*_WKT_TYPES, "{", "[")))
+    if is_name:
+        if isinstance(domain, str) and domain in gallery.names():
+            if options:
+                raise ParameterError(f"{', '.join(sorted(options))} apply only to map files, "
+                                     f"not to the gallery domain {domain!r}")
+            return gallery.get(domain)
+        path = Path(domain)
+        if path.suffix.lower() not in SUFFIXES and not path.exists():
+            raise ParameterError(
+                f"domain {str(domain)!r} is neither a gallery domain "
+                f"({', '.join(gallery.names())}) nor an existing file")
+        # Multi-part polygons: the largest part (or the one holding a free point).
+        return read_domain(domain, **options)
+    if options:
+        raise ParameterError(f"{', '.join(sorted(options))} apply only to map files")
+    return as_domain(domain)

@@ -1,0 +1,37 @@
+"""Greedy routing on the augmented Delaunay graph of m sites (paper section 7)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+from . import RouteMethod, register
+
+
+@register
+class GraphRouting(RouteMethod):
+    name = "graph"
+    summary = ("greedy routing on the augmented Delaunay graph of the sites: no priority "
+               "queue, guaranteed to arrive")
+
+    def check(self, model, divergence) -> None:
+        g = model.require_graph()
+        if not (divergence is g.divergence or divergence.transform
+                and divergence.name == g.divergence.name):
+            raise ParameterError(f"the routing graph was built for divergence "
+                                 f"{g.divergence.name!r}, not {divergence.name!r}: rebuild it "
+                                 f"with build_graph(m, divergence=...)")
+
+    def solve(self, model, q, ws, opts):
+        from ..routing import route_points
+
+        return route_points(model.graph, model.mesh, q, ws)
+
+    def evaluated_vertices(self, model, ws, result):
+        g = model.graph
+        hops = result.vertices
+        if g is None or not len(hops):
+            return np.zeros(0, np.int64)
+        # The sites whose distance the greedy steps compared: every neighbour of every site
+        # left on the way, and the sites themselves.
+        return np.unique(np.concatenate([hops] + [g.neighbours(int(s)) for s in hops[:-1]]))

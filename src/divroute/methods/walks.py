@@ -1,0 +1,56 @@
+"""The paper's own walks on the dense mesh: the greedy mesh walk and continuous descent."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .._validate import check_int
+from . import RouteMethod, register
+
+
+def mesh_engine(model):
+    """The lazy float64 distance engine (:class:`divroute.descent.MeshDescent`) of a model,
+    shared by ``mesh`` and ``descent``."""
+    from ..descent import MeshDescent
+
+    return model.engine("descent", lambda: MeshDescent(
+        model.mesh, model.coordinates, model.partition.segment_lengths))
+
+
+@register
+class MeshWalk(RouteMethod):
+    name = "mesh"
+    summary = ("greedy descent on the mesh graph, distances computed lazily; discrete "
+               "local minima escaped by best-first search")
+
+    def prepare(self, model, opts) -> None:
+        mesh_engine(model)
+
+    def solve(self, model, q, ws, opts):
+        return mesh_engine(model).route_mesh(q, ws)
+
+    def evaluated_vertices(self, model, ws, result):
+        return ws.touched("mesh")
+
+
+@dataclasses.dataclass(frozen=True)
+class DescentOptions:
+    #: Moves before the walk finishes with the greedy mesh walk (default: 20 sqrt(t) + 1000).
+    max_steps: int | None = None
+
+    def __post_init__(self):
+        check_int(self.max_steps, "max_steps", minimum=1, allow_none=True)
+
+
+@register
+class Descent(RouteMethod):
+    name = "descent"
+    summary = ("continuous gradient descent across triangles (exact per-triangle gradients, "
+               "convex line searches, saddles escaped)")
+    Options = DescentOptions
+
+    def prepare(self, model, opts) -> None:
+        mesh_engine(model)
+
+    def solve(self, model, q, ws, opts):
+        return mesh_engine(model).route_descent(q, ws, max_steps=opts.max_steps)

@@ -1,0 +1,141 @@
+"""The method registry and the one query path around it (divroute.methods, Planner.route)."""
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+import divroute
+from divroute import bench, cli
+from divroute.errors import ParameterError
+from divroute.methods import METHODS, RouteMethod, get_method, names, register
+from divroute.path import PathResult, polyline_length
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return divroute.build("holes3", vertices=3000, coords=12, sites=40)
+
+
+@pytest.fixture
+def temporary_method():
+    """Register test-only methods and remove them afterwards."""
+    added = []
+
+    def add(cls):
+        register(cls)
+        added.append(cls.name)
+        return cls
+
+    yield add
+    for name in added:
+        METHODS.pop(name)
+
+
+def test_every_list_of_methods_is_the_registry():
+    assert names() == ("mesh", "descent", "graph", "dijkstra", "astar", "optimal", "harmonic",
+                       "full", "diffusion")
+    assert tuple(bench.METHODS) == names()
+    route = cli._parser()._subparsers._group_actions[0].choices["route"]
+    choices = next(a.choices for a in route._actions if a.dest == "method")
+    assert tuple(choices) == names()
+
+
+def test_unknown_method_names_the_registered_ones(planner):
+    with pytest.raises(ParameterError, match="method must be one of mesh, descent, graph"):
+        planner.route((1, 1), (2, 2), method="teleport")
+    with pytest.raises(ParameterError, match="method must be one of"):
+        get_method(["mesh"])
+
+
+def test_options_are_checked_per_method(planner):
+    with pytest.raises(ParameterError, match="method 'mesh' takes no options, got 'max_steps'"):
+        planner.route((0.5, 0.5), (11.0, 8.0), method="mesh", max_steps=3)
+    with pytest.raises(ParameterError, match="method 'descent' takes max_steps, got 'x'"):
+        planner.route((0.5, 0.5), (11.0, 8.0), method="descent", x=1)
+    with pytest.raises(ParameterError, match="variant must be one of green, fresh"):
+        planner.route((0.5, 0.5), (11.0, 8.0), method="harmonic", variant="blue")
+    opts = get_method("harmonic").options({"log_space": False})
+    assert dataclasses.is_dataclass(opts) and opts.log_space is False
+
+
+def test_a_new_method_is_one_class(planner, temporary_method):
+    @temporary_method
+    class Straight(RouteMethod):
+        name = "straight"
+
+        def solve(self, model, q, ws, opts):
+            P = np.stack([q.start, q.goal])
+            return PathResult(P, polyline_length(P), 1, 0, 0, 0.0, True, "?")
+
+    assert "straight" in names()
+    r = planner.route((0.5, 0.5), (0.6, 0.7), method="straight")
+    assert r.reached and r.method == "straight" and r.length == pytest.approx(np.hypot(.1, .2))
+    # The facade checks every path: a straight line through a hole is not "reached".
+    lo, hi = planner.domain.holes[0].min(axis=0), planner.domain.holes[0].max(axis=0)
+    mid = 0.5 * (lo + hi)
+    a, b = (lo[0] - 0.05, mid[1]), (hi[0] + 0.05, mid[1])
+    assert planner.domain.contains(np.array([a, b])).all()
+    assert not planner.domain.contains(mid[None])[0]
+    r = planner.route(a, b, method="straight")
+    assert not r.reached and r.info["reason"] == "the path leaves the domain"
+
+
+def test_seconds_include_location_and_checks_for_every_method(planner, monkeypatch):
+    for method in names():
+        planner.route((0.5, 0.5), (11.0, 8.0), method=method, **(
+            {"memory_limit": None} if method == "full" else {}))  # prepared, untimed
+    locate = divroute.mesh.Mesh.locate
+
+    def slow_locate(mesh, points):
+        time.sleep(0.02)
+        return locate(mesh, points)
+
+    monkeypatch.setattr(divroute.mesh.Mesh, "locate", slow_locate)
+    for method in names():
+        r = planner.route((0.5, 0.5), (11.0, 8.0), method=method, **(
+            {"memory_limit": None} if method == "full" else {}))
+        assert r.seconds >= 0.02, method
+
+
+def test_preparation_is_not_query_time(planner, temporary_method):
+    @temporary_method
+    class Slow(RouteMethod):
+        name = "slow-prepare"
+
+        def prepare(self, model, opts):
+            model.engine("slow", lambda: time.sleep(0.3) or "ready")
+
+        def solve(self, model, q, ws, opts):
+            assert model.peek_engine("slow") == "ready"
+            P = np.stack([q.start, q.goal])
+            return PathResult(P, polyline_length(P), 1, 0, 0, 0.0, True, "?")
+
+    first = planner.route((0.5, 0.5), (0.6, 0.7), method="slow-prepare")
+    assert first.seconds < 0.25
+    assert planner.timings["prepare_slow-prepare"] >= 0.3
+
+
+def test_evaluated_vertices_match_the_count(planner):
+    for method in ("mesh", "astar", "dijkstra", "diffusion"):
+        r = planner.route((0.5, 0.5), (11.0, 8.0), method=method)
+        ev = planner.evaluated_vertices(method, r)
+        assert len(ev) == r.evaluated, method
+        assert set(r.vertices.tolist()) <= set(ev.tolist()), method
+    r = planner.route((0.5, 0.5), (11.0, 8.0), method="graph")
+    ev = planner.evaluated_vertices("graph", r)
+    assert set(r.vertices.tolist()) <= set(ev.tolist())
+    assert planner.evaluated_vertices("optimal", r) is None
+
+
+def test_memory_bytes_counts_what_routes_build():
+    p = divroute.build("holes3", vertices=3000, coords=12)
+    before = p.memory_bytes
+    p.route((0.5, 0.5), (11.0, 8.0), method="mesh")
+    # The walk's float64 transform alone is k x n x 8 bytes.
+    assert p.memory_bytes - before >= 8 * p.n_vertices * p.n_coords
+    p.route((0.5, 0.5), (11.0, 8.0), method="descent")
+    after_descent = p.memory_bytes
+    p.distance_field((11.0, 8.0))
+    assert p.memory_bytes - after_descent >= 4 * p.n_vertices * p.n_coords
