@@ -281,3 +281,159 @@ def test_bench_compare_quick(tmp_path, capsys):
     assert methods["astar"]["N_median"] <= methods["dijkstra"]["N_median"]
     assert (tmp_path / "compare_quick.md").exists()
     assert (tmp_path / "compare_quick.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# -- every `build` option reaches the build: its effect is in the saved model ---------------
+
+
+def _cli_build(tmp_path, domain, *options, vertices=1500, coords=8):
+    import divroute
+
+    out = tmp_path / f"m{len(list(tmp_path.glob('m*.npz')))}.npz"
+    assert cli.main(["build", str(domain), "--vertices", str(vertices), "--coords", str(coords),
+                     *options, "-o", str(out), "--quiet"]) == 0
+    return divroute.load(out)
+
+
+def _same_model(a, b):
+    return (np.array_equal(a.mesh.vertices, b.mesh.vertices)
+            and np.array_equal(a.coordinates, b.coordinates))
+
+
+def test_build_forwards_partition_and_max_segment_length(tmp_path):
+    import divroute
+
+    default = _cli_build(tmp_path, "nonconvex")
+    edges = _cli_build(tmp_path, "nonconvex", "--partition", "edges")
+    short = _cli_build(tmp_path, "nonconvex", "--partition", "edges",
+                       "--max-segment-length", "0.5")
+    assert default.params["partition"] == "uniform" and default.n_coords == 8
+    # one segment per polygon edge at least (22 edges), the polygon's vertices among the points
+    assert edges.params["partition"] == edges.partition.rule == "edges"
+    assert edges.n_coords == 22
+    outer = edges.domain.outer
+    d = np.linalg.norm(edges.partition_points[:, None] - outer[None], axis=2).min(axis=0)
+    assert d.max() < 1e-12
+    assert short.params["max_segment_length"] == 0.5
+    assert short.partition.segment_lengths.max() < 0.5 < edges.partition.segment_lengths.max()
+    assert _same_model(short, divroute.build("nonconvex", vertices=1500, coords=8,
+                                             partition="edges", max_segment_length=0.5))
+
+
+def test_build_forwards_basis_and_width(tmp_path):
+    import divroute
+
+    box = _cli_build(tmp_path, "disk")
+    tent = _cli_build(tmp_path, "disk", "--basis", "tent")
+    wide = _cli_build(tmp_path, "disk", "--basis", "tent", "--width", "2")
+    gauss = _cli_build(tmp_path, "disk", "--basis", "gaussian", "--width", "0.25")
+    assert [m.params["basis"] for m in (box, tent, wide, gauss)] == ["box", "tent", "tent",
+                                                                      "gaussian"]
+    assert (tent.params["width"], wide.params["width"], gauss.params["width"]) == (None, 2, 0.25)
+    for model, kw in ((tent, {"basis": "tent"}), (wide, {"basis": "tent", "width": 2.0}),
+                      (gauss, {"basis": "gaussian", "width": 0.25})):
+        assert _same_model(model, divroute.build("disk", vertices=1500, coords=8, **kw)), kw
+    # and the basis shows: box boundary values are 0 or 1, the others are not; width changes
+    # the tent's values
+    B = {k: m.coordinates[m.mesh.boundary] for k, m in
+         (("box", box), ("tent", tent), ("wide", wide), ("gauss", gauss))}
+    assert set(np.unique(B["box"])) <= {0.0, 1.0}
+    for k in ("tent", "wide", "gauss"):
+        assert ((B[k] > 0) & (B[k] < 1)).any(axis=1).mean() > 0.9, k
+    assert np.count_nonzero(B["tent"], axis=1).max() == 2
+    assert np.count_nonzero(B["wide"], axis=1).max() == 4
+
+
+def test_build_forwards_divergence(tmp_path):
+    kl = _cli_build(tmp_path, "disk")
+    hel = _cli_build(tmp_path, "disk", "--divergence", "hellinger")
+    assert kl.params["divergence"] == "kl" and hel.params["divergence"] == "hellinger"
+    goal = (0.3, -0.2)
+    field = hel.distance_field(goal)  # the model's default divergence
+    np.testing.assert_array_equal(field, hel.distance_field(goal, divergence="hellinger"))
+    assert not np.allclose(field, hel.distance_field(goal, divergence="kl"))
+    np.testing.assert_array_equal(kl.distance_field(goal), kl.distance_field(goal,
+                                                                            divergence="kl"))
+
+
+def test_build_forwards_sites_site_method_and_seed(tmp_path):
+    import divroute
+
+    fps = _cli_build(tmp_path, "holes3", "--sites", "30")
+    rnd = _cli_build(tmp_path, "holes3", "--sites", "30", "--site-method", "random",
+                     "--seed", "5")
+    rnd6 = _cli_build(tmp_path, "holes3", "--sites", "30", "--site-method", "random",
+                      "--seed", "6")
+    assert fps.graph.m == rnd.graph.m == 30
+    assert fps.params["site_method"] == "fps" and rnd.params["site_method"] == "random"
+    assert rnd.params["seed"] == 5
+    ref = divroute.build("holes3", vertices=1500, coords=8, sites=30, site_method="random",
+                         seed=5)
+    np.testing.assert_array_equal(rnd.graph.points, ref.graph.points)
+    assert not np.array_equal(rnd.graph.points, fps.graph.points)
+    assert not np.array_equal(rnd.graph.points, rnd6.graph.points)
+
+
+def _write_geojson(path, geometry):
+    path.write_text(json.dumps(geometry))
+    return path
+
+
+def test_build_forwards_inflate_free_point_and_simplify(tmp_path):
+    square = [[0, 0], [10, 0], [10, 10], [0, 10], [0, 0]]
+    room = _write_geojson(tmp_path / "room.geojson", {"type": "Polygon", "coordinates": [
+        square, [[4, 4], [4, 6], [6, 6], [6, 4], [4, 4]]]})
+    # mitred offsets: the outer ring shrinks to 9 x 9, the hole grows to 3 x 3
+    assert _cli_build(tmp_path, room).domain.area == pytest.approx(96.0, abs=1e-9)
+    grown = _cli_build(tmp_path, room, "--inflate", "0.5").domain
+    assert grown.area == pytest.approx(72.0, abs=1e-9)
+    assert grown.bounds == pytest.approx((0.5, 0.5, 9.5, 9.5), abs=1e-12)
+
+    two = _write_geojson(tmp_path / "two.geojson", {"type": "MultiPolygon", "coordinates": [
+        [[[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]]], [[[5, 0], [7, 0], [7, 2], [5, 2], [5, 0]]]]})
+    assert _cli_build(tmp_path, two).domain.area == pytest.approx(16.0, abs=1e-12)
+    small = _cli_build(tmp_path, two, "--free-point", "6", "1").domain
+    assert small.area == pytest.approx(4.0, abs=1e-12) and small.bounds == (5, 0, 7, 2)
+
+    bump = _write_geojson(tmp_path / "bump.geojson", {"type": "Polygon", "coordinates": [
+        [[0, 0], [5, -0.01], [10, 0], [10, 10], [0, 10], [0, 0]]]})
+    exact = _cli_build(tmp_path, bump).domain
+    simple = _cli_build(tmp_path, bump, "--simplify", "0.1").domain
+    assert len(exact.outer) == 5 and exact.area == pytest.approx(100.05, abs=1e-9)
+    assert len(simple.outer) == 4 and simple.area == pytest.approx(100.0, abs=1e-9)
+
+
+def _write_ros_map(tmp_path, A, res=0.1):
+    h, w = A.shape
+    (tmp_path / "lab.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + A.tobytes())
+    path = tmp_path / "lab.yaml"
+    path.write_text(f"image: lab.pgm\nresolution: {res}\norigin: [0.0, 0.0, 0.0]\n"
+                    "occupied_thresh: 0.65\nfree_thresh: 0.196\nnegate: 0\n")
+    return path
+
+
+def test_build_forwards_unknown_and_min_hole_area(tmp_path):
+    A = np.zeros((20, 20), np.uint8)  # occupied walls, 2 px thick
+    A[2:-2, 2:-2] = 254  # 16 x 16 free cells of 0.1 m: 2.56 m^2
+    A[8:12, 8:12] = 205  # an unknown 4 x 4 patch (16 cells, above the default 4 of a speck)
+    A[4:7, 13:16] = 0  # a 3 x 3 obstacle (9 cells)
+    path = _write_ros_map(tmp_path, A)
+    base = _cli_build(tmp_path, path).domain
+    assert base.n_holes == 2 and base.area == pytest.approx(2.56 - 0.16 - 0.09, abs=1e-9)
+    opened = _cli_build(tmp_path, path, "--unknown", "free").domain
+    assert opened.n_holes == 1 and opened.area == pytest.approx(2.56 - 0.09, abs=1e-9)
+    assert opened.contains((1.0, 1.0)) and not base.contains((1.0, 1.0))
+    dropped = _cli_build(tmp_path, path, "--min-hole-area", "0.1").domain  # 10 cells
+    assert dropped.n_holes == 1 and dropped.area == pytest.approx(2.56 - 0.16, abs=1e-9)
+
+
+def test_build_forwards_water(tmp_path):
+    rows = ["........", "........", "...WW...", "...WW...", "........", "........",
+            "........", "........"]
+    path = tmp_path / "lake.map"
+    path.write_text("type octile\nheight 8\nwidth 8\nmap\n" + "\n".join(rows) + "\n")
+    blocked = _cli_build(tmp_path, path).domain
+    passable = _cli_build(tmp_path, path, "--water", "passable").domain
+    assert blocked.n_holes == 1 and blocked.area == pytest.approx(60.0, abs=1e-12)
+    assert passable.n_holes == 0 and passable.area == pytest.approx(64.0, abs=1e-12)
+    assert passable.contains((4.0, 3.0)) and not blocked.contains((4.0, 3.0))

@@ -8,6 +8,7 @@ from divroute.analytic import disk_harmonic_measure
 from divroute.coordinates import HarmonicSolver, full_kernel_bytes, full_poisson_kernel
 from divroute.errors import ResourceLimitError
 from divroute.laplacian import cotangent_laplacian
+from divroute.partition import basis_values
 
 
 def _disk_error(planner, Z):
@@ -98,3 +99,50 @@ def test_gallery_multiply_connected_has_coordinates_on_every_hole():
     p = divroute.build("holes5", vertices=4000, coords=20)
     loops = p.partition.loop
     assert set(loops) == set(range(gallery.get("holes5").n_holes + 1))
+
+
+def _disk_poisson_integral(Z, theta0, n, basis, width):
+    """Harmonic extension on the unit disk of a basis on n equal arcs from angle theta0, by
+    quadrature of the Poisson kernel (1 - |z|^2) / |e^{i theta} - z|^2 / (2 pi)."""
+    th = theta0 + np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    u = (th - theta0) / (2 * np.pi) * n  # arclength in segment lengths, 0 at t_1
+    d = np.mod(u[:, None] - (np.arange(n) + 0.5)[None] + n / 2, n) - n / 2
+    if basis == "box":
+        B = (np.floor(u)[:, None] == np.arange(n)).astype(float)
+    elif basis == "tent":
+        B = np.clip(1 - np.abs(d) / width, 0, None)
+    else:
+        B = np.exp(-0.5 * (d / width) ** 2)
+    B /= B.sum(axis=1, keepdims=True)
+    z = Z[:, 0] + 1j * Z[:, 1]
+    P = (1 - np.abs(z)[:, None] ** 2) / np.abs(np.exp(1j * th)[None] - z[:, None]) ** 2
+    return P @ B / len(th)
+
+
+@pytest.mark.parametrize("basis, width, tol", [
+    ("box", None, 3e-3), ("tent", 1.0, 1e-3), ("tent", 2.0, 1e-3), ("gaussian", None, 1e-3),
+    ("gaussian", 1.0, 1e-3)])  # fmt: skip
+def test_disk_coordinates_are_the_poisson_integral_of_their_basis(basis, width, tol):
+    """Each basis gives coordinates of its own: the harmonic extension of that boundary data
+    (measured at 8000 vertices: box 1.9e-3, its jumps; tent 2.2e-4 and 5e-5; Gaussian 1.1e-4
+    and 1.7e-5), and they differ from the box's (eq. 8) by 0.1-0.4."""
+    p = divroute.build("disk", vertices=8000, coords=8, basis=basis, width=width)
+    assert p.params["basis"] == basis and p.params["width"] == width
+    rng = np.random.default_rng(7)
+    r, a = np.sqrt(rng.uniform(0, 0.85**2, 60)), rng.uniform(0, 2 * np.pi, 60)
+    Z = np.c_[r * np.cos(a), r * np.sin(a)]
+    theta0 = np.arctan2(p.partition_points[0, 1], p.partition_points[0, 0])
+    Y = p.coordinates_at(Z)
+    gw = {"box": 1.0, "tent": 1.0, "gaussian": 0.5}[basis] if width is None else width
+    assert np.abs(Y - _disk_poisson_integral(Z, theta0, 8, basis, gw)).max() < tol
+    box = _disk_poisson_integral(Z, theta0, 8, "box", 1.0)
+    if basis != "box":
+        assert np.abs(Y - box).max() > 0.05
+    # On the boundary the coordinates are the basis values themselves: a box coordinate is
+    # exactly 1 on its segment and 0 elsewhere, a tent's or Gaussian's takes values between.
+    m = p.mesh
+    G = basis_values(p.partition, m.loop_vertices, m.loop_arclength, basis, width).toarray()
+    np.testing.assert_array_equal(p.coordinates[np.concatenate(m.loop_vertices)], G)
+    B = p.coordinates[m.boundary]
+    fractional = ((B > 1e-12) & (B < 1 - 1e-12)).any(axis=1).mean()
+    assert fractional == 0.0 if basis == "box" else fractional > 0.9

@@ -244,5 +244,11 @@ def test_points_inside_rejects_bad_margin(margin):
 
 
 def test_points_inside_margin_too_large():
-    with pytest.raises(ParameterError, match="margin"):
-        gallery.points_inside(gallery.get("disk"), 5, margin=1.5)
+    # A square, not the 512-gon disk: the refusal comes after 200,000 draws, and testing
+    # them against 4 edges takes 0.3 s where the disk's 512 took 9.5 s.
+    square = Domain([(0, 0), (1, 0), (1, 1), (0, 1)], name="square")
+    with pytest.raises(ParameterError, match=r"margin must leave room inside domain 'square' "
+                                             r"\(width 1\); got margin=0.6, and no point of "
+                                             r"\d+ drawn qualified"):
+        gallery.points_inside(square, 5, margin=0.6)
+    assert gallery.points_inside(square, 5, margin=0.45).shape == (5, 2)  # room: it draws

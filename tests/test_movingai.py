@@ -407,11 +407,14 @@ def test_run_scenarios_all_succeed(arena, arena_planner, method):
     # lengths: never below the Euclidean geodesic, and a sane band around the octile optimum
     geo = {s.line: arena_planner.route(s.start, s.goal, method="optimal").length for s in scen}
     assert total["ratio_min"] >= min(geo[s.line] / s.optimal for s in scen) - 1e-9
+    # Measured (ratio to the octile optimum, median and max per bucket 0-4): graph 1.593 /
+    # 2.231, then 1.159-1.280 / 1.258-1.613; mesh 1.045-1.198 / 1.232-1.445. Graph routes
+    # detour through the entry and exit sites (100 here, about 3 cells apart), which
+    # dominates the queries shorter than 10 cells (bucket 0). The bounds add ~0.1-0.15.
     for b in report["buckets"]:
-        # Graph routes detour through the entry and exit sites (100 here, about 3 cells
-        # apart), which dominates the queries shorter than 10 cells (bucket 0).
-        high = 2.0 if method == "graph" and b["bucket"] == 0 else 1.5
-        assert 0.8 <= b["ratio_median"] <= high and b["ratio_max"] <= 2.5
+        short = method == "graph" and b["bucket"] == 0
+        high, worst = (1.75, 2.4) if short else (1.4, 1.75) if method == "graph" else (1.3, 1.55)
+        assert 1.0 <= b["ratio_median"] <= high and b["ratio_max"] <= worst, b
         assert b["ms_median"] > 0 and b["ms_p95"] >= b["ms_median"]
     json.dumps(report)  # JSON-ready
     md = scenarios_markdown(report)
@@ -455,12 +458,12 @@ def test_cli_scen_markdown_and_json(arena, capsys):
     assert "| **total** | 40 | 40 | 100.0 |" in out and "graph" in out
     report_path = arena["dir"] / "report.json"
     assert main([*args, "--method", "mesh", "--json", "-o", str(report_path)]) == 0
-    out = capsys.readouterr().out
-    if out.strip():
-        report = json.loads(out)
-        assert report["total"]["success_rate"] == 1.0 and report["method"] == "mesh"
+    # with -o the report goes to the file only (JSON on stdout: test_cli_scen_with_saved_model)
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.endswith(f"wrote {report_path}\n")
     saved = json.loads(report_path.read_text())
     assert saved["total"]["successes"] == 40 and saved["map"] == "arena"
+    assert saved["total"]["success_rate"] == 1.0 and saved["method"] == "mesh"
 
 
 def test_cli_scen_with_saved_model(arena, arena_planner, tmp_path, capsys):

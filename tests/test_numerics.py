@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 import divroute
+import divroute.divergence
+import divroute.routing  # used as divroute.routing below; not imported by `import divroute`
 from divroute import Domain
 from divroute.coordinates import COORD_FLOOR
 from divroute.errors import OutsideDomainError, ParameterError
@@ -63,12 +65,17 @@ def test_greedy_graph_holds_across_the_underflow_region(corridor):
     assert rep["ok"] and not rep["violations"] and not rep["routing_failures"]
 
 
+@pytest.fixture(scope="module")
+def disk_with_graph():
+    # Its own planner: building a graph on the session's disk_planner would make what later
+    # tests see depend on the order they run in.
+    return divroute.build("disk", vertices=8000, coords=12, sites=60)
+
+
 @pytest.mark.parametrize("gap", [1e-3, 1e-6, 1e-9, 1e-12])
 @pytest.mark.parametrize("method", ["mesh", "descent", "graph", "astar"])
-def test_targets_next_to_the_boundary(disk_planner, method, gap):
-    p = disk_planner
-    if p.graph is None:
-        p.build_graph(60)
+def test_targets_next_to_the_boundary(disk_with_graph, method, gap):
+    p = disk_with_graph
     O = p.domain.outer
     mid = 0.5 * (O[40] + O[41])  # an edge's midpoint, then gap inwards (to the centre)
     goal = mid - gap * mid / np.linalg.norm(mid)
@@ -94,7 +101,18 @@ def test_sites_very_close_together(disk_planner):
     g = divroute.routing.make_site_graph(p.mesh, p.domain, p.coordinates, p._divergence, close,
                                          segments_inside=p.segments_inside,
                                          coordinates_at=p.coordinates_at)
-    assert g.m == 31 and np.isfinite(g.distances).all() if hasattr(g, "distances") else True
+    assert g.m == 31 and g.D.shape == (31, 31) and np.isfinite(g.D).all()
+    off = ~np.eye(31, dtype=bool)
+    assert (np.diag(g.D) == 0).all() and (g.D[off] > 0).all()
+    # The site 1e-5 from site 0 is told apart from it, and is the nearest to it both ways.
+    assert np.argmin(np.where(off[0], g.D[0], np.inf)) == 30
+    assert np.argmin(np.where(off[30], g.D[30], np.inf)) == 0
+    # D against the plain formula (4) on the sites' own coordinates (float32, renormalised).
+    C = p.coordinates_at(close).astype(np.float32).astype(np.float64)
+    C /= C.sum(axis=1, keepdims=True)
+    ref = np.array([divroute.divergence.naive_distance("kl", y, C) for y in C])
+    np.testing.assert_allclose(g.D, ref, rtol=1e-6, atol=1e-13)
+    assert g.D[0, 30] == pytest.approx(ref[0, 30], rel=1e-3)  # ~2e-10, above the atol
     rep = divroute.routing.check_greedy(g)
     assert rep["ok"]
     twins = np.vstack([base, base[0] + [1e-12, 0.0]])  # equal to float32 precision

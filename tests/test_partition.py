@@ -99,3 +99,105 @@ def test_bad_basis_and_width():
         basis_values(p, m.loop_vertices, m.loop_arclength, "hat")
     with pytest.raises(ParameterError, match="width"):
         basis_values(p, m.loop_vertices, m.loop_arclength, "gaussian", width=-1)
+
+
+# --- what the tent and Gaussian bases are (not only what they share with the box) ----------
+
+
+def _disk_basis(basis, width=None, *, n=8, k=2500):
+    """Basis values on the disk's uniform partition, with each boundary vertex's signed
+    arclength distance to every segment's midpoint (periodic, in [-L/2, L/2))."""
+    m = triangulate(gallery.get("disk"), k)
+    p = uniform_partition(m.loops, n)
+    G = basis_values(p, m.loop_vertices, m.loop_arclength, basis, width).toarray()
+    s, L = m.loop_arclength[0], p.loop_lengths[0]
+    mid = p.arclength + p.segment_lengths / 2
+    d = np.mod(s[:, None] - mid[None, :] + L / 2, L) - L / 2
+    return G, d, p.segment_lengths[0], p.segment_of(0, s)
+
+
+def test_box_is_the_indicator_of_its_half_open_segment():
+    G, _, _, own = _disk_basis("box")
+    np.testing.assert_array_equal(G, np.eye(8)[own])
+    # width is ignored by the box (eq. 5)
+    np.testing.assert_array_equal(_disk_basis("box", 3.0)[0], G)
+
+
+@pytest.mark.parametrize("width", [1.0, 2.0, 0.75])
+def test_tent_is_a_hat_on_the_segment_midpoint(width):
+    """Unnormalised, segment j's tent is max(0, 1 - |d| / (width h)), d the arclength from
+    its midpoint and h the segment length; the values are that, divided by the row sum."""
+    G, d, h, own = _disk_basis("tent", width)
+    H = np.clip(1 - np.abs(d) / (width * h), 0, None)
+    np.testing.assert_allclose(G, H / H.sum(axis=1, keepdims=True), atol=1e-12)
+    if width == 1.0:
+        # The piecewise-linear hat of [JMD*07]: already a partition of unity, so no
+        # normalisation; at most two neighbouring segments overlap, at a partition point
+        # (d = +-h/2 from both midpoints) half each.
+        np.testing.assert_allclose(G, H, atol=1e-12)
+        assert np.count_nonzero(G, axis=1).max() == 2
+        at_t = np.abs(np.abs(d).min(axis=1) - h / 2) < 1e-9
+        assert at_t.sum() == 8  # the partition points are mesh vertices
+        np.testing.assert_allclose(np.sort(G[at_t], axis=1)[:, -2:], 0.5, atol=1e-12)
+    # Neighbours overlap: a vertex's own segment is not its only one (unlike box), except
+    # within (1 - width) h of a midpoint for narrow tents (a fraction 2 - 2 width).
+    two = np.count_nonzero(G, axis=1) >= 2
+    assert two.mean() == pytest.approx(min(1.0, 2 * width - 1), abs=0.05)
+    assert np.all(G[two, own[two]] < 1)
+
+
+def test_tent_width_sets_the_support():
+    counts = {w: np.count_nonzero(_disk_basis("tent", w)[0], axis=1) for w in (1.0, 2.0, 3.0)}
+    assert counts[1.0].max() == 2 and counts[2.0].max() == 4 and counts[3.0].max() == 6
+    # wider tents are flatter: the largest value of a row falls
+    peak = {w: _disk_basis("tent", w)[0].max(axis=1).mean() for w in (1.0, 2.0, 3.0)}
+    assert peak[1.0] > peak[2.0] > peak[3.0]
+
+
+def test_narrow_tent_falls_back_to_the_own_segment_between_tents():
+    G, d, h, own = _disk_basis("tent", 0.4)
+    beyond = np.abs(d).min(axis=1) >= 0.4 * h  # no tent reaches these vertices
+    assert beyond.sum() >= 8
+    np.testing.assert_array_equal(G[beyond], np.eye(8)[own[beyond]])
+    inside = ~beyond  # within one tent only: its value normalised to one
+    assert np.all(np.count_nonzero(G[inside], axis=1) == 1)
+    np.testing.assert_array_equal(G[inside].max(axis=1), 1.0)
+    assert np.array_equal(np.argmax(G[inside], axis=1), own[inside])
+
+
+@pytest.mark.parametrize("width", [None, 0.25, 1.0])
+def test_gaussian_is_exp_of_squared_arclength_from_the_midpoint(width):
+    G, d, h, own = _disk_basis("gaussian", width)
+    sigma = (0.5 if width is None else width) * h  # DEFAULT_WIDTH["gaussian"] = 0.5
+    E = np.exp(-0.5 * (d / sigma) ** 2)
+    np.testing.assert_allclose(G, E / E.sum(axis=1, keepdims=True), rtol=1e-12, atol=1e-300)
+    # Full support, largest on the own segment (ties at the partition points).
+    assert (G > 0).all()
+    assert np.all(G[np.arange(len(G)), own] >= G.max(axis=1) * (1 - 1e-12))
+
+
+def test_gaussian_width_changes_the_values():
+    narrow, wide = _disk_basis("gaussian", 0.25)[0], _disk_basis("gaussian", 1.0)[0]
+    default = _disk_basis("gaussian")[0]
+    assert narrow.max(axis=1).min() > default.max(axis=1).min() > wide.max(axis=1).min()
+    assert np.abs(wide - narrow).max() > 0.5
+
+
+def test_tent_on_unequal_segments_peaks_at_midpoints():
+    """Rule "edges" on the nonconvex domain: segments of different lengths. The default tent
+    is still 1 at its own midpoint, linear down to 0 at each neighbouring midpoint."""
+    dom, loops = _loops("nonconvex")
+    m = triangulate(dom, 3000)
+    p = edge_partition(m.loops, 12)
+    assert np.ptp(p.segment_lengths) > 0.1 * p.segment_lengths.max()
+    G = basis_values(p, m.loop_vertices, m.loop_arclength, "tent").toarray()
+    s, L = m.loop_arclength[0], p.loop_lengths[0]
+    mid = np.mod(p.arclength + p.segment_lengths / 2, L)
+    order = np.argsort(mid)
+    ms = mid[order]
+    # piecewise-linear interpolation of the unit hats through the sorted midpoints
+    for jj, j in enumerate(order):
+        hat = np.zeros(len(ms))
+        hat[jj] = 1.0
+        ref = np.interp(s, np.r_[ms[-1] - L, ms, ms[0] + L], np.r_[hat[-1], hat, hat[0]])
+        np.testing.assert_allclose(G[:, j], ref, atol=1e-12)

@@ -2,14 +2,17 @@
 
 Each example is a random star-shaped outer ring with 0-4 small random holes placed at random
 (some overlap, touch or stick out: those must be refused with an InvalidDomainError that says
-why). Every domain that builds must satisfy the invariants of the paper: coordinates >= 0
-summing to 1 at every vertex, property (7) of the greedy routing graph, and paths that arrive
-and stay inside the domain.
+why, and shapely, on the same rings, must agree that they are invalid unless the reason is
+one the domain documents). Every domain that builds must satisfy the invariants of the paper:
+coordinates >= 0 summing to 1 at every vertex, property (7) of the greedy routing graph, and
+paths that arrive and stay inside the domain. Most examples must build, most with holes.
 """
 
 from __future__ import annotations
 
 import os
+import re
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -79,9 +82,12 @@ def polygons_with_holes(draw):
     if draw(st.booleans()):
         outer = outer[::-1]
     holes = []
-    count = draw(st.integers(0, 4))
+    # Not st.integers(0, 4): hypothesis favours its lower bound, and 13 of the 25 examples had
+    # no hole. One in eight here (sampled_from is uniform; it shrinks towards the first).
+    count = draw(st.sampled_from([1, 2, 3, 4, 1, 2, 3, 0]))
     turn = draw(st.floats(0, 2 * np.pi))
-    messy = draw(st.integers(0, 2)) == 0  # else every hole in its own slot, untouched
+    # else every hole in its own slot, untouched (sampled_from: integers favour their bounds)
+    messy = draw(st.sampled_from([False, True, False]))
     for k in range(count):
         if not messy or draw(st.booleans()):
             # Orderly: one slot each (a sector of the star, a stretch of the comb's base),
@@ -100,7 +106,7 @@ def polygons_with_holes(draw):
             at = centre + scale * draw(st.floats(0, 1)) * np.array([np.cos(a), np.sin(a)])
             size = draw(st.floats(0.002, 0.15))
         hole = _star(draw, draw(st.integers(3, 8)), at, scale * size, 0.4, 0.4)
-        touch = draw(st.integers(0, 4)) if messy else -1
+        touch = draw(st.sampled_from([3, 0, 1, 2, 4])) if messy else -1
         if touch == 0:  # share a vertex with the outer ring
             hole += outer[draw(st.integers(0, len(outer) - 1))] - hole[0]
         elif touch == 2:  # nearly: a gap of 1e-k x scale towards the centre
@@ -129,16 +135,44 @@ def _case(outer, holes=(), *, coords=8, vertices=2000, sites=20, seed=0, margin=
             "margin": margin}
 
 
+#: Refusals of rings that shapely finds valid and simple, each documented in divroute.domain:
+#: a hole touching the outer ring or another hole (OGC allows a single point), a gap or a
+#: pinch within the tolerance, vertices repeated within it, numerically zero area or extent.
+DOCUMENTED_REFUSALS = re.compile(
+    r"touches the outer ring|holes \d+ and \d+ touch|<= tolerance|repeats vertex|"
+    r"touches edge|zero area|too small to compute|zero extent")
+
+
+def _shapely_verdict(case) -> tuple[bool, str]:
+    """Whether shapely finds the rings simple and the polygon valid, and its reason."""
+    rings = [case["outer"], *case["holes"]]
+    if any(len(np.unique(r, axis=0)) < 3 for r in rings):
+        return False, "a ring with fewer than 3 distinct vertices"
+    if not all(shapely.LinearRing(r).is_simple for r in rings):
+        return False, "a ring is not simple"
+    reason = shapely.is_valid_reason(shapely.Polygon(case["outer"], case["holes"]))
+    return reason == "Valid Geometry", reason
+
+
 def _build(case):
     """``(planner, what happened)``; planner None when the domain is (rightly) refused with a
-    reason."""
+    reason. Whether it is right is judged apart, by shapely on the same rings."""
+    valid, reason = _shapely_verdict(case)
     try:
         domain = divroute.Domain(case["outer"], case["holes"])
+    except InvalidDomainError as err:
+        msg = str(err)
+        assert msg.strip(), "InvalidDomainError without a reason"
+        assert not valid or DOCUMENTED_REFUSALS.search(msg), \
+            f"refused rings that shapely finds valid and simple, for no documented reason: {msg}"
+        return None, f"refused: {msg.split(' at ')[0][:40]}"
+    assert valid, f"accepted rings that shapely refuses: {reason}"
+    try:
         planner = divroute.build(domain, vertices=case["vertices"], coords=case["coords"],
                                  sites=case["sites"], seed=case["seed"])
-    except InvalidDomainError as err:
-        assert str(err).strip(), "InvalidDomainError without a reason"
-        return None, f"refused: {str(err).split(' at ')[0][:40]}"
+    except InvalidDomainError as err:  # the mesh's refusal of a valid domain
+        assert DOCUMENTED_REFUSALS.search(str(err)), f"build refused a valid domain: {err}"
+        return None, f"refused by the mesh: {str(err)[:40]}"
     return planner, f"built with {planner.domain.n_holes} holes"
 
 
@@ -225,17 +259,38 @@ MICRO_COMB = [
 ]  # fmt: skip
 
 
+#: What the examples of one run came to ("built with holes", "built", "refused").
+OUTCOMES: Counter = Counter()
+
+
 # Shrunk cases hypothesis found during development are kept as @example rows.
 @SETTINGS
 @given(build_cases())
 @example({**_case(COMB, coords=4, vertices=1500, sites=10, margin=1e-3), "pairs": 10})
 @example(_case(SLIT_COMB, coords=3, vertices=1500, sites=10, margin=1e-8))
 @example(_case(MICRO_COMB, coords=3, vertices=1500, sites=10, seed=235, margin=1e-5))
-def test_build_refuses_with_reason_or_satisfies_every_invariant(case):
+def _every_example(case):
     planner, what = _build(case)
     event(what)  # --hypothesis-show-statistics: how many examples built, and why not
+    OUTCOMES["refused" if planner is None else
+             "built with holes" if planner.domain.n_holes else "built"] += 1
     if planner is not None:
         _check_planner(planner, case["seed"], margin=case["margin"], pairs=case.get("pairs", 4))
+
+
+@pytest.mark.slow
+def test_build_refuses_with_reason_or_satisfies_every_invariant():
+    """Every example, and then what they were: a run whose domains are all refused, or all
+    without holes, would check nothing of the invariants."""
+    OUTCOMES.clear()
+    _every_example()
+    total = sum(OUTCOMES.values())
+    assert total >= SETTINGS.max_examples
+    # Measured on the derandomized 25 and the 3 explicit examples: 18 built with holes, 3
+    # without, 7 refused (the earlier st.integers draws: 12, 5 and 11).
+    assert OUTCOMES["built with holes"] >= 0.5 * total, OUTCOMES
+    assert OUTCOMES["built"] + OUTCOMES["built with holes"] >= 0.6 * total, OUTCOMES
+    assert OUTCOMES["refused"] >= 2, OUTCOMES  # and each refusal was judged against shapely
 
 
 @pytest.mark.parametrize("method", ROUTE_METHODS)

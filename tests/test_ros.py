@@ -225,7 +225,7 @@ def test_room_with_pillar(tmp_path, fmt):
     dom = read_ros_map(write_map(tmp_path, room(), fmt=fmt, stem="lab"))
     assert dom.name == "lab"
     assert dom.n_holes == 1
-    assert dom.area == pytest.approx(ROOM_AREA, rel=0.02)
+    assert dom.area == pytest.approx(ROOM_AREA, rel=1e-12)
     # free cells: columns 2..57, rows 2..37 -> x in [-1.9, 0.9], y in [-1.4, 0.4]
     assert dom.bounds == pytest.approx((-1.9, -1.4, 0.9, 0.4), abs=1e-9)
     assert not dom.contains(PILLAR_AT)
@@ -245,11 +245,13 @@ def test_exact_outline_without_simplification(tmp_path):
     path = write_map(tmp_path, A)
     exact = read_ros_map(path, simplify=0)
     free_cells = int((A == FREE).sum())
-    assert exact.area == pytest.approx(free_cells * RES**2, rel=1e-9)
+    assert exact.area == pytest.approx(free_cells * RES**2, rel=1e-12)
     simple = read_ros_map(path)
     count = lambda d: sum(len(L) for L in d.loops)  # noqa: E731
     assert count(simple) < count(exact) / 4
-    assert simple.area == pytest.approx(exact.area, rel=0.02)
+    # Douglas-Peucker within one cell moves the staircase: measured 4.83 against 4.84 m^2
+    # (4 of the 1936 cells, 2.1e-3); every other area in this file is exact, a sum of cells.
+    assert simple.area == pytest.approx(exact.area, rel=3e-3)
 
 
 def test_read_domain_dispatches_yaml_here(tmp_path):
@@ -285,7 +287,7 @@ def test_trinary_vs_scale_on_a_transparent_pillar(tmp_path):
     assert read_ros_map(scale).n_holes == 1  # unknown -> obstacle
     opened = read_ros_map(scale, unknown="free")
     assert opened.n_holes == 0 and opened.contains(PILLAR_AT)
-    assert opened.area == pytest.approx(ROOM_AREA + 36 * RES**2, rel=0.02)
+    assert opened.area == pytest.approx(ROOM_AREA + 36 * RES**2, rel=1e-12)
 
 
 def test_unknown_region_as_obstacle_or_free(tmp_path):
@@ -295,7 +297,7 @@ def test_unknown_region_as_obstacle_or_free(tmp_path):
     blocked = read_ros_map(path)
     opened = read_ros_map(path, unknown="free")
     assert blocked.n_holes == 2 and opened.n_holes == 1
-    assert opened.area - blocked.area == pytest.approx(80 * RES**2, rel=0.02)
+    assert opened.area - blocked.area == pytest.approx(80 * RES**2, rel=1e-12)
     assert not blocked.contains(centre(29, 40)) and opened.contains(centre(29, 40))
 
 
@@ -304,11 +306,11 @@ def test_unknown_outside_the_walls_stays_out(tmp_path):
     A = np.full((H + 10, W + 10), UNK, dtype=np.uint8)
     A[5:-5, 5:-5] = room()
     path = write_map(tmp_path, A)
-    assert read_ros_map(path).area == pytest.approx(ROOM_AREA, rel=0.02)
-    assert read_ros_map(path, unknown="free").area == pytest.approx(ROOM_AREA, rel=0.02)
+    assert read_ros_map(path).area == pytest.approx(ROOM_AREA, rel=1e-12)
+    assert read_ros_map(path, unknown="free").area == pytest.approx(ROOM_AREA, rel=1e-12)
     border = read_ros_map(path, unknown="free", component=centre(2, 2, h=H + 10))
     assert border.n_holes == 1
-    assert border.area == pytest.approx((A == UNK).sum() * RES**2, rel=0.02)
+    assert border.area == pytest.approx((A == UNK).sum() * RES**2, rel=1e-12)
 
 
 def test_inflate_shrinks_by_perimeter_times_radius(tmp_path):
@@ -317,7 +319,7 @@ def test_inflate_shrinks_by_perimeter_times_radius(tmp_path):
     R = 0.1
     grown = read_ros_map(path, simplify=0, inflate=R)
     # mitred offsets of rectangles: the area drops by exactly perimeter * R
-    assert grown.area == pytest.approx(base.area - base.perimeter * R, rel=0.01)
+    assert grown.area == pytest.approx(base.area - base.perimeter * R, rel=1e-12)
     assert grown.n_holes == 1
     assert grown.bounds == pytest.approx((-1.8, -1.3, 0.8, 0.3), abs=1e-9)
     assert base.contains(centre(10.5, 9)) and not grown.contains(centre(10.5, 9))
@@ -358,9 +360,9 @@ def test_component_largest_or_by_point(tmp_path):
     A[:, 38:40] = OCC  # a full wall: left room 36 x 36 px, right room 36 x 18 px
     path = write_map(tmp_path, A)
     largest = read_ros_map(path)
-    assert largest.area == pytest.approx(36 * 36 * RES**2, rel=0.02)
+    assert largest.area == pytest.approx(36 * 36 * RES**2, rel=1e-12)
     right = read_ros_map(path, component=centre(20, 48))
-    assert right.area == pytest.approx(36 * 18 * RES**2, rel=0.02)
+    assert right.area == pytest.approx(36 * 18 * RES**2, rel=1e-12)
     assert right.contains(centre(20, 48)) and not right.contains(centre(20, 10))
     with pytest.raises(InvalidDomainError, match=r"map\.yaml.*no free component"):
         read_ros_map(path, component=centre(20, 38.5))  # in the wall between
@@ -377,7 +379,7 @@ def test_yaw_rotates_about_the_origin(tmp_path):
 
     # unrotated: x - x0 in [0.1, 2.9], y - y0 in [0.1, 1.9]; a quarter turn maps (u, v) to (-v, u)
     assert dom.bounds == pytest.approx((x0 - 1.9, y0 + 0.1, x0 - 0.1, y0 + 2.9), abs=1e-9)
-    assert dom.n_holes == 1 and dom.area == pytest.approx(ROOM_AREA, rel=0.02)
+    assert dom.n_holes == 1 and dom.area == pytest.approx(ROOM_AREA, rel=1e-12)
     assert not dom.contains(rot(PILLAR_AT)) and dom.contains(rot(MIRROR_AT))
 
 
@@ -397,7 +399,7 @@ def test_warehouse_with_81_pillars(tmp_path):
     A = warehouse()
     dom = read_ros_map(write_map(tmp_path, A, resolution=0.1, origin=[0, 0, 0]))
     assert dom.n_holes == 81
-    assert dom.area == pytest.approx((A == FREE).sum() * 0.01, rel=0.02)
+    assert dom.area == pytest.approx((A == FREE).sum() * 0.01, rel=1e-12)
 
 
 def test_warehouse_builds_a_planner(tmp_path):
@@ -523,7 +525,7 @@ def test_sixteen_bit_png(tmp_path):
     A = room().astype(np.uint16) * 257
     Image.fromarray(A).save(tmp_path / "deep.png")
     dom = read_ros_map(write_map(tmp_path, room(), image="deep.png"))
-    assert dom.n_holes == 1 and dom.area == pytest.approx(ROOM_AREA, rel=0.02)
+    assert dom.n_holes == 1 and dom.area == pytest.approx(ROOM_AREA, rel=1e-12)
 
 
 def test_palette_and_bilevel_images(tmp_path):
@@ -532,7 +534,7 @@ def test_palette_and_bilevel_images(tmp_path):
     Image.fromarray(A > 128).save(tmp_path / "bw.png")
     for image in ("pal.png", "bw.png"):
         dom = read_ros_map(write_map(tmp_path, A, stem=image[:-4] + "_m", image=image))
-        assert dom.n_holes == 1 and dom.area == pytest.approx(ROOM_AREA, rel=0.02)
+        assert dom.n_holes == 1 and dom.area == pytest.approx(ROOM_AREA, rel=1e-12)
 
 
 def test_no_free_space(tmp_path):
