@@ -133,9 +133,8 @@ def test_mesh_search_between_two_components_has_no_path():
 
     V = np.array([[0, 0], [1, 0], [0, 1], [3, 0], [4, 0], [3, 1]], float)
     mesh = Mesh(V, np.array([[0, 1, 2], [3, 4, 5]]), (), (), None)
-    w = np.full(3, 1 / 3)
-    q = Query(np.array([0.3, 0.3]), np.array([3.3, 0.3]), 0, 1, w, w, get_divergence("kl"),
-              np.ones(2))
+    q = Query.locate(mesh, np.full((6, 2), 0.5), (0.3, 0.3), (3.3, 0.3), get_divergence("kl"))
+    assert (q.start_tri, q.goal_tri) == (0, 1)
     with pytest.raises(NoPathError, match="no path"):
         MeshSearch(mesh).search(q, Workspace(6), heuristic=True)
 

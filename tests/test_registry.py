@@ -87,16 +87,24 @@ def test_seconds_include_location_and_checks_for_every_method(planner, monkeypat
         planner.route((0.5, 0.5), (11.0, 8.0), method=method, **(
             {"memory_limit": None} if method == "full" else {}))  # prepared, untimed
     locate = divroute.mesh.Mesh.locate
+    calls = []
 
     def slow_locate(mesh, points):
+        calls.append(1)
         time.sleep(0.02)
         return locate(mesh, points)
 
     monkeypatch.setattr(divroute.mesh.Mesh, "locate", slow_locate)
+    located = set()
     for method in names():
+        before = len(calls)
         r = planner.route((0.5, 0.5), (11.0, 8.0), method=method, **(
             {"memory_limit": None} if method == "full" else {}))
-        assert r.seconds >= 0.02, method
+        if len(calls) > before:
+            located.add(method)
+            assert r.seconds >= 0.02, method
+    # Location is lazy: only the exact method, which needs no triangles, skips it.
+    assert located == set(names()) - {"optimal"}
 
 
 def test_preparation_is_not_query_time(planner, temporary_method):

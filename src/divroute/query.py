@@ -14,7 +14,6 @@ overwritten mid-query (a review measured 29 of 80 A* routes silently wrong that 
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,36 +22,74 @@ from .coordinates import COORD_FLOOR
 from .divergence import Divergence
 
 
-@dataclass(frozen=True, eq=False)
 class Query:
-    """A route request, checked and located.
+    """A route request: two points checked to lie strictly inside the domain, and what the
+    methods need about them, each computed at most once, on first use (the exact method
+    needs no triangles, so it does not pay for point location).
 
     Attributes
     ----------
-    start, goal : (2,) float64, strictly inside the domain
+    start, goal : (2,) float64
+    divergence : Divergence
     start_tri, goal_tri : int, the mesh triangles holding them
     start_weights, goal_weights : (3,) float64, barycentric weights in those triangles
-    divergence : Divergence
     target : (n,) float64, the goal's reduced coordinates, floored at ``COORD_FLOOR``
+        (interpolated from ``coordinates``, or given)
     """
 
-    start: NDArray[np.float64]
-    goal: NDArray[np.float64]
-    start_tri: int
-    goal_tri: int
-    start_weights: NDArray[np.float64]
-    goal_weights: NDArray[np.float64]
-    divergence: Divergence
-    target: NDArray[np.float64]
+    __slots__ = ("start", "goal", "divergence", "mesh", "coordinates", "_located", "_target")
+
+    def __init__(self, mesh, coordinates, start, goal, divergence: Divergence, *,
+                 target=None) -> None:
+        self.mesh = mesh
+        self.coordinates = coordinates
+        self.start = np.asarray(start, np.float64)
+        self.goal = np.asarray(goal, np.float64)
+        self.divergence = divergence
+        self._located = None
+        self._target = None if target is None else np.asarray(target, np.float64)
 
     @classmethod
     def locate(cls, mesh, coordinates, start, goal, divergence: Divergence) -> Query:
-        """Locate two points already checked to be inside; interpolate the goal's
-        coordinates."""
-        tri, W = mesh.locate(np.stack([start, goal]))
-        y = np.maximum(W[1] @ coordinates[mesh.triangles[tri[1]]], COORD_FLOOR)
-        return cls(np.asarray(start, np.float64), np.asarray(goal, np.float64), int(tri[0]),
-                   int(tri[1]), W[0], W[1], divergence, y)
+        """The query of two points already checked to be inside (located on first use)."""
+        return cls(mesh, coordinates, start, goal, divergence)
+
+    def with_target(self, target) -> Query:
+        """The same points and location, with other target coordinates (the full-kernel
+        baseline routes on other coordinates)."""
+        q = Query(self.mesh, self.coordinates, self.start, self.goal, self.divergence,
+                  target=target)
+        q._located = self._located
+        return q
+
+    def _where(self):
+        if self._located is None:
+            tri, W = self.mesh.locate(np.stack([self.start, self.goal]))
+            self._located = (int(tri[0]), int(tri[1]), W[0], W[1])
+        return self._located
+
+    @property
+    def start_tri(self) -> int:
+        return self._where()[0]
+
+    @property
+    def goal_tri(self) -> int:
+        return self._where()[1]
+
+    @property
+    def start_weights(self) -> NDArray[np.float64]:
+        return self._where()[2]
+
+    @property
+    def goal_weights(self) -> NDArray[np.float64]:
+        return self._where()[3]
+
+    @property
+    def target(self) -> NDArray[np.float64]:
+        if self._target is None:
+            y = self.goal_weights @ self.coordinates[self.mesh.triangles[self.goal_tri]]
+            self._target = np.maximum(y, COORD_FLOOR)
+        return self._target
 
 
 class Workspace:

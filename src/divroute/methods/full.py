@@ -59,13 +59,7 @@ class Full(RouteMethod):
         engine = model.peek_engine("full")
         tri = model.mesh.triangles[q.goal_tri]
         y = np.maximum(q.goal_weights @ engine.Phi[tri], 1e-38)
-        return engine.route_mesh(_with_target(q, y), ws)
+        return engine.route_mesh(q.with_target(y), ws)
 
     def evaluated_vertices(self, model, ws, result):
         return ws.touched("full")
-
-
-def _with_target(q, y):
-    import dataclasses as dc
-
-    return dc.replace(q, target=y)
