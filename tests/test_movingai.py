@@ -521,3 +521,10 @@ def test_cli_plot_of_a_moving_ai_model_reads_like_the_file(arena, tmp_path, caps
     code = main(["plot", str(model), "--to", *map(str, b), "--from", *map(str, a), "-o",
                  str(tmp_path / "a.png")])
     assert code == 0 and seen == [1], capsys.readouterr()
+
+
+def test_the_api_build_of_a_map_remembers_y_down(arena, tmp_path):
+    p = divroute.build(str(arena["map"]), vertices=2000, coords=8)
+    assert p.params["y_down"] is True
+    assert divroute.load(p.save(tmp_path / "m.npz")).params["y_down"] is True
+    assert "y_down" not in divroute.build("disk", vertices=1000, coords=8).params

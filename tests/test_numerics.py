@@ -143,3 +143,22 @@ def test_points_in_the_sliver_between_domain_and_mesh(disk_planner):
         assert path.reached and np.array_equal(path.points[-1], goal)
     with pytest.raises(OutsideDomainError, match="outside the domain"):
         p.mesh.locate(mids[:1] * (1 + 10 * p.mesh.snap_distance))
+
+
+def test_routes_from_the_sliver_take_no_detour():
+    """A point in the domain but outside the meshed boundary (the mesh drops a 0.001 bump)
+    routes as the point where it is located does: its first leg is tested from there."""
+    h = 0.001
+    dom = divroute.Domain([(0, 0), (5, 0), (5.05, -h), (5.1, 0), (10, 0), (10, 10), (0, 10)])
+    p = divroute.build(dom, vertices=2000, coords=8, sites=40)
+    sliver = np.array([5.05, -h / 2])
+    tri, W = p.mesh.locate(sliver)
+    on_mesh = W[0] @ p.mesh.vertices[p.mesh.triangles[tri[0]]]
+    assert not np.allclose(on_mesh, sliver)  # the point was snapped onto the mesh
+    gap = float(np.linalg.norm(on_mesh - sliver))
+    for method in ("mesh", "descent", "graph"):
+        for a, b in ((sliver, (5.0, 5.0)), ((5.0, 5.0), sliver)):
+            r = p.route(a, b, method=method)
+            moved = p.route(*(on_mesh if np.array_equal(x, sliver) else x for x in (a, b)),
+                            method=method)
+            assert r.reached and abs(r.length - moved.length) <= 2 * gap + 1e-12, method

@@ -588,6 +588,11 @@ def test_a_model_header_without_its_divergence_is_corrupt(small, tmp_path):
                          lambda h: {k: v for k, v in h.items() if k != "divergence"})
     with pytest.raises(ModelFileError, match=r"corrupt model header \(no divergence\)"):
         divroute.load(bad)
+    assert small.graph is not None
+    bad = rewrite_header(path, tmp_path / "bad-graph.npz", lambda h: {
+        **h, "graph": {k: v for k, v in h["graph"].items() if k != "divergence"}})
+    with pytest.raises(ModelFileError, match="the routing graph names no divergence"):
+        divroute.load(bad)
 
 
 def test_a_point_on_a_site_and_the_table_helpers(small):

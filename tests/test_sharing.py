@@ -168,3 +168,38 @@ def test_planner_ships_to_another_process(model):
     with ProcessPoolExecutor(1, mp_context=ctx) as pool:
         got = pool.submit(_route_in_child, pickle.dumps(a), queries).result(timeout=300)
     assert got == expected
+
+
+def test_concurrent_fields_leave_blas_threads_as_they_were(model):
+    from threadpoolctl import threadpool_info
+
+    def blas_threads():
+        return sorted(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+
+    before = blas_threads()
+    shared = pickle.loads(model)
+    targets = [tuple(t) for t in gallery.points_inside(shared.domain, 50, seed=4)]
+    switch = __import__("sys").getswitchinterval()
+    __import__("sys").setswitchinterval(1e-5)  # interleave the threads' enter/exit
+    try:
+        threads = [threading.Thread(target=lambda: [shared.distance_field(t) for t in targets])
+                   for _ in range(6)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join(timeout=120)
+    finally:
+        __import__("sys").setswitchinterval(switch)
+    assert blas_threads() == before
+
+
+def test_a_routing_table_pickles_and_routes_identically(model):
+    from divroute.routing import table_from_graph
+
+    p = pickle.loads(model)
+    table = table_from_graph(p.graph, p.domain)
+    pts = gallery.points_inside(p.domain, 20, seed=8)
+    before = [_signature(table.route(tuple(a), tuple(b))) for a, b in zip(pts[::2], pts[1::2])]
+    copy = pickle.loads(pickle.dumps(table))
+    assert [_signature(copy.route(tuple(a), tuple(b)))
+            for a, b in zip(pts[::2], pts[1::2])] == before

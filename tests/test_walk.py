@@ -295,7 +295,7 @@ def test_graph_route_legs_by_the_walk_and_the_geodesic_fallback():
         np.testing.assert_array_equal(r.points[[0, -1]], [start, goal])
         assert union.covers(shapely.LineString(r.points))
         for end, key in ((start, "entry_site"), (goal, "exit_site")):
-            order = np.argsort(np.linalg.norm(sites - end, axis=1))[:16]
+            order = np.argsort(np.linalg.norm(sites - end, axis=1), kind="stable")[:16]
             seen = _covers(union, np.repeat([end], 16, 0), sites[order])
             s = r.info[key]
             if seen.any():

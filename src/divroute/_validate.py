@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
-from pathlib import Path
 
 import numpy as np
 
@@ -82,36 +81,3 @@ def as_point(p, what: str) -> np.ndarray:
     if not np.all(np.isfinite(P)):
         raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
     return P
-
-
-def resolve_domain(domain, **map_options):
-    """A Domain from a Domain, a gallery name, a map or polygon file, WKT or GeoJSON text, a
-    shapely geometry or a GeoJSON dict.  ``map_options`` (inflate, simplify, unknown, ...)
-    go to :func:`divroute.maps.read_domain` and apply only to files.
-
-    The API (``divroute.build``) and the command line (``divroute build``) both come here, so
-    a name means the same to both.
-    """
-    from . import gallery
-    from .domain import _WKT_TYPES, as_domain
-    from .maps import SUFFIXES, read_domain
-
-    options = {k: v for k, v in map_options.items() if v is not None}
-    is_name = (isinstance(domain, (str, Path)) and str(domain) != ""
-               and not str(domain).lstrip().upper().startswith((*_WKT_TYPES, "{", "[")))
-    if is_name:
-        if isinstance(domain, str) and domain in gallery.names():
-            if options:
-                raise ParameterError(f"{', '.join(sorted(options))} apply only to map files, "
-                                     f"not to the gallery domain {domain!r}")
-            return gallery.get(domain)
-        path = Path(domain)
-        if path.suffix.lower() not in SUFFIXES and not path.exists():
-            raise ParameterError(
-                f"domain {str(domain)!r} is neither a gallery domain "
-                f"({', '.join(gallery.names())}) nor an existing file")
-        # Multi-part polygons: the largest part (or the one holding a free point).
-        return read_domain(domain, **options)
-    if options:
-        raise ParameterError(f"{', '.join(sorted(options))} apply only to map files")
-    return as_domain(domain)

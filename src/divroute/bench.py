@@ -22,8 +22,12 @@ from .errors import DivrouteError, ParameterError
 from .methods import names
 from .planner import build
 
-#: Every registered route method, in the registry's order.
-METHODS = names()
+#: The paper's methods first, then the baselines, the exact method last (Fig. 10's panels).
+_DISPLAY = ("graph", "mesh", "descent", "astar", "dijkstra", "harmonic", "diffusion", "full",
+            "optimal")
+#: Every registered route method, in display order (methods added later come after).
+METHODS = tuple(sorted(names(), key=lambda m: (_DISPLAY.index(m) if m in _DISPLAY
+                                                else len(_DISPLAY), m)))
 
 
 def pct(v, q):

@@ -251,9 +251,11 @@ class MeshDescent:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the cached transforms (the topology and gradients belong to the mesh)."""
-        return int(sum(T.nbytes + (0 if r is None else r.nbytes)
-                       for T, r in list(self._transforms.values())))
+        """Bytes of the cached transforms, and of the coordinates when they are the engine's
+        own (the full kernel); the topology and gradients belong to the mesh."""
+        own = 0 if self.engine_name == "mesh" else int(self.Phi.nbytes)
+        return own + int(sum(T.nbytes + (0 if r is None else r.nbytes)
+                             for T, r in list(self._transforms.values())))
 
     def transform(self, div: Divergence):
         """float64, row-major transform of the affine form (cached per divergence)."""
@@ -307,7 +309,7 @@ class MeshDescent:
         straight across that triangle."""
         V, F = self.mesh.vertices, self.mesh.triangles
         point = np.asarray(point, float)[None]
-        if segment_inside(self.mesh, point[0], V[v], tri):
+        if segment_inside(self.mesh, self.mesh.onto_triangle(tri, point[0]), V[v], tri):
             return [point]
         corners = F[tri]
         linked = [c for c in corners if c == v or c in set(self.neighbours(v).tolist())]
@@ -356,6 +358,7 @@ class MeshDescent:
         V, F = m.vertices, m.triangles
         vt_ptr, vt_idx = m.topology.vt_ptr, m.topology.vt_idx
         goal = np.asarray(q.goal, dtype=np.float64)
+        on_goal = m.onto_triangle(goal_tri, goal)  # the goal, or where it was located
         goal_corners = set(F[goal_tri].tolist())
         goal_zone = set(np.concatenate([vt_idx[vt_ptr[v]:vt_ptr[v + 1]]
                                         for v in F[goal_tri]]).tolist())
@@ -370,7 +373,7 @@ class MeshDescent:
             if kind == "tri":
                 _, t, z = state
                 last_tri = t
-                if t == goal_tri or (t in goal_zone and segment_inside(m, z, goal, t)):
+                if t == goal_tri or (t in goal_zone and segment_inside(m, z, on_goal, t)):
                     reached = True
                     break
                 state = tracer.triangle_step(t, z)
@@ -378,7 +381,7 @@ class MeshDescent:
                 _, ea, eb, z = state
                 last_tri = int(tracer._edge_triangles(ea, eb)[0])
                 if (ea in goal_corners or eb in goal_corners) and segment_inside(
-                        m, z, goal, last_tri):
+                        m, z, on_goal, last_tri):
                     reached = True
                     break
                 state = tracer.edge_step(ea, eb, z)
@@ -386,7 +389,7 @@ class MeshDescent:
                 v = state[1]
                 last_tri = int(vt_idx[vt_ptr[v]])
                 if v in goal_corners or (v in goal_ring and segment_inside(
-                        m, V[v], goal, last_tri)):
+                        m, V[v], on_goal, last_tri)):
                     reached = True
                     break
                 state = tracer.vertex_step(v)

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import threading
 import types
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -578,23 +579,49 @@ class FieldEvaluator:
         return f"FieldEvaluator({self.div.name}, k={k}, n={n}, {self.nbytes / 1e6:.1f} MB)"
 
 
-_CONTROLLER = None
-
-
-def _single_threaded_blas():
-    """One BLAS thread for the field's sgemv.
+class _SingleThreadedBlas:
+    """One BLAS thread for the field's sgemv, as a counted context shared by all threads.
 
     Measured on this 2-core machine at k = 200k: a single-threaded sgemv takes 0.35-0.94 ms
     whatever else runs, while OpenBLAS's two threads swing from 0.5 to 8 ms as soon as the
     other core is busy (a waiting thread spins).  A memory-bound product gains little from a
     second thread, so predictability wins.  The limit costs about 10 microseconds.
+
+    BLAS thread limits are process-wide: when several threads compute fields at once, the
+    first to enter sets the limit and the last to leave restores it.
     """
-    global _CONTROLLER
-    if _CONTROLLER is None:
+
+    def __init__(self) -> None:
         from threadpoolctl import ThreadpoolController
 
-        _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+        self._lock = threading.Lock()
+        self._users = 0
+        self._limit = None
+        # Made at import, in the importing thread: a controller first made in a worker thread
+        # (while other threads ran fields) restored the wrong limits, leaving BLAS at one
+        # thread for the rest of the process (tests/test_sharing.py).
+        self._controller = ThreadpoolController()
+
+    def __enter__(self):
+        with self._lock:
+            if self._users == 0:
+                self._limit = self._controller.limit(limits=1, user_api="blas")
+            self._users += 1
+        return self
+
+    def __exit__(self, *exc) -> None:
+        with self._lock:
+            self._users -= 1
+            if self._users == 0:
+                self._limit.restore_original_limits()
+                self._limit = None
+
+
+_BLAS_ONE_THREAD = _SingleThreadedBlas()
+
+
+def _single_threaded_blas() -> _SingleThreadedBlas:
+    return _BLAS_ONE_THREAD
 
 
 # The smallest normal float32: safe even where BLAS flushes subnormals to zero.

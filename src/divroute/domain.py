@@ -340,6 +340,25 @@ class Domain:
         """shapely.Polygon: the same geometry (outer CCW, holes CW)."""
         return self._polygon
 
+    def grown(self, extra: float = 0.0) -> shapely.Polygon:
+        """The polygon grown by 1e-9 of the diameter (so that rounding on the boundary counts
+        as inside) plus ``extra``; not prepared (see :func:`thread_copy`).
+
+        Buffered at the origin and by at least a few ulps of the coordinates: far from the
+        origin (offset 1e12, extent 10) GEOS returned an empty polygon for 1e-9 x diameter.
+        """
+        lo = np.asarray(self.bounds[:2])
+        amount = max(1e-9 * self.diameter, _ULPS * float(np.abs(self.bounds).max())) + extra
+        return shapely.transform(shapely.transform(self._polygon, lambda c: c - lo)
+                                 .buffer(amount), lambda c: c + lo)
+
+    def where_outside(self, point: ArrayLike) -> str:
+        """``"on the boundary of"`` or ``"outside"``: how a point that is not strictly inside
+        lies (the words of every "is outside the domain" message)."""
+        P = np.asarray(point, dtype=np.float64).reshape(1, 2)
+        on = self.boundary_distance(P)[0] <= 1e-12 * self.diameter
+        return "on the boundary of" if on else "outside"
+
     def to_geojson(self, *, feature: bool = False) -> dict[str, Any]:
         """GeoJSON Polygon geometry dict, closed rings in RFC 7946 orientation.
 
@@ -601,6 +620,14 @@ def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, wh
     if not hits:
         raise InvalidDomainError(f"no part of the {what} contains the point {_fmt(point)}")
     return hits[0]
+
+
+def thread_copy(geometry: shapely.Geometry) -> shapely.Geometry:
+    """A prepared copy of ``geometry`` for one thread: GEOS prepared geometries must not be
+    used by two threads at once (libgeos/geos issue 825), so each thread keeps its own."""
+    copy = shapely.from_wkb(shapely.to_wkb(geometry))
+    shapely.prepare(copy)
+    return copy
 
 
 def as_domain(obj: Any, *, component: Any = None, name: str | None = None) -> Domain:

@@ -301,6 +301,20 @@ class Mesh:
         W = np.clip(W, 0.0, None)
         return W / W.sum(axis=1, keepdims=True)
 
+    def onto_triangle(self, tri: int, point: ArrayLike) -> NDArray[np.float64]:
+        """``point`` itself when it lies in triangle ``tri``, else the point of the triangle
+        its clipped barycentric weights give: where :meth:`locate` put a point of the
+        domain's thin sliver outside the meshed boundary.  Segment tests on the mesh start
+        there (the step from the point to it stays within the snap distance, in the
+        domain)."""
+        p = np.asarray(point, dtype=np.float64)
+        T = self.vertices[self.triangles[tri]]
+        w = barycentric_point(T, p)
+        if w.min() >= 0.0:
+            return p
+        w = np.clip(w, 0.0, None)
+        return (w / w.sum()) @ T
+
     def nearest_interior_corner(self, tri: ArrayLike, weights: ArrayLike) -> NDArray[np.int64]:
         """For points given by triangles ``tri`` (N,) and barycentric weights (N, 3): the
         nearest (Euclidean) corner of each triangle that is not on the boundary, or the

@@ -14,13 +14,13 @@ from ._validate import (
     check_int,
     check_seed,
     is_integer,
-    resolve_domain,
 )
 from .coordinates import COORD_FLOOR, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
-from .domain import Domain
+from .domain import Domain, thread_copy
 from .errors import OutsideDomainError, ParameterError
 from .laplacian import negative_cotangent_weights
+from .maps import resolve_domain
 from .mesh import (
     GUARD_FRACTION,
     MAX_VERTICES,
@@ -255,15 +255,18 @@ class Planner:
     def memory_bytes(self) -> int:
         """Bytes held by the model: the coordinates, the mesh and its topology, the stored
         field transforms and every engine built so far (the walk's float64 transform, the
-        descent's triangle data, ...), plus the calling thread's workspace."""
+        full kernel, the diffusion embedding, the visibility graph, ...), plus the calling
+        thread's workspace if it has one.  The Cholesky factor, kept from the build for the
+        harmonic and full baselines, is not counted.  A model just loaded holds none of the
+        engines: they are built by the first query of each method."""
         total = self.coordinates.nbytes + self.mesh.vertices.nbytes + self.mesh.triangles.nbytes
         cached = self.mesh.__dict__  # the mesh's topology and gradients, once built
         total += int(getattr(cached.get("topology"), "nbytes", 0))
         total += int(getattr(cached.get("barycentric_gradients"), "nbytes", 0))
         total += sum(f.nbytes for f in self._fields.values())
         total += sum(int(getattr(e, "nbytes", 0)) for e in self._engines.values())
-        total += self.workspace().nbytes
-        return int(total)
+        ws = self._workspaces.peek()  # asking must not make one
+        return int(total + (ws.nbytes if ws is not None else 0))
 
     def __repr__(self) -> str:
         name = self.domain.name or "domain"
@@ -282,12 +285,9 @@ class Planner:
     def __getstate__(self) -> dict:
         """The model without its caches (engines, fields, workspaces, the factor): they are
         rebuilt on demand, so a planner pickles small and Dask can ship it."""
-        state = {k: v for k, v in self.__dict__.items()
-                 if k not in ("_fields", "_engines", "_workspaces")}
-        m = self.mesh  # the mesh's own caches (point locator, trees) stay behind too
-        state["mesh"] = Mesh(m.vertices, m.triangles, m.loop_vertices, m.loop_arclength,
-                             m.loops, m.info)
-        return state
+        # (The mesh leaves its own caches behind: Mesh.__getstate__.)
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_fields", "_engines", "_workspaces")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -361,30 +361,16 @@ class Planner:
         """The calling thread's prepared copy of the domain's polygon: ``"exact"``, or grown
         by 1e-9 of its diameter (``"tight"``: rounding on the boundary counts as inside), or
         also by the mesh's documented departure from the domain (``"mesh"``: 1 % of the
-        mesh spacing, :data:`divroute.mesh.SIMPLIFY_FRACTION`).  GEOS prepared geometries
-        must not be used by two threads at once (libgeos/geos issue 825), so each thread
-        prepares its own."""
-        import shapely
-
+        mesh spacing, :data:`divroute.mesh.SIMPLIFY_FRACTION`).  The polygons are made once;
+        each thread prepares a copy of its own (:func:`divroute.domain.thread_copy`)."""
         def make():
-            poly = self.domain.to_shapely()
-            if grow != "exact":
-                # Buffered at the origin and by at least a few ulps of the coordinates: far
-                # from the origin (offset 1e12, extent 10) GEOS returned an empty polygon
-                # for 1e-9 x diameter.
-                lo = np.asarray(self.domain.bounds[:2])
-                amount = max(1e-9 * self.domain.diameter,
-                             8 * np.finfo(np.float64).eps * float(np.abs(self.domain.bounds).max()))
-                if grow == "mesh":
-                    amount += SIMPLIFY_FRACTION * float(self.mesh.info.get("spacing", 0.0))
-                poly = shapely.transform(shapely.transform(poly, lambda c: c - lo)
-                                         .buffer(amount), lambda c: c + lo)
-            else:
-                poly = shapely.from_wkb(shapely.to_wkb(poly))  # a copy of this thread's own
-            shapely.prepare(poly)
-            return poly
+            if grow == "exact":
+                return self.domain.to_shapely()
+            extra = SIMPLIFY_FRACTION * float(self.mesh.info.get("spacing", 0.0))
+            return self.domain.grown(extra if grow == "mesh" else 0.0)
 
-        return self.workspace().cached(("geometry", grow), make)
+        base = self._engines.get(("polygon", grow), make)
+        return self.workspace().cached(("geometry", grow), lambda: thread_copy(base))
 
     def check_inside(self, point: ArrayLike, *, what="point") -> None:
         """Raise OutsideDomainError unless the points are strictly inside the domain.
@@ -407,15 +393,8 @@ class Planner:
             i = int(np.flatnonzero(~inside)[0])
             x, y = P[i]
             name = what if isinstance(what, str) else what[i]
-            where = (
-                "on the boundary of"
-                if self.domain.boundary_distance(np.array([[x, y]]))[0]
-                <= 1e-12 * self.domain.diameter
-                else "outside"
-            )
-            raise OutsideDomainError(
-                f"{name} ({x:.6g}, {y:.6g}) is {where} the domain (or in a hole)"
-            )
+            raise OutsideDomainError(f"{name} ({x:.6g}, {y:.6g}) is "
+                                     f"{self.domain.where_outside(P[i])} the domain (or in a hole)")
 
     def distance_field(
         self, target, *, divergence=None, exact: bool = False
@@ -505,16 +484,19 @@ class Planner:
         strategy = get_method(method)
         opts = strategy.options(options)
         t0 = time.perf_counter()
+        self._prepare_thread()
+        ready = time.perf_counter() - t0  # this thread's first query builds its caches
         start = as_point(start, "start")
         goal = as_point(goal, "goal")
         self.check_inside(np.stack([start, goal]), what=("start", "goal"))
         div = self._div(divergence)
         strategy.check(self, div)
         t1 = time.perf_counter()
-        strategy.prepare(self, opts)
+        strategy.prepare(self, opts, div)
         prepared = time.perf_counter() - t1
         if prepared > 1e-3:
             self.timings.setdefault(f"prepare_{method}", prepared)
+        prepared += ready
         q = Query.locate(self.mesh, self.coordinates, start, goal, div)
         result = strategy.solve(self, q, self.workspace(), opts)
         result.method = method
@@ -523,6 +505,16 @@ class Planner:
             result.info["reason"] = "the path leaves the domain"
         result.seconds = time.perf_counter() - t0 - prepared
         return result
+
+    def _prepare_thread(self) -> None:
+        """What every query needs, built on first use: the mesh's point locator and
+        topology, and this thread's workspace and prepared polygons."""
+        self.workspace()
+        self._geometry("exact")
+        self._geometry("mesh")
+        m = self.mesh
+        m.topology  # noqa: B018 - cached on first use
+        m._trifinder  # noqa: B018
 
     def evaluated_vertices(self, method: str, result) -> NDArray[np.int64] | None:
         """The mesh vertices (sites, for ``"graph"``) whose distance this thread's latest

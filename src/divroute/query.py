@@ -152,6 +152,16 @@ class PerThread:
             obj = self._local.obj = self._factory()
         return obj
 
+    def peek(self):
+        """This thread's object, or None when it has not made one."""
+        return getattr(self._local, "obj", None)
+
+    def __getstate__(self) -> dict:
+        return {"factory": self._factory}  # the per-thread objects are made again
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["factory"])
+
 
 class LazyCache:
     """Objects built once per key on first use, safely under concurrent first use (one
@@ -176,7 +186,3 @@ class LazyCache:
 
     def values(self):
         return list(self._items.values())
-
-    def pop(self, key) -> None:
-        with self._lock:
-            self._items.pop(key, None)

@@ -17,6 +17,9 @@ from .query import PerThread
 from .schema import TABLE_KIND, TABLE_VERSION, read_table, save_table  # noqa: F401
 from .sitegraph import SiteDistances, SiteGraph, edge_csr
 
+#: How many of the nearest sites a point tries to see, nearest first, on the way in and out.
+CANDIDATES = 16
+
 
 @njit
 def _next_hop(indptr, indices, D, t, cur):
@@ -132,8 +135,7 @@ class RoutingTable:
     A table read from a version-1 file holds no domain: it routes between sites only.
     """
 
-    #: How many nearest sites a point may enter through.
-    CANDIDATES = 16
+    CANDIDATES = CANDIDATES  # the nearest sites a point may enter through
 
     def __init__(self, points, coords, indptr, indices, edges, polylines, divergence,
                  augmented=None, *, segment_lengths=None, domain=None):
@@ -162,6 +164,7 @@ class RoutingTable:
                                 else np.asarray(segment_lengths, dtype=np.float64))
         self.distances = SiteDistances(self.divergence, self.coords, self.segment_lengths)
         self.domain = domain
+        self._grown = domain.grown() if domain is not None else None
         self._geometry = PerThread(self._prepare) if domain is not None else None
 
     @property
@@ -208,21 +211,10 @@ class RoutingTable:
     # -- the domain ----------------------------------------------------------------------
     def _prepare(self):
         """This thread's prepared polygons: the domain, and the domain grown by 1e-9 of its
-        diameter (rounding on the boundary counts as inside).  GEOS prepared geometries must
-        not be used by two threads at once (libgeos/geos issue 825)."""
-        import shapely
+        diameter (rounding on the boundary counts as inside), copied from ones made once."""
+        from .domain import thread_copy
 
-        exact = shapely.from_wkb(shapely.to_wkb(self.domain.to_shapely()))
-        # Buffered at the origin and by at least a few ulps of the coordinates, as the
-        # planner's segment test: far from the origin GEOS returned an empty polygon.
-        lo = np.asarray(self.domain.bounds[:2])
-        grow = max(1e-9 * self.domain.diameter,
-                   8 * np.finfo(np.float64).eps * float(np.abs(self.domain.bounds).max()))
-        grown = shapely.transform(shapely.transform(exact, lambda c: c - lo).buffer(grow),
-                                  lambda c: c + lo)
-        shapely.prepare(exact)
-        shapely.prepare(grown)
-        return exact, grown
+        return thread_copy(self.domain.to_shapely()), thread_copy(self._grown)
 
     def segments_inside(self, p, Q) -> NDArray[np.bool_]:
         """Whether each straight segment from point p to Q[i] lies inside the domain (to
@@ -240,10 +232,8 @@ class RoutingTable:
     def visible_site(self, p) -> int:
         """The nearest of the :attr:`CANDIDATES` sites nearest point p whose straight segment
         to p lies inside the domain, or -1."""
-        d = np.linalg.norm(self.points - np.asarray(p, dtype=np.float64), axis=1)
-        order = np.argsort(d, kind="stable")[:self.CANDIDATES]
-        hit = np.flatnonzero(self.segments_inside(p, self.points[order]))
-        return int(order[hit[0]]) if len(hit) else -1
+        return entry_site(self.points, p, lambda P, Q: self.segments_inside(p, Q),
+                          candidates=self.CANDIDATES)
 
     def _end(self, p, what: str) -> tuple[int, NDArray | None]:
         if isinstance(p, (int, np.integer)) and not isinstance(p, bool):
@@ -265,10 +255,8 @@ class RoutingTable:
         import shapely
 
         if not shapely.contains_xy(self._geometry.get()[0], P[0], P[1]):
-            on = self.domain.boundary_distance(P[None])[0] <= 1e-12 * self.domain.diameter
-            where = "on the boundary of" if on else "outside"
-            raise OutsideDomainError(f"{what} ({P[0]:.6g}, {P[1]:.6g}) is {where} the domain "
-                                     "(or in a hole)")
+            raise OutsideDomainError(f"{what} ({P[0]:.6g}, {P[1]:.6g}) is "
+                                     f"{self.domain.where_outside(P)} the domain (or in a hole)")
         return -1, P
 
     def route(self, start, goal) -> PathResult:
@@ -458,11 +446,13 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
                             vertices=vert, segment_lengths=segment_lengths)
 
 
-def entry_site(graph: SiteGraph, p, segments_inside, *, candidates: int = 16) -> int:
-    """The nearest site that sees point p, or -1: ``segments_inside(P, Q)`` tells which
-    straight segments P[i] Q[i] stay inside the domain."""
+def entry_site(points, p, segments_inside, *, candidates: int = CANDIDATES) -> int:
+    """The nearest of the ``candidates`` sites (``points``, (m, 2)) nearest point p that p
+    sees, or -1: ``segments_inside(P, Q)`` tells which straight segments P[i] Q[i] stay
+    inside the domain.  Graph routes (visibility on the mesh) and routing tables (on the
+    domain's polygon) both enter and leave this way."""
     p = np.asarray(p, float)
-    order = np.argsort(np.linalg.norm(graph.points - p, axis=1))[:candidates]
+    order = np.argsort(np.linalg.norm(points - p, axis=1), kind="stable")[:candidates]
     # Nearest first, in growing batches: the nearest site is usually visible, and one walk
     # costs less than all the candidates' at once (0.37 against 0.83 ms a graph route on the
     # office at k = 200k, point location included); the answer is the same.
@@ -470,7 +460,7 @@ def entry_site(graph: SiteGraph, p, segments_inside, *, candidates: int = 16) ->
     for hi in (1, 4, len(order)):
         hi = min(hi, len(order))
         if hi > lo:
-            ok = segments_inside(np.repeat(p[None], hi - lo, 0), graph.points[order[lo:hi]])
+            ok = segments_inside(np.repeat(p[None], hi - lo, 0), points[order[lo:hi]])
             hit = np.flatnonzero(ok)
             if len(hit):
                 return int(order[lo + hit[0]])
@@ -494,10 +484,13 @@ def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
                       (q.goal, q.goal_tri, q.goal_weights)):
         p = np.asarray(p, float)
 
-        def inside(P, Q, tri=tri):
-            return segments_inside(mesh, P, Q, np.full(len(P), tri, dtype=np.int64))
+        on = mesh.onto_triangle(tri, p)  # a point in the sliver: from where it was located
 
-        s = entry_site(graph, p, inside)
+        def inside(P, Q, tri=tri, on=on):
+            return segments_inside(mesh, np.broadcast_to(on, P.shape), Q,
+                                   np.full(len(P), tri, dtype=np.int64))
+
+        s = entry_site(graph.points, p, inside)
         if s < 0:
             if graph.vertices is None:
                 raise NoPathError(f"point {tuple(p)} sees no site")

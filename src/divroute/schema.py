@@ -73,7 +73,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validate import check_path
-from .divergence import Divergence, describe, from_description
+from .divergence import NAMES, Divergence, describe, from_description
 from .domain import Domain
 from .errors import DivrouteError, ModelFileError, ParameterError
 from .mesh import BoundaryLoops, Mesh
@@ -196,7 +196,7 @@ def _read_divergence(desc, path, what: str) -> Divergence:
 
 def _v1_divergence(name, path, what: str) -> Divergence:
     """Version 1 named a built-in, or said "custom" (or a custom f's name) and lost f."""
-    if isinstance(name, str) and name in ("kl", "rkl", "hellinger", "chi2", "l2"):
+    if isinstance(name, str) and name in NAMES:
         return from_description(name)
     raise ModelFileError(
         f"{path}: this version-1 file's {what} uses a custom divergence ({name!r}) whose "
@@ -327,11 +327,14 @@ def read_model(path) -> ModelParts:
 def _read_graph(a: dict, meta: dict, path, version: int, part: Partition, k: int,
                 model_div: Divergence):
     require(a, path, [n for n in _GRAPH_MEMBERS if n not in _NEW_IN_2 or version >= 2])
-    desc = meta.get("divergence", "kl")
+    desc = meta.get("divergence", "kl" if version == 1 else None)
     if version == 1:
         gdiv = _v1_divergence(desc, path, "routing graph")
         seglen = None  # version 1 weighed "l2" site distances equally: keep what was verified
     else:
+        if desc is None:
+            raise ModelFileError(f"{path}: corrupt model header (the routing graph names no "
+                                 "divergence)")
         gdiv = _read_divergence(desc, path, "routing graph")
         s = a["graph_segment_lengths"]
         seglen = None if s.size == 0 else np.asarray(s, np.float64)

@@ -62,6 +62,7 @@ import importlib
 import importlib.util
 import os
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
@@ -526,6 +527,9 @@ class CholeskyFactor:
             raise _not_spd(impl.name, f"numerically singular, condition estimate {cond:.3g}")
         self.factor_seconds: float = time.perf_counter() - start
         self._impl = impl
+        # CHOLMOD keeps its scratch in one shared ``common`` per factor (and SuperLU in its
+        # own object): two threads must not solve with one factor at the same time.
+        self._lock = threading.Lock()
         self.backend: str = impl.name
         self.shape: tuple[int, int] = (int(C.shape[0]), int(C.shape[1]))
         self.nnz: int = int(C.nnz)
@@ -561,7 +565,8 @@ class CholeskyFactor:
             raise ParameterError("B must have finite entries, found NaN or infinity")
         out = np.empty(B.shape, dtype=np.float64)
         if B.size:
-            self._impl.solve(B, out)
+            with self._lock:
+                self._impl.solve(B, out)
         return out
 
     def __repr__(self) -> str:

@@ -49,6 +49,10 @@ class DiffusionMap:
         self.eigenvalues = vals
         self.preprocessing_seconds = time.perf_counter() - t0
 
+    @property
+    def nbytes(self) -> int:
+        return int(self.embedding.nbytes)
+
     def route(self, q) -> PathResult:
         """Best-first search on embedding distances from the start's triangle to the goal's
         nearest corner (:class:`divroute.query.Query` q)."""

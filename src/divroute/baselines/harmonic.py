@@ -34,9 +34,8 @@ VARIANTS = ("green", "fresh")
 class HarmonicPlanner:
     """Harmonic potential descent on a mesh, with the build's factor of ``L_II``.
 
-    Read-only after construction, except that the factor's solves are serialised by a lock
-    (CHOLMOD keeps its workspace in one shared ``common`` object, so two threads must not
-    solve with one factor at once).
+    Read-only after construction (the factor serialises its own solves; the Laplacian of
+    the ``"fresh"`` variant is built on first use, under a lock).
     """
 
     def __init__(self, mesh, solver) -> None:
@@ -44,8 +43,20 @@ class HarmonicPlanner:
         self.solver = solver  # divroute.coordinates.HarmonicSolver (pre-factored L_II)
         self._pos = np.full(mesh.n_vertices, -1, dtype=np.int64)
         self._pos[solver.interior] = np.arange(len(solver.interior))
-        self._L = cotangent_laplacian(mesh.vertices, mesh.triangles).tocsr()
+        self._L = None
         self._lock = threading.Lock()
+
+    @property
+    def nbytes(self) -> int:
+        L = self._L
+        extra = 0 if L is None else L.data.nbytes + L.indices.nbytes + L.indptr.nbytes
+        return int(self._pos.nbytes + extra)
+
+    def _laplacian(self):
+        with self._lock:
+            if self._L is None:
+                self._L = cotangent_laplacian(self.mesh.vertices, self.mesh.triangles).tocsr()
+            return self._L
 
     def potential(self, y: int, *, variant: str = "green", log_space: bool = True):
         """The descent key per vertex (lower is closer): ``-log G`` or ``u``."""
@@ -54,16 +65,16 @@ class HarmonicPlanner:
         if variant == "green":
             e = np.zeros(len(self.solver.interior))
             e[self._pos[y]] = 1.0
-            with self._lock:
-                G_int = self.solver.factor.solve(e)
+            G_int = self.solver.factor.solve(e)
             G = np.zeros(k)
             G[self.solver.interior] = np.maximum(G_int, 0.0)
         elif variant == "fresh":
+            L = self._laplacian()
             inner = self.solver.interior[self.solver.interior != y]
-            L_II = self._L[inner][:, inner]
+            L_II = L[inner][:, inner]
             # u = 1 on the boundary, 0 at y: G-form with the sink at y.
             boundary = self.solver.boundary
-            rhs = -(self._L[inner][:, boundary] @ np.ones(len(boundary)))
+            rhs = -(L[inner][:, boundary] @ np.ones(len(boundary)))
             u_int = CholeskyFactor(sp.csc_matrix(L_II)).solve(rhs)
             u = np.ones(k)
             u[inner] = u_int

@@ -55,6 +55,11 @@ class VisibilityGraph:
             self.adj[a].append((int(b), w))
             self.adj[b].append((int(a), w))
 
+    @property
+    def nbytes(self) -> int:
+        """The nodes and the adjacency lists (about 56 bytes a list entry in CPython)."""
+        return int(self.nodes.nbytes + 56 * sum(len(a) for a in self.adj))
+
     def route(self, start, goal, segments_inside) -> PathResult:
         """The shortest path from start to goal; ``segments_inside`` as in the constructor."""
         s = np.asarray(start, dtype=np.float64)

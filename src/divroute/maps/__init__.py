@@ -114,5 +114,44 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
                          f"{', '.join(SUFFIXES)})")
 
 
+def resolve_domain(domain, **map_options):
+    """A Domain from a Domain, a gallery name, a map or polygon file, WKT or GeoJSON text, a
+    shapely geometry or a GeoJSON dict.  ``map_options`` (inflate, simplify, unknown, ...)
+    go to :func:`divroute.maps.read_domain` and apply only to files.
+
+    The API (``divroute.build``) and the command line (``divroute build``) both come here, so
+    a name means the same to both.
+    """
+    import inspect
+
+    from .. import gallery
+    from ..domain import _WKT_TYPES, as_domain
+
+    known = [n for n in inspect.signature(read_domain).parameters if n not in ("path", "name")]
+    unknown = sorted(set(map_options) - set(known))
+    if unknown:
+        raise ParameterError(f"unknown map option {', '.join(map(repr, unknown))} (map "
+                             f"options: {', '.join(known)})")
+    options = {k: v for k, v in map_options.items() if v is not None}
+    is_name = (isinstance(domain, (str, Path)) and str(domain) != ""
+               and not str(domain).lstrip().upper().startswith((*_WKT_TYPES, "{", "[")))
+    if is_name:
+        if isinstance(domain, str) and domain in gallery.names():
+            if options:
+                raise ParameterError(f"{', '.join(sorted(options))} apply only to map files, "
+                                     f"not to the gallery domain {domain!r}")
+            return gallery.get(domain)
+        path = Path(domain)
+        if path.suffix.lower() not in SUFFIXES and not path.exists():
+            raise ParameterError(
+                f"domain {str(domain)!r} is neither a gallery domain "
+                f"({', '.join(gallery.names())}) nor an existing file")
+        # Multi-part polygons: the largest part (or the one holding a free point).
+        return read_domain(domain, **options)
+    if options:
+        raise ParameterError(f"{', '.join(sorted(options))} apply only to map files")
+    return as_domain(domain)
+
+
 __all__ = ["CORNER_CUT", "MAP_SUFFIXES", "SUFFIXES", "free_space", "grid_to_domain",
-           "read_domain"]
+           "read_domain", "resolve_domain"]

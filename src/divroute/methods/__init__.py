@@ -2,10 +2,11 @@
 ``scipy.optimize.minimize(method=...)`` keeps one table).
 
 A strategy (:class:`RouteMethod`) has a ``name``, a frozen ``Options`` dataclass that checks
-its own fields, ``prepare(model, opts)`` that builds what the method needs once per model
-(idempotent; the facade times it as preprocessing, not as query time), ``solve(model, q,
-ws, opts)`` that returns the raw path of one :class:`~divroute.query.Query` using the
-calling thread's :class:`~divroute.query.Workspace`, and ``evaluated_vertices`` for figures.
+its own fields, ``prepare(model, opts, divergence)`` that builds what the method needs once
+per model (idempotent; the facade times it as preprocessing, not as query time),
+``solve(model, q, ws, opts)`` that returns the raw path of one
+:class:`~divroute.query.Query` using the calling thread's
+:class:`~divroute.query.Workspace`, and ``evaluated_vertices`` for figures.
 
 Everything shared by all methods -- checking and locating the points, the clock, checking
 that the path stays inside, the result's method name -- is done once around ``solve`` by
@@ -54,8 +55,9 @@ class RouteMethod:
     def check(self, model, divergence) -> None:
         """Refuse a query this model cannot answer with this method (before any work)."""
 
-    def prepare(self, model, opts) -> None:
-        """Build what the method needs for ``model`` (once; later calls return at once)."""
+    def prepare(self, model, opts, divergence) -> None:
+        """Build what the method needs for ``model`` and this divergence (once; later calls
+        return at once)."""
 
     def solve(self, model, q, ws, opts):
         raise NotImplementedError

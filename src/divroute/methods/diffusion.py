@@ -17,7 +17,7 @@ class Diffusion(RouteMethod):
     summary = "baseline: diffusion-map best-first search (18 eigenvectors)"
     uses_divergence = False
 
-    def prepare(self, model, opts) -> None:
+    def prepare(self, model, opts, divergence) -> None:
         diffusion_map(model)
 
     def solve(self, model, q, ws, opts):

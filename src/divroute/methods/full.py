@@ -36,7 +36,7 @@ class Full(RouteMethod):
     summary = "baseline (CGH17): the greedy walk on full Poisson-kernel coordinates"
     Options = FullOptions
 
-    def prepare(self, model, opts) -> None:
+    def prepare(self, model, opts, divergence) -> None:
         from ..coordinates import full_poisson_kernel
         from ..descent import MeshDescent
 
@@ -53,7 +53,9 @@ class Full(RouteMethod):
                 raise ResourceLimitError(
                     f"full coordinates need about {need / 2**30:.2f} GiB here ({k:,} vertices "
                     f"x {b:,} boundary vertices), over the limit of {limit / 2**30:.2f} GiB")
-        model.engine("full", make)
+        engine = model.engine("full", make)
+        if divergence.transform is not None:
+            engine.transform(divergence)
 
     def solve(self, model, q, ws, opts):
         engine = model.peek_engine("full")

@@ -6,9 +6,8 @@ from __future__ import annotations
 import dataclasses
 
 from .._validate import check_bool, check_choice
+from ..baselines.harmonic import VARIANTS
 from . import RouteMethod, register
-
-VARIANTS = ("green", "fresh")
 
 
 def harmonic_engine(model):
@@ -37,7 +36,7 @@ class Harmonic(RouteMethod):
     Options = HarmonicOptions
     uses_divergence = False
 
-    def prepare(self, model, opts) -> None:
+    def prepare(self, model, opts, divergence) -> None:
         harmonic_engine(model)
 
     def solve(self, model, q, ws, opts):

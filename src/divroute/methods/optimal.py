@@ -19,7 +19,7 @@ class Optimal(RouteMethod):
                "reflex vertices): the ground truth for lengths")
     uses_divergence = False
 
-    def prepare(self, model, opts) -> None:
+    def prepare(self, model, opts, divergence) -> None:
         visibility_graph(model)
 
     def solve(self, model, q, ws, opts):

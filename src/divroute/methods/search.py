@@ -15,7 +15,7 @@ class _MeshSearch(RouteMethod):
     heuristic = False
     uses_divergence = False
 
-    def prepare(self, model, opts) -> None:
+    def prepare(self, model, opts, divergence) -> None:
         search_engine(model)
 
     def solve(self, model, q, ws, opts):

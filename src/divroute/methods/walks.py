@@ -17,14 +17,21 @@ def mesh_engine(model):
         model.mesh, model.coordinates, model.partition.segment_lengths))
 
 
+def prepare_walk(model, divergence) -> None:
+    """The engine and its float64 transform for this divergence (k x n, built once)."""
+    engine = mesh_engine(model)
+    if divergence.transform is not None:
+        engine.transform(divergence)
+
+
 @register
 class MeshWalk(RouteMethod):
     name = "mesh"
     summary = ("greedy descent on the mesh graph, distances computed lazily; discrete "
                "local minima escaped by best-first search")
 
-    def prepare(self, model, opts) -> None:
-        mesh_engine(model)
+    def prepare(self, model, opts, divergence) -> None:
+        prepare_walk(model, divergence)
 
     def solve(self, model, q, ws, opts):
         return mesh_engine(model).route_mesh(q, ws)
@@ -49,8 +56,8 @@ class Descent(RouteMethod):
                "convex line searches, saddles escaped)")
     Options = DescentOptions
 
-    def prepare(self, model, opts) -> None:
-        mesh_engine(model)
+    def prepare(self, model, opts, divergence) -> None:
+        prepare_walk(model, divergence)
 
     def solve(self, model, q, ws, opts):
         return mesh_engine(model).route_descent(q, ws, max_steps=opts.max_steps)
