@@ -32,7 +32,7 @@ def test_same_length_and_n_as_networkx(planner, method):
     starts = gallery.points_inside(planner.domain, 20, seed=1)
     goals = gallery.points_inside(planner.domain, 20, seed=2)
     for s, g in zip(starts, goals):
-        r = planner.route(s, g, method=method)
+        r = planner.route(s, g, method=method, taut=False)  # the search's own path
         tri, _ = planner.mesh.locate(np.stack([s, g]))
         G, pos = _nx_graph(planner, s, g, tri)
         seen = set()
@@ -62,11 +62,12 @@ def test_plain_twin_and_dijkstra_astar_agree(planner):
         src = {int(c): float(np.linalg.norm(V[c] - s)) for c in F[tri[0]]}
         dst = {int(c): float(np.linalg.norm(V[c] - g)) for c in F[tri[1]]}
         for method in ("dijkstra", "astar"):
-            r = planner.route(s, g, method=method)
+            r = planner.route(s, g, method=method, taut=False)  # the search's own path
             best, cost, n = reference_search(adj, V, src, dst, g, method == "astar")
             assert r.length == pytest.approx(cost, rel=1e-12)
             assert r.evaluated == n
-        rd, ra = planner.route(s, g, method="dijkstra"), planner.route(s, g, method="astar")
+        rd = planner.route(s, g, method="dijkstra", taut=False)
+        ra = planner.route(s, g, method="astar", taut=False)
         assert rd.length == pytest.approx(ra.length, rel=1e-12)
         assert ra.evaluated <= rd.evaluated
         assert rd.length >= np.linalg.norm(g - s) * (1 - 1e-12)

@@ -411,10 +411,13 @@ def test_run_scenarios_all_succeed(arena, arena_planner, method):
     # 2.231, then 1.159-1.280 / 1.258-1.613; mesh 1.045-1.198 / 1.232-1.445. Graph routes
     # detour through the entry and exit sites (100 here, about 3 cells apart), which
     # dominates the queries shorter than 10 cells (bucket 0). The bounds add ~0.1-0.15.
+    # The bands are for the raw paths; taut ones (the default) are never longer, never below
+    # the Euclidean optimum, and the optimum itself when the raw path is in its class.
     for b in report["buckets"]:
         short = method == "graph" and b["bucket"] == 0
         high, worst = (1.75, 2.4) if short else (1.4, 1.75) if method == "graph" else (1.3, 1.55)
-        assert 1.0 <= b["ratio_median"] <= high and b["ratio_max"] <= worst, b
+        assert 1.0 <= b["raw_ratio_median"] <= high and b["raw_ratio_max"] <= worst, b
+        assert b["ratio_median"] <= b["raw_ratio_median"] and b["ratio_max"] <= worst, b
         assert b["ms_median"] > 0 and b["ms_p95"] >= b["ms_median"]
     json.dumps(report)  # JSON-ready
     md = scenarios_markdown(report)

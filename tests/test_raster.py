@@ -157,7 +157,10 @@ def test_default_coords_cover_every_loop_on_a_map_with_90_obstacles():
     a, b = (0.15, 0.15), (3.8, 3.5)  # corners of the hall, between pillars
     for method in ("mesh", "descent"):
         path = p.route(a, b, method=method)
-        assert path.reached and dom.contains(path.points, tol=1e-9).all()
+        assert path.reached and dom.contains(path.raw_points, tol=1e-9).all()
+        # Taut, it bends at pillar corners: on the boundary, never through a pillar.
+        assert dom.to_shapely().buffer(1e-9).covers(shapely.LineString(path.points))
+        assert path.length <= path.raw_length
     with pytest.raises(ParameterError, match="at least the number of boundary loops"):
         divroute.build(dom, vertices=12000, coords=30)
 

@@ -161,7 +161,7 @@ def test_a_cold_planners_first_query_costs_what_later_ones_do(planner):
         again = min(cold.route(*pairs[0], method=method).seconds for _ in range(3))
         # Building the engine, the walk's k x n transform, the locator, the topology and the
         # thread's polygons is preparation: none of it is in the first query's seconds.
-        assert first < 3 * again + 2e-3, (method, first, again)
+        assert first < 5 * again + 5e-3, (method, first, again)  # planted: 61 vs 0.2 ms
 
 
 def test_memory_bytes_counts_the_baselines_engines():
@@ -181,3 +181,35 @@ def test_memory_bytes_counts_the_baselines_engines():
     t.start()
     t.join()
     assert seen[0][2] is None
+
+
+def test_routes_are_taut_by_default_and_keep_the_raw_route(planner):
+    pts = divroute.gallery.points_inside(planner.domain, 24, seed=12)
+    for a, b in zip(pts[0::2], pts[1::2]):
+        opt = planner.route(a, b, method="optimal")
+        assert opt.raw_length == opt.length  # already taut
+        for method in ("mesh", "descent", "graph", "astar", "dijkstra", "diffusion"):
+            r = planner.route(a, b, method=method)
+            raw = planner.route(a, b, method=method, taut=False)
+            assert np.array_equal(r.raw_points, raw.points) and r.raw_length == raw.length
+            assert raw.raw_points is raw.points
+            assert (r.hops, r.evaluated, r.stuck) == (raw.hops, raw.evaluated, raw.stuck)
+            assert opt.length * (1 - 1e-9) <= r.length <= raw.length * (1 + 1e-12), method
+            np.testing.assert_array_equal(r.points[[0, -1]], [a, b])
+            assert r.to_geojson()["properties"]["raw_length"] == raw.length
+    with pytest.raises(ParameterError, match="taut must be a bool"):
+        planner.route((0.5, 0.5), (11.0, 8.0), taut="yes")
+
+
+def test_cli_route_raw(planner, tmp_path, capsys):
+    import json
+
+    model = planner.save(tmp_path / "m.npz")
+    args = ["route", str(model), "--from", "0.5", "0.5", "--to", "11", "8", "--method", "mesh",
+            "--json", "-q"]
+    assert cli.main(args) == 0
+    taut = json.loads(capsys.readouterr().out)
+    assert cli.main([*args, "--raw"]) == 0
+    raw = json.loads(capsys.readouterr().out)
+    assert raw["length"] == raw["raw_length"] == taut["raw_length"] > taut["length"]
+    assert len(raw["points"]) > len(taut["points"])

@@ -207,6 +207,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--method", choices=ROUTE_METHODS, default="mesh")
     r.add_argument("--divergence", choices=DIVERGENCES, default=None,
                    help="override the model's divergence")
+    r.add_argument("--raw", action="store_true",
+                   help="the method's own path, not pulled taut (default: taut)")
     r.add_argument("--json", action="store_true", help="same as --format json")
     r.add_argument("--format", choices=["text", "json", "geojson", "csv"], default="text",
                    help="text (default), json, geojson (a FeatureCollection of LineStrings "
@@ -230,6 +232,8 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--method", choices=ROUTE_METHODS, default="descent")
     pl.add_argument("--divergence", choices=DIVERGENCES, default=None)
     pl.add_argument("--mesh", action="store_true", help="draw the mesh too")
+    pl.add_argument("--raw", action="store_true",
+                    help="also draw each method's own path (dashed) beside the taut one")
     pl.add_argument("--graph", action="store_true",
                     help="draw the routing graph (Delaunay black, augmented red); with --to, "
                     "the routing tree of the site nearest the target")
@@ -491,8 +495,8 @@ def cmd_route(args) -> int:
         _check_output_dir(args.output)
     pairs = _route_pairs(args)
     planner = load(args.model)
-    paths = [planner.route(s, g, method=args.method, divergence=args.divergence)
-             for s, g in pairs]
+    paths = [planner.route(s, g, method=args.method, divergence=args.divergence,
+                           taut=not args.raw) for s, g in pairs]
     ends = [{"start": list(s), "goal": list(g)} for s, g in pairs]
     if fmt == "json":
         docs = [{**e, **p.to_dict()} for e, p in zip(ends, paths)]
@@ -503,7 +507,7 @@ def cmd_route(args) -> int:
         text = paths_to_csv(paths)
     else:
         text = "\n".join(
-            f"{p.method} path {i}: length {p.length:.4g}, {p.hops} hops, "
+            f"{p.method} path {i}: length {p.length:.4g} (raw {p.raw_length:.4g}), {p.hops} hops, "
             f"{p.evaluated} evaluated, stuck {p.stuck}, {p.seconds * 1e3:.2f} ms, "
             f"reached {p.reached}" for i, p in enumerate(paths))
     _emit(text, args.output)
@@ -553,7 +557,7 @@ def cmd_plot(args) -> int:
     else:
         paths = plot_paths(planner, tuple(args.goal), [tuple(s) for s in args.sources], ax,
                            method=args.method, divergence=args.divergence,
-                           show_mesh=args.mesh)
+                           show_mesh=args.mesh, show_raw=args.raw)
         what = f"{len(paths)} paths"
     if planner.params.get("y_down"):
         ax.invert_yaxis()  # a Moving AI map, drawn as its file reads

@@ -33,14 +33,21 @@ k), 6 ms for a 100 x 100 square with 1,000 square holes (4,004 vertices).
 
 from __future__ import annotations
 
+import math
 import time
 from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._jit import njit
 from .errors import InvalidDomainError
 from .mesh import SIMPLIFY_FRACTION, BoundaryLoops, Mesh
+
+# Cells of the point-location grid per triangle, and the most bounding-box cells its lists
+# may hold per triangle before the grid is made coarser (long thin triangles).
+_CELLS_PER_TRIANGLE = 1.0
+_MAX_ENTRIES_PER_TRIANGLE = 16
 
 
 class NavMesh(Mesh):
@@ -68,6 +75,63 @@ class NavMesh(Mesh):
             out[idx] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] < 0
         return out
 
+    @cached_property
+    def edge_lines(self) -> NDArray[np.float64]:
+        """(t, 3, 3) float64: for the edge opposite each corner, (nx, ny, c) with
+        ``nx x + ny y + c`` the signed distance of (x, y) to the edge's line, positive on
+        the triangle's side (the tautening's test that a point stays in a triangle)."""
+        P = self.vertices[self.triangles]
+        a = np.roll(P, -1, axis=1)  # corner i + 1
+        b = np.roll(P, -2, axis=1)  # corner i + 2
+        e = b - a
+        length = np.hypot(e[..., 0], e[..., 1])
+        nx, ny = -e[..., 1] / length, e[..., 0] / length
+        c = -(nx * a[..., 0] + ny * a[..., 1])
+        return np.ascontiguousarray(np.stack([nx, ny, c], axis=-1))
+
+    @cached_property
+    def grid(self) -> tuple:
+        """The point-location grid: (x0, y0, 1 / h, nx, ny, ptr, tri) with cell (i, j) the
+        square of side h at (x0 + i h, y0 + j h) and ``tri[ptr[c]:ptr[c + 1]]`` the
+        triangles whose bounding box (grown by the tolerance) meets cell c = j nx + i.
+
+        About one cell per triangle, coarser where long thin triangles would fill more than
+        16 cells each on average; built in about 1 ms for 6,000 triangles."""
+        V, F = self.vertices, self.triangles
+        tol = self.tolerance
+        lo, hi = V.min(axis=0) - 2 * tol, V.max(axis=0) + 2 * tol
+        extent = np.maximum(hi - lo, tol)
+        h = float(np.sqrt(extent[0] * extent[1] / (_CELLS_PER_TRIANGLE * len(F))))
+        P = V[F]
+        while True:
+            n = np.ceil(extent / h).astype(np.int64) + 1
+            i0 = np.clip(((P.min(axis=1) - tol - lo) / h).astype(np.int64), 0, n - 1)
+            i1 = np.clip(((P.max(axis=1) + tol - lo) / h).astype(np.int64), 0, n - 1)
+            w = i1 - i0 + 1
+            counts = w[:, 0] * w[:, 1]
+            if counts.sum() <= _MAX_ENTRIES_PER_TRIANGLE * len(F):
+                break
+            h *= 2.0
+        # Strategy: one entry per (triangle, cell of its box), cells enumerated row by row
+        # inside each box, then a counting sort by cell.
+        tri = np.repeat(np.arange(len(F), dtype=np.int64), counts)
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        j = np.arange(len(tri)) - np.repeat(first, counts)
+        wx = np.repeat(w[:, 0], counts)
+        cell = ((np.repeat(i0[:, 1], counts) + j // wx) * n[0]
+                + np.repeat(i0[:, 0], counts) + j % wx)
+        order = np.argsort(cell, kind="stable")
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=n[0] * n[1]))])
+        return (float(lo[0]), float(lo[1]), 1.0 / h, int(n[0]), int(n[1]),
+                ptr.astype(np.int64), np.ascontiguousarray(tri[order]))
+
+    def triangle_at(self, x: float, y: float) -> int:
+        """A triangle holding point (x, y) grown by the tolerance (the lowest-numbered
+        one in its grid cell), or -1 when none does (numba, about 0.3 us)."""
+        x0, y0, inv_h, nx, ny, ptr, tri = self.grid
+        return int(_triangle_at(self.edge_lines, x0, y0, inv_h, nx, ny, ptr, tri,
+                                float(x), float(y), self.tolerance))
+
     @property
     def departure(self) -> float:
         return float(self.info.get("departure", 0.0))
@@ -75,6 +139,25 @@ class NavMesh(Mesh):
     def __repr__(self) -> str:
         return (f"NavMesh(vertices={self.n_vertices}, triangles={len(self.triangles)}, "
                 f"holes={len(self.loop_vertices) - 1})")
+
+
+@njit
+def _triangle_at(G, x0, y0, inv_h, nx, ny, ptr, tri, x, y, tol):
+    i = int(math.floor((x - x0) * inv_h))
+    j = int(math.floor((y - y0) * inv_h))
+    if i < 0 or j < 0 or i >= nx or j >= ny:
+        return -1
+    c = j * nx + i
+    for k in range(ptr[c], ptr[c + 1]):
+        t = tri[k]
+        ok = True
+        for e in range(3):
+            if G[t, e, 0] * x + G[t, e, 1] * y + G[t, e, 2] < -tol:
+                ok = False
+                break
+        if ok:
+            return t
+    return -1
 
 
 def coarse_triangulation(source) -> NavMesh:
@@ -154,9 +237,11 @@ def coarse_triangulation(source) -> NavMesh:
         raise InvalidDomainError(
             f"the coarse triangulation has {len(F)} triangles where a polygon with {n} "
             f"vertices and {h} holes has {n + 2 * h - 2}: the loops are not a valid domain")
-    arcs = tuple(loops.cumlength(i)[:-1] for i in range(len(rings)))
-    loop_vertices = tuple(np.arange(start[i], start[i + 1], dtype=np.int64)
-                          for i in range(len(rings)))
+    # Arclength of each vertex along its loop from the loop's first vertex, all loops at once.
+    run = np.concatenate([[0.0], np.cumsum(np.linalg.norm(V[nxt] - V, axis=1))])
+    arc = run[:-1] - run[start[:-1]][ring]
+    arcs = tuple(np.split(arc, start[1:-1]))
+    loop_vertices = tuple(np.split(idx, start[1:-1]))
     info = {"departure": departure, "holes": h, "seconds": time.perf_counter() - t0}
     return NavMesh(V, F, loop_vertices, arcs, loops, info)
 

@@ -34,6 +34,12 @@ class PathResult:
     method : str
     vertices : (h,) int64, the mesh vertices or sites visited, in order (may be empty)
     info : dict, method-specific extras
+    raw_points : (q, 2) float64, the method's own path before it was pulled taut (the same
+        as ``points`` when it was not: ``taut=False``, or the exact method)
+    raw_length : float, its length
+
+    ``hops``, ``evaluated`` and ``stuck`` are the raw route's; ``seconds`` includes the
+    tautening.
     """
 
     points: NDArray[np.float64]
@@ -46,10 +52,19 @@ class PathResult:
     method: str
     vertices: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     info: dict = field(default_factory=dict)
+    raw_points: NDArray[np.float64] | None = None
+    raw_length: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.raw_points is None:
+            self.raw_points = self.points
+        if self.raw_length is None:
+            self.raw_length = self.length
 
     def stats(self) -> dict:
         """The scalar fields, JSON-ready."""
-        return {"method": self.method, "length": float(self.length), "hops": int(self.hops),
+        return {"method": self.method, "length": float(self.length),
+                "raw_length": float(self.raw_length), "hops": int(self.hops),
                 "evaluated": int(self.evaluated), "stuck": int(self.stuck),
                 "seconds": float(self.seconds), "reached": bool(self.reached),
                 **{k: v for k, v in self.info.items() if isinstance(v, (int, float, str, bool))}}
@@ -70,7 +85,8 @@ class PathResult:
 
 
 #: The per-path columns of :func:`paths_to_csv`, after ``path, vertex, x, y``.
-CSV_STATS = ("method", "length", "reached", "hops", "evaluated", "stuck", "seconds")
+CSV_STATS = ("method", "length", "raw_length", "reached", "hops", "evaluated", "stuck",
+             "seconds")
 
 
 def paths_to_geojson(paths: Sequence[PathResult], *, properties: Sequence[dict] | None = None

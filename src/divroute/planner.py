@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import (
     as_point,
+    check_bool,
     check_choice,
     check_int,
     check_seed,
@@ -32,6 +33,7 @@ from .mesh import (
     triangulate,
 )
 from .partition import BASES, RULES, Partition, basis_values, make_partition
+from .path import polyline_length
 from .progress import as_progress
 from .query import LazyCache, PerThread, Query, Workspace
 
@@ -449,7 +451,15 @@ class Planner:
         geom = shapely.points(P[0]) if len(P) < 2 else shapely.linestrings(P)
         return bool(shapely.covers(self._geometry("mesh"), geom))
 
-    def route(self, start, goal, *, method: str = "mesh", divergence=None, **options):
+    def navmesh(self):
+        """The coarse triangulation of the mesh's loops (no Steiner points) that paths are
+        pulled taut in (:mod:`divroute.taut`); built once, in milliseconds."""
+        from .navmesh import coarse_triangulation
+
+        return self.engine("navmesh", lambda: coarse_triangulation(self.mesh))
+
+    def route(self, start, goal, *, method: str = "mesh", divergence=None, taut: bool = True,
+              **options):
         """Plan a path from ``start`` to ``goal``, both (x, y) points inside the domain.
 
         Parameters
@@ -464,6 +474,10 @@ class Planner:
             ``"harmonic"`` (options ``variant="green"|"fresh"``, ``log_space=True``),
             ``"full"`` (CGH17, option ``memory_limit``) and ``"diffusion"`` (CLL*16).
         divergence : optional override of the planner's divergence
+        taut : bool
+            Pull the method's path taut inside its homotopy class (:mod:`divroute.taut`):
+            the shortest path that goes around the obstacles the way the method's path
+            does.  The method's own path stays in ``raw_points`` / ``raw_length``.
         **options : the method's options (unknown names are refused)
 
         Returns
@@ -483,6 +497,7 @@ class Planner:
 
         strategy = get_method(method)
         opts = strategy.options(options)
+        taut = check_bool(taut, "taut") and strategy.tautens
         t0 = time.perf_counter()
         self._prepare_thread()
         ready = time.perf_counter() - t0  # this thread's first query builds its caches
@@ -493,6 +508,7 @@ class Planner:
         strategy.check(self, div)
         t1 = time.perf_counter()
         strategy.prepare(self, opts, div)
+        nav = self.navmesh() if taut else None
         prepared = time.perf_counter() - t1
         if prepared > 1e-3:
             self.timings.setdefault(f"prepare_{method}", prepared)
@@ -503,6 +519,17 @@ class Planner:
         if result.reached and not self.path_inside(result.points):
             result.reached = False
             result.info["reason"] = "the path leaves the domain"
+        if taut and result.reached:
+            from .taut import taut as pull_taut
+
+            P, _ = pull_taut(nav, result.points)
+            # The taut path bends at the simplified loops' reflex vertices, within the mesh's
+            # documented departure from the domain; checked like every path.
+            if self.path_inside(P):
+                result.raw_points, result.raw_length = result.points, result.length
+                result.points, result.length = P, polyline_length(P)
+            else:
+                result.info["taut"] = "not applied: the taut path would leave the domain"
         result.seconds = time.perf_counter() - t0 - prepared
         return result
 

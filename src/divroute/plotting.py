@@ -139,9 +139,12 @@ def plot_planner_field(planner, target, ax=None, *, sources=(), show_mesh=False,
 
 
 def plot_paths(planner, target, sources, ax=None, *, method="descent", divergence=None,
-               show_field=True, show_saddles=True, show_mesh=False, **kwargs):
+               show_field=True, show_saddles=True, show_mesh=False, show_raw=False,
+               **kwargs):
     """Fig. 2-4: paths from several sources (green) to one target (red) over the field,
-    with the partition points (blue) and the saddles of the field (magenta).
+    with the partition points (blue) and the saddles of the field (magenta).  The paths are
+    pulled taut (:mod:`divroute.taut`); ``show_raw`` also draws each method's own path,
+    dashed.
 
     Returns the list of :class:`~divroute.path.PathResult` drawn.
     """
@@ -157,6 +160,8 @@ def plot_paths(planner, target, sources, ax=None, *, method="descent", divergenc
             plot_points(s, ax, color=SOURCE_COLOR, size=40, zorder=6)
     paths = [planner.route(s, target, method=method, divergence=divergence) for s in sources]
     for p in paths:
+        if show_raw:
+            plot_path(p.raw_points, ax, color="#555555", linewidth=1.0, linestyle="--")
         plot_path(p.points, ax)
     if show_saddles:
         crit = planner.critical_points(target, divergence=divergence)

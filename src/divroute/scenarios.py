@@ -57,6 +57,8 @@ def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
     ok = [r for r in rows if r["ok"]]
     ratios = np.array([r["ratio"] for r in ok if r["ratio"] is not None], dtype=np.float64)
     ms = np.array([r["ms"] for r in rows], dtype=np.float64)
+    raw = np.array([r["raw_ratio"] for r in ok if r.get("raw_ratio") is not None],
+                   dtype=np.float64)
 
     def num(values: np.ndarray, how) -> float | None:
         return float(how(values)) if len(values) else None
@@ -69,6 +71,8 @@ def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "ratio_mean": num(ratios, np.mean),
         "ratio_min": num(ratios, np.min),
         "ratio_max": num(ratios, np.max),
+        "raw_ratio_median": num(raw, np.median),
+        "raw_ratio_max": num(raw, np.max),
         "ms_median": num(ms, np.median),
         "ms_p95": num(ms, lambda v: np.percentile(v, 95)),
     }
@@ -88,8 +92,11 @@ def _route_one(planner: Planner, s: Scenario, method: str, divergence: Any) -> d
     seconds = getattr(path, "seconds", None)
     ms = 1e3 * (seconds if isinstance(seconds, float) and np.isfinite(seconds) else wall)
     problem = path_problem(planner, path, s.start, s.goal)
-    ratio = path.length / s.optimal if problem is None and s.optimal > 0 else None
-    return {"ok": problem is None, "ratio": ratio, "ms": ms, "length": float(path.length),
+    ok = problem is None and s.optimal > 0
+    ratio = path.length / s.optimal if ok else None
+    raw = path.raw_length / s.optimal if ok else None
+    return {"ok": problem is None, "ratio": ratio, "raw_ratio": raw, "ms": ms,
+            "length": float(path.length), "raw_length": float(path.raw_length),
             "reason": problem}
 
 
@@ -206,6 +213,7 @@ def _row(label: str, st: dict[str, Any]) -> str:
     return (f"| {label} | {st['scenarios']} | {st['successes']} | {rate} | "
             f"{_cell(st['ratio_median'], '.4f')} | {_cell(st['ratio_mean'], '.4f')} | "
             f"{_cell(st['ratio_min'], '.4f')} | {_cell(st['ratio_max'], '.4f')} | "
+            f"{_cell(st.get('raw_ratio_median'), '.4f')} | "
             f"{_cell(st['ms_median'], '.3f')} | {_cell(st['ms_p95'], '.3f')} |")
 
 
@@ -223,7 +231,8 @@ def scenarios_markdown(report: dict[str, Any], *, max_failures: int = 10) -> str
     -------
     str
         A heading line, the table (ratio = path length / the file's octile optimum; below 1
-        means shorter than the best grid path) and the first failures, newline-terminated.
+        means shorter than the best grid path; "raw": the method's path before it was
+        pulled taut) and the first failures, newline-terminated.
     """
     sites = f", {report['sites']} sites" if report.get("sites") else ""
     parts = report.get("components", 1)
@@ -233,8 +242,8 @@ def scenarios_markdown(report: dict[str, Any], *, max_failures: int = 10) -> str
         f"{report['vertices']:,} vertices, {report['coords']} coords{sites}",
         "",
         "| bucket | scenarios | successes | success % | ratio median | ratio mean | ratio min "
-        "| ratio max | ms median | ms p95 |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| ratio max | raw ratio median | ms median | ms p95 |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         *(_row(str(b["bucket"]), b) for b in report["buckets"]),
         _row("**total**", report["total"]),
     ]

@@ -253,7 +253,8 @@ def _start_triangles(mesh, P: NDArray[np.float64]) -> NDArray[np.int64]:
     return tri
 
 
-def walk_segment(mesh, p: ArrayLike, q: ArrayLike, tri_p: int | None = None) -> Channel:
+def walk_segment(mesh, p: ArrayLike, q: ArrayLike, tri_p: int | None = None, *,
+                 tol: float | None = None) -> Channel:
     """Walk segment pq through the mesh (numba): inside or not, and its channel.
 
     Parameters
@@ -262,6 +263,8 @@ def walk_segment(mesh, p: ArrayLike, q: ArrayLike, tri_p: int | None = None) -> 
     p, q : (2,) points
     tri_p : int, optional, a triangle holding p, or sharing a corner with one that does
         (default: located)
+    tol : float, optional, the tolerance of the rule (default ``mesh.tolerance``; the
+        tautening retries a segment with a larger one, :mod:`divroute.taut`)
 
     Returns
     -------
@@ -272,8 +275,8 @@ def walk_segment(mesh, p: ArrayLike, q: ArrayLike, tri_p: int | None = None) -> 
         tri_p = int(_start_triangles(mesh, np.array([[px, py]]))[0])
         if tri_p < 0:
             return Channel(False, np.zeros(0, np.int64), np.zeros((0, 2), np.int64))
-    ok, tris, left, right = _walk(*_arrays(mesh), int(tri_p), px, py, qx, qy, mesh.tolerance,
-                                  True)
+    tol = mesh.tolerance if tol is None else float(tol)
+    ok, tris, left, right = _walk(*_arrays(mesh), int(tri_p), px, py, qx, qy, tol, True)
     return Channel(bool(ok), np.asarray(tris, dtype=np.int64).reshape(-1),
                    np.stack([np.asarray(left, dtype=np.int64).reshape(-1),
                              np.asarray(right, dtype=np.int64).reshape(-1)], axis=1))
@@ -319,13 +322,13 @@ def _xy(p) -> tuple[float, float]:
 
 # --------------------------------------------------------------------------- the plain twin
 
-def walk_segment_reference(mesh, p: ArrayLike, q: ArrayLike, tri_p: int | None = None
-                           ) -> Channel:
+def walk_segment_reference(mesh, p: ArrayLike, q: ArrayLike, tri_p: int | None = None, *,
+                           tol: float | None = None) -> Channel:
     """Plain-Python twin of :func:`walk_segment`, the tests' reference: the same rule and
     the same floating-point operations, so the same answer and channel."""
     V, F = mesh.vertices, mesh.triangles
     T = mesh.topology
-    tol = mesh.tolerance
+    tol = mesh.tolerance if tol is None else float(tol)
     (px, py), (qx, qy) = _xy(p), _xy(q)
     empty = Channel(False, np.zeros(0, np.int64), np.zeros((0, 2), np.int64))
     if tri_p is None:

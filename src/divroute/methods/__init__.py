@@ -40,6 +40,8 @@ class RouteMethod:
     Options: ClassVar[type] = NoOptions
     #: Whether the method's path depends on the divergence (the baselines ignore it).
     uses_divergence: ClassVar[bool] = True
+    #: Whether ``route(..., taut=True)`` pulls its path taut (the exact method's already is).
+    tautens: ClassVar[bool] = True
 
     def options(self, given: dict):
         """The method's Options from keyword arguments; unknown names are refused (an option

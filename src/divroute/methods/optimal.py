@@ -18,6 +18,7 @@ class Optimal(RouteMethod):
     summary = ("the Euclidean shortest path inside the polygon (visibility graph of the "
                "reflex vertices): the ground truth for lengths")
     uses_divergence = False
+    tautens = False  # already the shortest path of its homotopy class (and of all)
 
     def prepare(self, model, opts, divergence) -> None:
         visibility_graph(model)
