@@ -203,3 +203,40 @@ def test_a_routing_table_pickles_and_routes_identically(model):
     copy = pickle.loads(pickle.dumps(table))
     assert [_signature(copy.route(tuple(a), tuple(b)))
             for a, b in zip(pts[::2], pts[1::2])] == before
+
+
+def test_table_routes_pulled_taut_without_the_mesh(model):
+    from divroute.routing import table_from_graph
+
+    p = pickle.loads(model)
+    table = table_from_graph(p.graph, p.domain)
+    poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
+    pts = gallery.points_inside(p.domain, 40, seed=13)
+    for a, b in zip(pts[::2], pts[1::2]):
+        raw = table.route(tuple(a), tuple(b))
+        r = table.route(tuple(a), tuple(b), taut=True)
+        opt = p.route(tuple(a), tuple(b), method="optimal")
+        assert r.reached and np.array_equal(r.raw_points, raw.points)
+        assert opt.length * (1 - 1e-9) <= r.length <= raw.length * (1 + 1e-12)
+        assert poly.covers(__import__("shapely").LineString(r.points))
+    copy = pickle.loads(pickle.dumps(table))  # the lazily made navmesh stays behind
+    assert copy._nav is None and copy.route(tuple(pts[0]), tuple(pts[1]), taut=True).reached
+
+
+def test_graph_edges_are_stored_taut(model):
+    import shapely
+
+    p = pickle.loads(model)
+    g = p.graph
+    poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
+    geodesic = [i for i, q in enumerate(g.polylines) if len(q) > 2]
+    assert len(geodesic) == g.stats["geodesic_edges"] > 0
+    for i in geodesic:
+        q = np.asarray(g.polylines[i])
+        assert poly.covers(shapely.LineString(q))
+        a, b = g.edges[i]
+        np.testing.assert_array_equal(q[[0, -1]], g.points[[a, b]])
+        # Taut: it bends only at boundary vertices of the domain (the loops' corners).
+        corners = np.concatenate(p.mesh.loops.loops)
+        for v in q[1:-1]:
+            assert np.min(np.linalg.norm(corners - v, axis=1)) < 1e-9

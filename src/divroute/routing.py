@@ -4,6 +4,7 @@ values": m x n coordinates plus the adjacency)."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -165,6 +166,7 @@ class RoutingTable:
         self.distances = SiteDistances(self.divergence, self.coords, self.segment_lengths)
         self.domain = domain
         self._grown = domain.grown() if domain is not None else None
+        self._nav, self._nav_lock = None, threading.Lock()
         self._geometry = PerThread(self._prepare) if domain is not None else None
 
     @property
@@ -259,8 +261,28 @@ class RoutingTable:
                                      f"{self.domain.where_outside(P)} the domain (or in a hole)")
         return -1, P
 
-    def route(self, start, goal) -> PathResult:
-        """Greedy route from ``start`` to ``goal`` (site indices or (x, y) points).
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_nav", "_nav_lock")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._nav, self._nav_lock = None, threading.Lock()
+
+    def navmesh(self):
+        """The coarse triangulation of the table's domain (no Steiner points), made once on
+        first use: what ``route(..., taut=True)`` pulls paths taut in, without the mesh."""
+        from .navmesh import coarse_triangulation
+
+        if self._nav is None:
+            with self._nav_lock:
+                if self._nav is None:
+                    self._nav = coarse_triangulation(self.domain)
+        return self._nav
+
+    def route(self, start, goal, *, taut: bool = False) -> PathResult:
+        """Greedy route from ``start`` to ``goal`` (site indices or (x, y) points); with
+        ``taut``, pulled taut in its homotopy class (:mod:`divroute.taut`, on the table's
+        domain: no mesh needed), the greedy route kept in ``raw_points``.
 
         Returns
         -------
@@ -309,7 +331,17 @@ class RoutingTable:
         pts = np.concatenate(parts)
         keep = np.ones(len(pts), bool)  # a point on its site appears once
         np.any(pts[1:] != pts[:-1], axis=1, out=keep[1:])
-        return self._result(pts[keep], sites, t0, status == 0, info)
+        pts = pts[keep]
+        if taut and status == 0 and self.domain is not None:
+            from .taut import taut as pull_taut
+
+            raw = pts
+            pts, _ = pull_taut(self.navmesh(), raw)
+            result = self._result(pts, sites, t0, True, info)
+            result.raw_points, result.raw_length = raw, polyline_length(raw)
+            result.seconds = time.perf_counter() - t0
+            return result
+        return self._result(pts, sites, t0, status == 0, info)
 
     def _result(self, pts, sites, t0, reached, info) -> PathResult:
         hops = max(len(sites) - 1, 0)
@@ -438,9 +470,16 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         vert = mesh.nearest_interior_corner(tri, W)
     C = np.maximum(C, np.finfo(np.float32).tiny)
 
+    from .navmesh import coarse_triangulation
+    from .taut import taut
+
+    nav = coarse_triangulation(mesh)
+
     def geodesic(a, b):
+        # The mesh graph's shortest path zig-zags along mesh edges; stored taut, the edge is
+        # the shortest path between the sites in the same way around the obstacles.
         path = mesh_geodesic(mesh, int(vert[a]), int(vert[b]))
-        return np.concatenate([points[[a]], mesh.vertices[path], points[[b]]])
+        return taut(nav, np.concatenate([points[[a]], mesh.vertices[path], points[[b]]]))[0]
 
     return build_site_graph(points, C, div, inside=segments_inside, geodesic=geodesic,
                             vertices=vert, segment_lengths=segment_lengths)
