@@ -62,9 +62,10 @@ def run_demo(domain=None, out="divroute-demo", *, vertices=200_000, coords=None,
 
     figure("field.png", f"{name}: KL distance to the red target (n = {planner.n_coords}, "
            f"k = {planner.n_vertices:,})", lambda ax: plot_planner_field(planner, target, ax))
-    paths = figure("paths.png", "gradient-descent paths (black) from the green sources; "
-                   "saddles in magenta",
-                   lambda ax: plot_paths(planner, target, sources, ax, method="descent"))
+    paths = figure("paths.png", "gradient-descent paths (dashed), pulled taut (black), from "
+                   "the green sources; saddles in magenta",
+                   lambda ax: plot_paths(planner, target, sources, ax, method="descent",
+                                         show_raw=True))
     st = planner.graph.stats
     figure("graph.png", f"greedy routing graph: {st['m']} sites, Delaunay edges black, "
            f"{st['augmented_edges']} augmented edges red",
