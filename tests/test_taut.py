@@ -217,6 +217,29 @@ def test_coarse_triangulation_of_many_holes_and_its_refusals():
         coarse_triangulation(bow)
     with pytest.raises(divroute.InvalidDomainError):
         coarse_triangulation("office")
+    with pytest.raises(divroute.InvalidDomainError, match="at least 3"):
+        coarse_triangulation(BoundaryLoops((np.array([[0, 0], [1, 0.0]]),)))
+    from divroute.mesh import Mesh
+
+    toy = Mesh(np.array([[0, 0], [1, 0], [0, 1.0]]), np.array([[0, 1, 2]]), (), (), None)
+    with pytest.raises(divroute.InvalidDomainError, match="no boundary loops"):
+        coarse_triangulation(toy)
+
+
+def test_point_location_grid_with_long_thin_triangles():
+    """A thin diagonal band, 200 vertices along one side and 2 on the other: its fan of
+    long triangles would fill every cell of a fine grid, so the grid is made coarser."""
+    s = np.linspace(0, 1, 200)[1:-1]
+    lower = np.stack([100 * s + 0.05, 100 * s - 0.05], axis=1)
+    d = divroute.Domain(np.vstack([[[0, 0]], lower, [[100, 100], [99.9, 100.1], [-0.1, 0.1]]]))
+    nav = coarse_triangulation(d)
+    assert repr(nav) == f"NavMesh(vertices={nav.n_vertices}, triangles=200, holes=0)"
+    x0, y0, inv_h, nx, ny, ptr, tri = nav.grid
+    assert len(tri) <= 16 * len(nav.triangles) and nx * ny < len(nav.triangles)
+    rng = np.random.default_rng(4)
+    u = rng.uniform(0, 100, 3000)
+    P = np.stack([u, u], axis=1) + rng.normal(scale=0.1, size=(3000, 2))
+    assert 0.3 < _locator_agrees_with_brute_force(nav, P) < 1.0
 
 
 # --------------------------------------------------------------------------- gallery
@@ -712,6 +735,13 @@ def test_a_start_in_the_sliver_the_simplification_cuts_off():
     # slack, pulled straight.
     P, info = _both(nav, [(4.0, 1.0), s, (6.0, 1.0)])
     assert info["slack"] == 1 and P.tolist() == [[4.0, 1.0], [6.0, 1.0]]
+    # Built from the domain itself, the navmesh holds the sliver.
+    own = coarse_triangulation(d)
+    assert own.n_vertices == 9 and own.departure == 0.0
+    P, info = _both(own, [(4.0, 1.0), s, (6.0, 1.0)])
+    assert info["slack"] == 0 and P.tolist() == [[4.0, 1.0], [6.0, 1.0]]
+    with pytest.raises(ParameterError, match="departure"):
+        coarse_triangulation(d, departure=-1.0)
     # Beyond the slack the polyline is refused.
     with pytest.raises(OutsideDomainError):
         taut(nav, [(5.0, -0.5), (5.0, 2.0)])
@@ -741,6 +771,14 @@ def test_a_dropped_reflex_vertex_makes_taut_shorter_than_the_domains_optimum_by_
     opt_loops = _Optimal(planner)(s, g).length
     assert opt_loops <= info["length"] * (1 + REL) and info["length"] <= opt_loops * (1 + REL)
     assert opt_domain - 2 * nav.departure <= info["length"] < opt_domain
+    # A navmesh of the domain's own rings (a routing table's) has the bump, and the mesh
+    # path over the flat top of the loops leaves it by up to the dent: refused unless it is
+    # told the mesh's departure.
+    own = coarse_triangulation(d)
+    with pytest.raises(OutsideDomainError):
+        taut(own, raw.points)
+    Q, info = _both(coarse_triangulation(d, departure=nav.departure), raw.points)
+    assert info["slack"] >= 1 and info["length"] == pytest.approx(opt_domain, rel=REL)
 
 
 # --------------------------------------------------------------------------- the pieces

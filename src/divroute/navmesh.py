@@ -27,8 +27,10 @@ Rules, as built here:
 * Coordinates go to Triangle as they are (its predicates are exact), so the vertices are the
   loops' own floats.
 
-Cost (measured, 2-core machine): 0.1 ms for the office (100 vertices, 108 triangles at any
-k), 6 ms for a 100 x 100 square with 1,000 square holes (4,004 vertices).
+Cost (measured, 2-core machine, k = 200k dense meshes): 0.15 ms for the office (100
+vertices, 108 triangles, at any k; 1.5 ms with the topology, edge lines and location grid
+derived on first use), 5.5 ms for a 100 x 100 square with 1,000 square holes (4,004
+vertices, 6,002 triangles; 14 ms with the rest).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import njit
-from .errors import InvalidDomainError
+from .errors import InvalidDomainError, ParameterError
 from .mesh import SIMPLIFY_FRACTION, BoundaryLoops, Mesh
 
 # Cells of the point-location grid per triangle, and the most bounding-box cells its lists
@@ -93,20 +95,29 @@ class NavMesh(Mesh):
     def grid(self) -> tuple:
         """The point-location grid: (x0, y0, 1 / h, nx, ny, ptr, tri) with cell (i, j) the
         square of side h at (x0 + i h, y0 + j h) and ``tri[ptr[c]:ptr[c + 1]]`` the
-        triangles whose bounding box (grown by the tolerance) meets cell c = j nx + i.
+        triangles whose bounding box, grown as the triangle grown by the tolerance is,
+        meets cell c = j nx + i.
 
         About one cell per triangle, coarser where long thin triangles would fill more than
         16 cells each on average; built in about 1 ms for 6,000 triangles."""
-        V, F = self.vertices, self.triangles
+        F = self.triangles
         tol = self.tolerance
-        lo, hi = V.min(axis=0) - 2 * tol, V.max(axis=0) + 2 * tol
+        P = self.vertices[F]
+        # The triangle grown by tol reaches tol / sin(angle / 2) beyond each corner.
+        a = np.roll(P, -1, axis=1) - P
+        b = np.roll(P, -2, axis=1) - P
+        cos = np.einsum("tik,tik->ti", a, b) / (np.linalg.norm(a, axis=2)
+                                                 * np.linalg.norm(b, axis=2))
+        half = np.sqrt(np.clip(0.5 * (1.0 - cos), 1e-300, 1.0))  # sin(angle / 2)
+        grow = (2 * tol / half.min(axis=1))[:, None]
+        bmin, bmax = P.min(axis=1) - grow, P.max(axis=1) + grow
+        lo, hi = bmin.min(axis=0), bmax.max(axis=0)
         extent = np.maximum(hi - lo, tol)
         h = float(np.sqrt(extent[0] * extent[1] / (_CELLS_PER_TRIANGLE * len(F))))
-        P = V[F]
         while True:
             n = np.ceil(extent / h).astype(np.int64) + 1
-            i0 = np.clip(((P.min(axis=1) - tol - lo) / h).astype(np.int64), 0, n - 1)
-            i1 = np.clip(((P.max(axis=1) + tol - lo) / h).astype(np.int64), 0, n - 1)
+            i0 = np.clip(np.floor((bmin - lo) / h), 0, n - 1).astype(np.int64)
+            i1 = np.clip(np.floor((bmax - lo) / h), 0, n - 1).astype(np.int64)
             w = i1 - i0 + 1
             counts = w[:, 0] * w[:, 1]
             if counts.sum() <= _MAX_ENTRIES_PER_TRIANGLE * len(F):
@@ -160,7 +171,7 @@ def _triangle_at(G, x0, y0, inv_h, nx, ny, ptr, tri, x, y, tol):
     return -1
 
 
-def coarse_triangulation(source) -> NavMesh:
+def coarse_triangulation(source, *, departure: float | None = None) -> NavMesh:
     """The constrained Delaunay triangulation of a domain's loops, without Steiner points.
 
     Parameters
@@ -168,6 +179,10 @@ def coarse_triangulation(source) -> NavMesh:
     source : Mesh, BoundaryLoops or Domain
         A dense mesh (its ``loops``: the same polylines it triangulates), the loops
         themselves, or a domain (its rings as they are).
+    departure : float, optional
+        How far polylines may stray outside the loops (``info["departure"]``, the slack of
+        :mod:`divroute.taut`).  Default: 1 % of a dense mesh's spacing, else 0; give a
+        mesh's value when building from its domain and tautening paths made on that mesh.
 
     Returns
     -------
@@ -192,11 +207,11 @@ def coarse_triangulation(source) -> NavMesh:
     import triangle as tr
 
     t0 = time.perf_counter()
-    departure = 0.0
+    default_departure = 0.0
     if isinstance(source, Mesh):
         if source.loops is None:
             raise InvalidDomainError("this mesh carries no boundary loops to triangulate")
-        departure = SIMPLIFY_FRACTION * float(source.info.get("spacing", 0.0))
+        default_departure = SIMPLIFY_FRACTION * float(source.info.get("spacing", 0.0))
         loops = source.loops
     elif isinstance(source, BoundaryLoops):
         loops = source
@@ -242,7 +257,12 @@ def coarse_triangulation(source) -> NavMesh:
     arc = run[:-1] - run[start[:-1]][ring]
     arcs = tuple(np.split(arc, start[1:-1]))
     loop_vertices = tuple(np.split(idx, start[1:-1]))
-    info = {"departure": departure, "holes": h, "seconds": time.perf_counter() - t0}
+    if departure is not None:
+        departure = float(departure)
+        if not (math.isfinite(departure) and departure >= 0):
+            raise ParameterError(f"departure must be a finite number >= 0, got {departure!r}")
+    info = {"departure": departure if departure is not None else default_departure,
+            "holes": h, "seconds": time.perf_counter() - t0}
     return NavMesh(V, F, loop_vertices, arcs, loops, info)
 
 

@@ -522,14 +522,19 @@ class Planner:
         if taut and result.reached:
             from .taut import taut as pull_taut
 
-            P, _ = pull_taut(nav, result.points)
+            try:
+                P, _ = pull_taut(nav, result.points)
+            except OutsideDomainError as exc:  # the raw path strays past the navmesh's slack
+                P, why = None, str(exc)
+            else:
+                why = "the taut path would leave the domain"
             # The taut path bends at the simplified loops' reflex vertices, within the mesh's
             # documented departure from the domain; checked like every path.
-            if self.path_inside(P):
+            if P is not None and self.path_inside(P):
                 result.raw_points, result.raw_length = result.points, result.length
                 result.points, result.length = P, polyline_length(P)
             else:
-                result.info["taut"] = "not applied: the taut path would leave the domain"
+                result.info["taut"] = f"not applied: {why}"
         result.seconds = time.perf_counter() - t0 - prepared
         return result
 

@@ -336,7 +336,13 @@ class RoutingTable:
             from .taut import taut as pull_taut
 
             raw = pts
-            pts, _ = pull_taut(self.navmesh(), raw)
+            try:
+                pts, _ = pull_taut(self.navmesh(), raw)
+            except OutsideDomainError as exc:
+                # Edges made on a mesh may stray from the domain's own corners by the mesh's
+                # departure (1 % of its spacing), which the domain's navmesh does not allow.
+                info["taut"] = f"not applied: {exc}"
+                return self._result(raw, sites, t0, True, info)
             result = self._result(pts, sites, t0, True, info)
             result.raw_points, result.raw_length = raw, polyline_length(raw)
             result.seconds = time.perf_counter() - t0

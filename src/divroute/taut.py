@@ -42,7 +42,7 @@ Rules, with ``tol = nav.tolerance`` (the walk's, :mod:`divroute.walk`):
 A single point is returned as it is (after checking it is in the domain); start == goal
 gives the shortest loop of the input's class (a point, ``[s, s]``, when it is contractible).
 
-Cost (office, k = 200k raw paths, measured): see :func:`taut`.
+Cost: see :func:`taut` (about 10 us per route at k = 200k).
 """
 
 from __future__ import annotations
@@ -390,9 +390,11 @@ def taut(nav, points: ArrayLike) -> tuple[NDArray[np.float64], dict]:
 
     Notes
     -----
-    Cost at k = 200k on the office (2 cores, median of 200 routes): 6 us per call for mesh
-    paths (about 700 segments), 5 us for descent paths and 4 us for graph paths, the start's
-    point location (2 us) and the call included; see the issue 12 report for the figures.
+    Cost at k = 200k on the office (2 cores; medians over 200 routes of each path's best of
+    3 calls): 10 us for mesh paths (327 segments at the median), 12 us for descent paths
+    (755), 12 us for graph paths (17), 14 us for A* paths (308); 95th percentiles 17-25 us.
+    About 2 us of that is the call and the start's location; a segment that stays in its
+    triangle costs 4 ns, one that crosses an edge about 0.2 us.
 
     Examples
     --------
