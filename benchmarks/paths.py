@@ -68,21 +68,27 @@ def domain_rows(name, k, n, pairs, descent_pairs, seed=0):
     y = p.coordinates_at(goals[0])
     fe.field(y)
     field_s = statistics.median(_timed(lambda: fe.field(y)) for _ in range(21))
-    p.route(starts[0], goals[0], method="mesh")  # JIT warm-up, not timed
+    for method in ("mesh", "descent"):
+        p.route(starts[0], goals[0], method=method)  # JIT warm-up, not timed
     poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
     shapely.prepare(poly)
     out = {"domain": name, "k": p.n_vertices, "n": p.n_coords, "field_s": field_s}
     cache = {}
+    p.route(starts[0], goals[0], method="optimal")
+    opt = [p.route(s, g, method="optimal").length
+           for s, g in zip(starts[:max(pairs, descent_pairs)], goals)]
     for method, count in (("mesh", pairs), ("descent", descent_pairs)):
-        t, N, stuck, ratio, reached, inside = [], [], [], [], [], []
-        for s, g in zip(starts[:count], goals[:count]):
+        t, N, stuck, ratio, reached, inside, raw, tight = [], [], [], [], [], [], [], []
+        for i, (s, g) in enumerate(zip(starts[:count], goals[:count])):
             r = p.route(s, g, method=method)
             t.append(r.seconds)
             N.append(r.evaluated)
             stuck.append(r.stuck)
             reached.append(r.reached)
             inside.append(poly.covers(shapely.LineString(r.points)))
-            ratio.append(r.length / mesh_shortest(p, s, g, cache))
+            ratio.append(r.raw_length / mesh_shortest(p, s, g, cache))
+            raw.append(r.raw_length / opt[i])
+            tight.append(r.length / opt[i])
         out[method] = {
             "pairs": count, "reached": float(np.mean(reached)), "inside": float(np.mean(inside)),
             "seconds_median": pct(t, 50), "seconds_p95": pct(t, 95),
@@ -90,6 +96,8 @@ def domain_rows(name, k, n, pairs, descent_pairs, seed=0):
             "N_fraction_median": pct(N, 50) / p.n_vertices,
             "stuck_queries": int(np.count_nonzero(stuck)), "stuck_total": int(np.sum(stuck)),
             "length_ratio_median": pct(ratio, 50), "length_ratio_p95": pct(ratio, 95),
+            "raw_ratio_median": pct(raw, 50), "raw_ratio_p95": pct(raw, 95),
+            "taut_ratio_median": pct(tight, 50), "taut_ratio_p95": pct(tight, 95),
             "field_over_query": field_s / pct(t, 50),
         }
         cache.clear()
@@ -172,11 +180,14 @@ def markdown(result):
     out = ["# Paths on the dense mesh", "",
            f"Machine: {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}. "
            f"k = {result['vertices']:,} target vertices, n = {result['coords']}, KL. "
-           "Medians (p95 in brackets). Ratio = path length / shortest path in the same mesh "
-           "graph (Dijkstra). field = one fast one-to-all field.", "",
+           "Medians (p95 in brackets), warm (each method warmed by one untimed route). "
+           "raw / optimal and taut / optimal: the method's own path and the same path pulled "
+           "taut (the default; ms / query includes it), over the exact Euclidean shortest "
+           "path. raw / mesh: the raw path over the shortest path in the same mesh graph "
+           "(Dijkstra). field = one fast one-to-all field.", "",
            "| domain | k | method | pairs | reached | inside | ms / query | N (fraction of k) | "
-           "field / query | stuck queries | length ratio |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "field / query | stuck queries | raw / optimal | taut / optimal | raw / mesh |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["domains"]:
         for method in ("mesh", "descent"):
             q = r[method]
@@ -185,10 +196,12 @@ def markdown(result):
                 f"| {q['inside']:.0%} | {q['seconds_median'] * 1e3:.2f} "
                 f"({q['seconds_p95'] * 1e3:.1f}) | {q['N_median']:.0f} "
                 f"({q['N_fraction_median']:.2%}) | {q['field_over_query']:.1f}x | "
-                f"{q['stuck_queries']} | {q['length_ratio_median']:.3f} "
+                f"{q['stuck_queries']} | {q['raw_ratio_median']:.3f} "
+                f"({q['raw_ratio_p95']:.3f}) | {q['taut_ratio_median']:.3f} "
+                f"({q['taut_ratio_p95']:.3f}) | {q['length_ratio_median']:.3f} "
                 f"({q['length_ratio_p95']:.3f}) |")
         out.append(f"| {r['domain']} | | one-to-all field | | | | "
-                   f"{r['field_s'] * 1e3:.2f} | {r['k']:,} (100%) | 1x | | |")
+                   f"{r['field_s'] * 1e3:.2f} | {r['k']:,} (100%) | 1x | | | | |")
     if result.get("stuck"):
         out += ["", "## Stuck frequency (queries needing an escape) as n and k vary", "",
                 "| domain | k | n | mesh stuck | descent stuck |", "|---|---|---|---|---|"]
@@ -222,7 +235,8 @@ def markdown(result):
     out += ["", "## Targets", "",
             f"* mesh query touches N <= 2 % of the vertices (median): {t['N']}",
             f"* mesh query >= 10x faster than the full field: {t['speed']}",
-            f"* median length ratio to the mesh shortest path: {t['ratio']}", ""]
+            f"* median raw length ratio to the mesh shortest path: {t['ratio']}",
+            f"* median taut length ratio to the optimum: {t['taut']}", ""]
     return "\n".join(out)
 
 
@@ -259,6 +273,8 @@ def main(argv=None):
         "speed": ", ".join(f"{r['domain']} {r['mesh']['field_over_query']:.1f}x" for r in rows),
         "ratio": ", ".join(f"{r['domain']} mesh {r['mesh']['length_ratio_median']:.3f} / "
                            f"descent {r['descent']['length_ratio_median']:.3f}" for r in rows),
+        "taut": ", ".join(f"{r['domain']} mesh {r['mesh']['taut_ratio_median']:.3f} / "
+                          f"descent {r['descent']['taut_ratio_median']:.3f}" for r in rows),
     }
     md = markdown(result)
     print()

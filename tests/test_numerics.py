@@ -129,7 +129,7 @@ def test_points_in_the_sliver_between_domain_and_mesh(disk_planner):
     O = p.domain.outer
     mids = 0.5 * (O + np.roll(O, -1, axis=0))
     cand = mids * (1 - 1e-9)
-    outside_mesh = np.asarray(p.mesh._trifinder(cand[:, 0], cand[:, 1])) < 0
+    outside_mesh = p.mesh.locator.find(cand) < 0
     assert outside_mesh.sum() >= 10 and p.domain.contains(cand).all()
     sliver = cand[outside_mesh][:5]
     tri, W = p.mesh.locate(sliver)

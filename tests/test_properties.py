@@ -17,6 +17,7 @@ from collections import Counter
 import numpy as np
 import pytest
 import shapely
+from _optimum import Optimal
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
@@ -24,8 +25,10 @@ import divroute
 from divroute import gallery
 from divroute.errors import InvalidDomainError
 from divroute.mesh import SIMPLIFY_FRACTION
+from divroute.taut import taut, taut_reference
 
 ROUTE_METHODS = ("mesh", "descent", "graph")
+REL = 1e-9  # taut lengths against the raw path and the optimum
 #: DIVROUTE_HYPOTHESIS_SCALE=20 runs 20 times the examples, freshly random (not derandomized):
 #: a longer hunt on a developer's machine; CI runs the fixed, reproducible default.
 SCALE = float(os.environ.get("DIVROUTE_HYPOTHESIS_SCALE", "1"))
@@ -199,7 +202,11 @@ def _check_planner(planner, seed, *, margin, pairs=4):
     shapely.prepare(slack)
     pts = gallery.points_inside(planner.domain, 2 * pairs, seed=seed,
                                 margin=margin * planner.domain.width)
+    optimum, nav = Optimal(planner), planner.navmesh()
     for start, goal in zip(pts[0::2], pts[1::2], strict=True):
+        best = optimum(start, goal)
+        # The optimum's own class gives the optimum (issue 12).
+        assert taut(nav, best.points)[1]["length"] == pytest.approx(best.length, rel=REL)
         for method in ROUTE_METHODS:
             path = planner.route(start, goal, method=method)
             P = path.points
@@ -207,6 +214,14 @@ def _check_planner(planner, seed, *, margin, pairs=4):
             assert path.reached, f"{where} did not arrive"
             np.testing.assert_array_equal(P[0], start, err_msg=where)
             np.testing.assert_array_equal(P[-1], goal, err_msg=where)
+            # Taut: between the optimum and the raw path, a fixed point, and the plain twin
+            # pulls the raw path to the same points.
+            assert path.length <= path.raw_length * (1 + REL), where
+            assert path.length >= best.length * (1 - REL), where
+            again, _ = taut(nav, P)
+            np.testing.assert_array_equal(again, P, err_msg=where)
+            twin, _ = taut_reference(nav, path.raw_points)
+            np.testing.assert_array_equal(twin, P, err_msg=where)
             if len(P) > 1:
                 inside = planner.segments_inside(P[:-1], P[1:])
                 near = shapely.covers(slack, shapely.linestrings(

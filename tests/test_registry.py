@@ -86,7 +86,7 @@ def test_seconds_include_location_and_checks_for_every_method(planner, monkeypat
     for method in names():
         planner.route((0.5, 0.5), (11.0, 8.0), method=method, **(
             {"memory_limit": None} if method == "full" else {}))  # prepared, untimed
-    locate = divroute.mesh.Mesh.locate
+    locate = divroute.mesh.Mesh.locate_checked
     calls = []
 
     def slow_locate(mesh, points):
@@ -94,7 +94,7 @@ def test_seconds_include_location_and_checks_for_every_method(planner, monkeypat
         time.sleep(0.02)
         return locate(mesh, points)
 
-    monkeypatch.setattr(divroute.mesh.Mesh, "locate", slow_locate)
+    monkeypatch.setattr(divroute.mesh.Mesh, "locate_checked", slow_locate)
     located = set()
     for method in names():
         before = len(calls)
@@ -213,3 +213,48 @@ def test_cli_route_raw(planner, tmp_path, capsys):
     raw = json.loads(capsys.readouterr().out)
     assert raw["length"] == raw["raw_length"] == taut["raw_length"] > taut["length"]
     assert len(raw["points"]) > len(taut["points"])
+
+
+def _drawn_lines(ax):
+    """(dashed, solid) polylines drawn on ax, as arrays."""
+    dashed = [ln.get_xydata() for ln in ax.lines if ln.get_linestyle() == "--"]
+    solid = [ln.get_xydata() for ln in ax.lines if ln.get_linestyle() == "-"]
+    return dashed, solid
+
+
+def test_plot_raw_draws_the_raw_path_dashed_beside_the_taut_one(planner, tmp_path, capsys):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from divroute.plotting import plot_paths
+
+    sources, target = [(0.5, 0.5), (11.0, 8.0)], (6.0, 1.0)
+    for raw in (False, True):
+        fig, ax = plt.subplots()
+        paths = plot_paths(planner, target, sources, ax, method="mesh", show_field=False,
+                           show_saddles=False, show_raw=raw)
+        dashed, solid = _drawn_lines(ax)
+        plt.close(fig)
+        assert len(solid) == len(paths) == 2
+        for p, line in zip(paths, solid):
+            np.testing.assert_array_equal(line, p.points)
+        if raw:
+            assert len(dashed) == 2
+            for p, line in zip(paths, dashed):
+                np.testing.assert_array_equal(line, p.raw_points)
+                assert len(p.raw_points) > len(p.points)
+        else:
+            assert dashed == []
+    # The command draws the same: its SVG holds two more (dashed) paths with --raw.
+    model = planner.save(tmp_path / "m.npz")
+    counts = []
+    for extra in ([], ["--raw"]):
+        out = tmp_path / f"p{len(extra)}.svg"
+        assert cli.main(["plot", str(model), "--to", "6", "1", "--from", "0.5", "0.5",
+                         "--from", "11", "8", "--method", "mesh", "-o", str(out),
+                         *extra]) == 0
+        counts.append(out.read_text().count("stroke-dasharray"))
+    capsys.readouterr()
+    assert counts[1] > counts[0]

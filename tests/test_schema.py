@@ -76,7 +76,7 @@ def _inside(domain):
 def test_model_file_members_dtypes_and_header(small, tmp_path):
     path = small.save(tmp_path / "m.npz")
     header, a = load_npz(path, "model", (schema.MODEL_VERSION,))
-    assert header["version"] == schema.MODEL_VERSION == 2
+    assert header["version"] == schema.MODEL_VERSION == 3
     assert header["divergence"] == "kl" and header["graph"]["divergence"] == "kl"
     members = {**schema._MODEL_MEMBERS, **schema._GRAPH_MEMBERS}
     assert set(a) == set(members)
@@ -99,6 +99,70 @@ def test_table_file_members_dtypes_and_domain(small, tmp_path):
     assert table.save(tmp_path / "again.npz").read_bytes() == path.read_bytes()
 
 
+# -- version 2: the catchment is computed on load ---------------------------------------------
+
+def _as_version_2(src: Path, dst: Path) -> Path:
+    """A version-3 model rewritten as version 2 wrote it: no catchment members."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            if info.filename.startswith("graph_catchment_"):
+                continue
+            data = zin.read(info.filename)
+            if info.filename == "__header__.npy":
+                head = json.loads(str(np.load(io.BytesIO(data))[()]))
+                buf = io.BytesIO()
+                np.save(buf, np.array(json.dumps({**head, "version": 2})))
+                data = buf.getvalue()
+            zout.writestr(info.filename, data)
+    return dst
+
+
+def test_version_2_model_gets_the_catchment_on_its_first_graph_route(small, tmp_path):
+    v3 = small.save(tmp_path / "m3.npz")
+    v2 = _as_version_2(v3, tmp_path / "m2.npz")
+    old, new = divroute.load(v2), divroute.load(v3)
+    assert old.graph.catchment is None and new.graph.catchment is not None
+    pts = gallery.points_inside(small.domain, 40, seed=5)
+    for a, b in zip(pts[0::2], pts[1::2]):
+        r2, r3 = old.route(a, b, method="graph"), new.route(a, b, method="graph")
+        assert r2.reached and np.array_equal(r2.points, r3.points)
+    np.testing.assert_array_equal(old.graph.catchment.site, new.graph.catchment.site)
+    np.testing.assert_array_equal(old.graph.catchment.parent, new.graph.catchment.parent)
+    # Saved again, it is the version-3 file, byte for byte.
+    assert old.save(tmp_path / "again.npz").read_bytes() == v3.read_bytes()
+
+
+@pytest.mark.parametrize("member, change", [
+    ("graph_catchment_site", lambda a: a[:-1]),
+    ("graph_catchment_site", lambda a: np.where(a == a.max(), 10**6, a)),
+    ("graph_catchment_parent", lambda a: np.where(a == a.max(), -5, a)),
+])
+def test_a_corrupt_catchment_is_refused(small, tmp_path, member, change):
+    path = small.save(tmp_path / "m.npz")
+    bad = rewrite_member(path, tmp_path / "bad.npz", member, change)
+    with pytest.raises(ModelFileError, match="inconsistent catchment"):
+        divroute.load(bad)
+
+
+def test_a_catchment_with_a_cycle_routes_by_sight(small, tmp_path):
+    from divroute.query import Query
+    from divroute.routing import _route_by_sight
+
+    p = divroute.load(small.save(tmp_path / "m.npz"))
+    g = p.graph
+    a, b = gallery.points_inside(small.domain, 2, seed=3)
+    parent = g.catchment.parent.copy()
+    ring = np.flatnonzero(parent >= 0)
+    parent[ring] = np.roll(ring, 1)  # every tree path now runs in one big circle
+    g.catchment = type(g.catchment)(g.catchment.site, parent)
+    r = p.route(a, b, method="graph", taut=False)
+    q = Query.locate(p.mesh, p.coordinates, np.asarray(a, float), np.asarray(b, float),
+                     p.divergence)
+    pts, sites, s0, s1 = _route_by_sight(g, p.mesh, q)
+    assert r.reached and np.array_equal(r.points, pts) and (r.info["entry_site"],
+                                                            r.info["exit_site"]) == (s0, s1)
+
+
 # -- version 1: read and migrated -------------------------------------------------------------
 
 def test_the_fixtures_are_version_1_files():
@@ -108,7 +172,7 @@ def test_the_fixtures_are_version_1_files():
         assert header["version"] == 1
 
 
-def test_version_1_model_with_a_graph_loads_and_resaves_as_version_2(tmp_path):
+def test_version_1_model_with_a_graph_loads_and_resaves_as_version_3(tmp_path):
     p = divroute.load(DATA / "model_v1.npz")
     assert p.divergence is get_divergence("hellinger") and p.n_coords == 6
     g = p.graph
@@ -117,9 +181,9 @@ def test_version_1_model_with_a_graph_loads_and_resaves_as_version_2(tmp_path):
     assert g.segment_lengths is None
     np.testing.assert_array_equal(g.D, site_distances(g.divergence, g.coords))
     assert p.check_greedy()["ok"]
-    out = p.save(tmp_path / "v2.npz")
-    header, _ = load_npz(out, "model", (2,))
-    assert header["version"] == 2 and header["divergence"] == "hellinger"
+    out = p.save(tmp_path / "v3.npz")
+    header, _ = load_npz(out, "model", (3,))
+    assert header["version"] == 3 and header["divergence"] == "hellinger"
     q = divroute.load(out)
     np.testing.assert_array_equal(q.coordinates, p.coordinates)
     np.testing.assert_array_equal(q.graph.D, g.D)
@@ -173,9 +237,9 @@ def test_version_1_table_routes_between_sites_and_says_it_has_no_domain(tmp_path
 
 def test_unsupported_versions_name_the_versions_read(small, tmp_path):
     model = small.save(tmp_path / "m.npz")
-    bad = rewrite_header(model, tmp_path / "v3.npz", lambda h: {**h, "version": 3})
-    with pytest.raises(ModelFileError, match=r"version 3 is not supported \(this divroute "
-                                             r"reads 1, 2\)"):
+    bad = rewrite_header(model, tmp_path / "v4.npz", lambda h: {**h, "version": 4})
+    with pytest.raises(ModelFileError, match=r"version 4 is not supported \(this divroute "
+                                             r"reads 1, 2, 3\)"):
         divroute.load(bad)
     table = small.export_table(tmp_path / "t.npz")
     bad = rewrite_header(table, tmp_path / "t3.npz", lambda h: {**h, "version": 3})
@@ -208,7 +272,7 @@ def test_corrupt_table_members_are_refused(small, tmp_path):
 def test_custom_divergence_saves_and_loads(tmp_path, sites):
     p = divroute.build("holes3", vertices=2000, coords=8, divergence=SQH, sites=sites)
     path = p.save(tmp_path / "m.npz")
-    header, _ = load_npz(path, "model", (2,))
+    header, _ = load_npz(path, "model", (schema.MODEL_VERSION,))
     stored = {"function": "test_schema:squared_hellinger", "name": "sqh", "f0": 1.0,
               "fstar0": 1.0}
     assert header["divergence"] == stored

@@ -9,6 +9,11 @@ import math
 import numpy as np
 import pytest
 import shapely
+from _optimum import Optimal as _Optimal
+from _optimum import covering as _covering
+from _optimum import inside as _inside
+from _optimum import loops_domain as _loops_domain
+from _optimum import same_loops as _same_loops
 from shapely.geometry import LineString, Point, Polygon
 
 import divroute
@@ -40,49 +45,6 @@ REL = 1e-9
 def _square_with_holes(*holes, size=(3.0, 3.0)):
     w, h = size
     return divroute.Domain([(0, 0), (w, 0), (w, h), (0, h)], list(holes))
-
-
-def _covering(domain):
-    """The domain grown by 1e-9 of its diameter (the tests' exact segment check)."""
-    poly = domain.to_shapely().buffer(1e-9 * domain.diameter)
-    shapely.prepare(poly)
-    return poly
-
-
-def _inside(poly, P):
-    geom = Point(P[0]) if len(P) < 2 else LineString(P)
-    return bool(poly.covers(geom))
-
-
-def _loops_domain(mesh):
-    L = mesh.loops.loops
-    return divroute.Domain(L[0], list(L[1:]))
-
-
-def _same_loops(planner):
-    D, L = planner.domain.loops, planner.mesh.loops.loops
-    return len(D) == len(L) and all(a.shape == b.shape and np.array_equal(a, b)
-                                    for a, b in zip(D, L))
-
-
-class _Optimal:
-    """The exact shortest path on the loops the navmesh triangulates (the planner's own
-    ``optimal`` where they are the domain's rings)."""
-
-    def __init__(self, planner):
-        self.planner = planner
-        self.same = _same_loops(planner)
-        if not self.same:
-            dom = _loops_domain(planner.mesh)
-            poly = _covering(dom)
-            self.inside = lambda P, Q: shapely.covers(
-                poly, shapely.linestrings(np.stack([P, Q], axis=1)))
-            self.vg = VisibilityGraph(dom, self.inside)
-
-    def __call__(self, a, b):
-        if self.same:
-            return self.planner.route(a, b, method="optimal")
-        return self.vg.route(a, b, self.inside)
 
 
 class _Raw:

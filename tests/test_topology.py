@@ -1,5 +1,6 @@
-"""The mesh topology, derived once: a tiny case by hand, plain references on gallery meshes,
-and the mesh, descent and critical-point code reading it."""
+"""The mesh topology, derived once: a tiny case by hand, plain references on gallery meshes
+(a dictionary of half-edges, and the numpy half-edge sort the counting sorts replaced, bit
+for bit), and the mesh, descent and critical-point code reading it."""
 
 from collections import defaultdict
 
@@ -7,9 +8,69 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from divroute import critical, gallery
+from divroute import ParameterError, critical, gallery
 from divroute.mesh import Mesh, triangulate
-from divroute.topology import Topology, _stable_argsort_int, vertex_graph
+from divroute.navmesh import coarse_triangulation
+from divroute.topology import Topology, vertex_graph
+
+FIELDS = ("edges", "indptr", "indices", "lengths", "boundary_edges", "boundary_owner", "nbr",
+          "vt_ptr", "vt_idx")
+
+
+def reference_topology(V, F):
+    """The derivation the counting sorts replaced: one numpy sort of the 3 t half-edges by
+    undirected edge, scipy's U + U^T for the CSR, and a padded angular sort for the link
+    order (a dictionary of the fields)."""
+    k, t = len(V), len(F)
+    a = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    b = np.concatenate([F[:, 2], F[:, 0], F[:, 1]])
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * np.int64(k) + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    first = np.ones(len(ks), dtype=bool)
+    first[1:] = ks[1:] != ks[:-1]
+    starts = order[first]
+    edges = np.stack([lo[starts], hi[starts]], axis=1)
+    pair = np.flatnonzero(~first[1:])
+    paired = np.zeros(len(ks), dtype=bool)
+    paired[pair] = True
+    paired[pair + 1] = True
+    single = order[~paired]
+    indptr_up = np.concatenate([[0], np.cumsum(np.bincount(edges[:, 0], minlength=k))])
+    U = sp.csr_matrix((np.arange(1, len(edges) + 1, dtype=np.int64), edges[:, 1], indptr_up),
+                      shape=(k, k))
+    A = (U + U.T).tocsr()
+    indptr, indices = A.indptr.astype(np.int64), A.indices.astype(np.int64)
+    lengths = np.linalg.norm(V[edges[:, 0]] - V[edges[:, 1]], axis=1)[A.data - 1]
+    nbr = np.full((t, 3), -1, dtype=np.int64)
+    i1, i2 = order[pair], order[pair + 1]
+    nbr[i1 % t, i1 // t] = i2 % t
+    nbr[i2 % t, i2 // t] = i1 % t
+    once = single[np.argsort((single // t + 1) % 3 * t + single % t)]
+    vt_ptr = np.concatenate([[0], np.cumsum(np.bincount(F.ravel(), minlength=k))])
+    vt_idx = np.argsort(F.ravel(), kind="stable") // 3
+    degree = np.diff(indptr)
+    rows = np.repeat(np.arange(k), degree)
+    d = V[indices] - V[rows]
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    link = np.lexsort((angle, rows))
+    return {"edges": edges, "indptr": indptr, "indices": indices, "lengths": lengths,
+            "boundary_edges": np.stack([a[once], b[once]], axis=1), "boundary_owner": once % t,
+            "nbr": nbr, "vt_ptr": vt_ptr.astype(np.int64), "vt_idx": vt_idx.astype(np.int64),
+            "link_order": (indptr, indices[link], rows[link])}
+
+
+def assert_same_as_reference(V, F):
+    T = Topology.from_triangles(V, F)
+    ref = reference_topology(np.asarray(V, float), np.asarray(F, np.int64))
+    for name in FIELDS:
+        got, want = getattr(T, name), ref[name]
+        assert got.dtype == np.int64 or got.dtype == want.dtype == np.float64, name
+        assert got.shape == want.shape and np.array_equal(got, want), name
+    for got, want in zip(T.link_order, ref["link_order"]):
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+    return T
 
 
 def test_two_triangles_by_hand():
@@ -120,7 +181,41 @@ def test_link_order_of_a_high_degree_vertex():
         np.testing.assert_array_equal(nbr[ptr[v]:ptr[v + 1]], nb[np.argsort(a, kind="stable")])
 
 
-@pytest.mark.parametrize("bound", [7, 1 << 16, 70_000, 5_000_000])
-def test_stable_integer_argsort(bound):
-    x = np.random.default_rng(bound).integers(0, bound, 50_000)
-    np.testing.assert_array_equal(_stable_argsort_int(x, bound), np.argsort(x, kind="stable"))
+def test_bit_for_bit_as_the_numpy_sort(mesh):
+    assert_same_as_reference(mesh.vertices, mesh.triangles)
+
+
+def test_bit_for_bit_on_meshes_of_other_shapes():
+    # A navmesh (every vertex on the boundary, loop order: far from a banded numbering), a
+    # dense mesh renumbered at random, and one with its triangles' corners rotated and some
+    # triangles turned clockwise (its edges still pair up, as undirected ones).
+    nav = coarse_triangulation(gallery.get("holes5"))
+    assert_same_as_reference(nav.vertices, nav.triangles)
+    m = triangulate(gallery.get("office"), 3000)
+    rng = np.random.default_rng(5)
+    perm = rng.permutation(m.n_vertices)
+    inv = np.argsort(perm)
+    F = inv[m.triangles][rng.permutation(len(m.triangles))]
+    assert_same_as_reference(m.vertices[perm], F)
+    F = np.roll(m.triangles, 1, axis=1)
+    F[::7] = F[::7, ::-1]
+    assert_same_as_reference(m.vertices, F)
+    # Unreferenced vertices get empty rows.
+    V = np.concatenate([m.vertices, [[9.0, 9.0], [10.0, 10.0]]])
+    T = assert_same_as_reference(V, m.triangles)
+    assert T.indptr[-1] == T.indptr[-3]
+
+
+def test_empty_and_refused_meshes():
+    T = Topology.from_triangles(np.zeros((3, 2)), np.zeros((0, 3), np.int64))
+    assert T.edges.shape == (0, 2) and T.indptr.tolist() == [0, 0, 0, 0]
+    assert T.nbr.shape == (0, 3) and T.boundary_edges.shape == (0, 2)
+    V = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [-1, -1]], float)
+    with pytest.raises(ParameterError, match="index the 5 vertices"):
+        Topology.from_triangles(V, [[0, 1, 5]])
+    with pytest.raises(ParameterError, match=r"distinct corners, got triangle 1"):
+        Topology.from_triangles(V, [[0, 1, 2], [1, 1, 3]])
+    with pytest.raises(ParameterError, match=r"edge \(1, 2\) in three or more"):
+        Topology.from_triangles(V, [[0, 1, 2], [1, 3, 2], [4, 1, 2]])
+    with pytest.raises(ParameterError, match="shape"):
+        Topology.from_triangles(V, [0, 1, 2])

@@ -262,14 +262,10 @@ def test_a_hole_blocks_and_its_edges_do_not():
 
 # ------------------------------------------------------------------------ graph route legs
 
-def test_graph_route_legs_by_the_walk_and_the_geodesic_fallback():
-    """route_points enters through the nearest of the 16 nearest sites that the walk sees
-    (shapely agrees); a point behind a wall from all 16 joins the nearest site along the
-    mesh's shortest path from its nearest interior corner."""
-    from divroute.query import Query
-    from divroute.routing import make_site_graph, route_points
+def _walled_room_graph():
+    """A room split by a long thin wall; 20 sites just below it, 3 far above."""
+    from divroute.routing import make_site_graph
 
-    # A room split by a long thin wall; 20 sites just below it, 3 far above.
     outer = [[0, 0], [10, 0], [10, 10], [0, 10]]
     wall = [[1, 4.9], [1, 5.1], [9, 5.1], [9, 4.9]]
     p = divroute.build(divroute.Domain(outer, [wall]), vertices=4000, coords=12)
@@ -284,25 +280,76 @@ def test_graph_route_legs_by_the_walk_and_the_geodesic_fallback():
     graph = make_site_graph(mesh, p.domain, Phi, p.divergence, sites,
                             segments_inside=lambda P, Q: segments_inside(mesh, P, Q),
                             coordinates_at=coordinates_at)
-    assert graph.vertices is not None
+    return p, graph, sites
+
+
+ROOM_PAIRS = [((5.0, 1.0), (5.0, 8.0)), ((5.1, 5.4), (3.0, 2.0)), ((0.5, 5.0), (9.5, 9.5))]
+
+
+def test_graph_routes_enter_and_leave_through_the_catchment():
+    """route_points joins each end's triangle corner of largest weight to the site nearest
+    it along the mesh graph (scipy's Dijkstra from every site, independently), along a
+    shortest mesh path; every leg stays inside the meshed domain."""
+    from scipy.sparse.csgraph import dijkstra
+
+    from divroute.query import Query
+    from divroute.routing import route_points
+
+    p, graph, sites = _walled_room_graph()
+    mesh = p.mesh
+    dist = dijkstra(mesh.adjacency, indices=graph.vertices)  # (m, k)
     union = _reference(mesh)
-    fell_back = []
-    for start, goal in [((5.0, 1.0), (5.0, 8.0)), ((5.1, 5.4), (3.0, 2.0)),
-                        ((0.5, 5.0), (9.5, 9.5))]:
-        q = Query.locate(mesh, Phi, start, goal, p.divergence)
+    for start, goal in ROOM_PAIRS:
+        q = Query.locate(mesh, p.coordinates, start, goal, p.divergence)
         r = route_points(graph, mesh, q)
         assert r.reached and r.seconds == 0.0
         np.testing.assert_array_equal(r.points[[0, -1]], [start, goal])
         assert union.covers(shapely.LineString(r.points))
-        for end, key in ((start, "entry_site"), (goal, "exit_site")):
+        for tri, W, key, leg in ((q.start_tri, q.start_weights, "entry_site", r.points),
+                                 (q.goal_tri, q.goal_weights, "exit_site", r.points[::-1])):
+            corner = int(mesh.triangles[tri][np.argmax(W)])
+            s = r.info[key]
+            assert s == int(np.argmin(dist[:, corner]))
+            # The leg: end, corner, mesh vertices to the site's vertex, the site.
+            V = mesh.vertices
+            n = int(np.flatnonzero(np.all(leg == sites[s], axis=1))[0])
+            path = leg[1:n]
+            assert np.array_equal(path[0], V[corner]) or np.array_equal(leg[0], V[corner])
+            assert np.array_equal(path[-1], V[graph.vertices[s]])
+            assert polyline_len(path) == pytest.approx(dist[s, corner], rel=1e-12, abs=1e-12)
+    # The wall's top side: the nearest sites by the mesh are the three above it.
+    q = Query.locate(mesh, p.coordinates, (5.1, 5.4), (3.0, 2.0), p.divergence)
+    assert route_points(graph, mesh, q).info["entry_site"] >= 20
+
+
+def polyline_len(P):
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+
+
+def test_graph_route_legs_by_the_walk_and_the_geodesic_fallback():
+    """Without a catchment, a point enters through the nearest of the 16 nearest sites that
+    the walk sees (shapely agrees); a point behind a wall from all 16 joins the nearest site
+    along the mesh's shortest path from its nearest interior corner."""
+    from divroute.query import Query
+    from divroute.routing import _route_by_sight
+
+    p, graph, sites = _walled_room_graph()
+    mesh, Phi = p.mesh, p.coordinates
+    union = _reference(mesh)
+    fell_back = []
+    for start, goal in ROOM_PAIRS:
+        q = Query.locate(mesh, Phi, start, goal, p.divergence)
+        pts, visited, s0, s1 = _route_by_sight(graph, mesh, q)
+        np.testing.assert_array_equal(pts[[0, -1]], [start, goal])
+        assert union.covers(shapely.LineString(pts))
+        for end, s in ((start, s0), (goal, s1)):
             order = np.argsort(np.linalg.norm(sites - end, axis=1), kind="stable")[:16]
             seen = _covers(union, np.repeat([end], 16, 0), sites[order])
-            s = r.info[key]
             if seen.any():
                 assert s == order[np.argmax(seen)]
             else:  # behind the wall from all 16: the nearest site, by the mesh geodesic
-                fell_back.append((start, key))
-                assert s == order[0] and len(r.points) > len(r.vertices) + 4
+                fell_back.append((start, "entry_site" if end is start else "exit_site"))
+                assert s == order[0] and len(pts) > len(visited) + 4
     assert fell_back == [((5.1, 5.4), "entry_site")]
 
 

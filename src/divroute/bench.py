@@ -71,6 +71,7 @@ def compare_domain(name, k, n, m, pairs, methods, seed=0, full_limit=8 * 2**30,
             continue
         res = row["results"]
         ratio = [r.length / opt[i] for i, r in enumerate(res) if i in opt and r.reached]
+        raw = [r.raw_length / opt[i] for i, r in enumerate(res) if i in opt and r.reached]
         prep = pre.get(method, pre["mesh"])
         if method == "diffusion":
             prep += res[0].info.get("preprocessing_seconds", 0.0)
@@ -86,6 +87,8 @@ def compare_domain(name, k, n, m, pairs, methods, seed=0, full_limit=8 * 2**30,
             "seconds_p95": pct([r.seconds for r in res], 95),
             "ratio_to_optimal_median": pct(ratio, 50),
             "ratio_to_optimal_p95": pct(ratio, 95),
+            "raw_ratio_to_optimal_median": pct(raw, 50),
+            "raw_ratio_to_optimal_p95": pct(raw, 95),
             "preprocessing_s": float(prep),
         }
     out["peers"] = peer_rows(p.domain, starts, goals, opt, **(peer_options or {}))
@@ -117,8 +120,9 @@ def peer_rows(domain, starts, goals, opt, *, pairs: int = 20, budget: float = 1.
 
 
 def comparison_figure(planner, start, goal, methods, path):
-    """Fig. 10: one panel per method, its path in black and the vertices it evaluated in
-    blue (sites for the routing graph), with N, length and time in the title."""
+    """Fig. 10: one panel per method, its taut path in black, its own (raw) path dashed
+    grey, and the vertices it evaluated in blue (sites for the routing graph), with N, the
+    taut (raw) length and the time in the title."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -152,15 +156,23 @@ def comparison_figure(planner, start, goal, methods, path):
         if ev_pts is not None and len(ev_pts):
             ax.scatter(ev_pts[:, 0], ev_pts[:, 1], s=2.0 if method != "graph" else 8.0,
                        c="#4292c6", alpha=0.6, zorder=2, linewidths=0, rasterized=True)
+        if r.raw_points is not r.points:  # the method's own path, dashed, beside the taut one
+            plot_path(r.raw_points, ax, color="#555555", linewidth=0.9, linestyle="--")
         plot_path(r.points, ax, linewidth=1.2)
         plot_points(start, ax, color=SOURCE_COLOR, size=25, zorder=8)
         plot_points(goal, ax, color=TARGET_COLOR, size=25, zorder=8)
-        ax.set_title(f"{method}: N = {r.evaluated:,}, l = {r.length:.2f}, "
+        raw = "" if r.raw_points is r.points else f" (raw {r.raw_length:.2f})"
+        ax.set_title(f"{method}: N = {r.evaluated:,}, l = {r.length:.2f}{raw}, "
                      f"t = {r.seconds * 1e3:.2f} ms", fontsize=9)
     for ax in np.ravel(axes)[len(methods):]:
         ax.set_axis_off()
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
+
+
+def _ratio(row, key):
+    med, p95 = row.get(f"{key}_median"), row.get(f"{key}_p95")
+    return "-" if med is None else f"{med:.3f} ({p95:.3f})"
 
 
 def markdown(result):
@@ -169,20 +181,21 @@ def markdown(result):
            f"Machine: {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}. "
            "Same mesh, same seeded pairs for every method; medians (p95). N: distance "
            "evaluations; harmonic counts the whole potential (k) per query; optimal counts "
-           "visibility-graph nodes settled. Preprocessing includes the build (mesh, factor, "
-           "coordinates) each method needs.", ""]
+           "visibility-graph nodes settled. raw: the method's own path; taut: pulled taut "
+           "in its homotopy class (the default; ms / query includes it). Preprocessing "
+           "includes the build (mesh, factor, coordinates) each method needs.", ""]
     for d in result["domains"]:
         out += [f"## {d['domain']} (k = {d['k']:,}, n = {d['n']}, m = {d['m']} sites, "
                 f"{d['pairs']} pairs)", "",
-                "| method | success | N | length | length / optimal | ms / query | "
-                "preprocessing s |", "|---|---|---|---|---|---|---|"]
+                "| method | success | N | length | raw / optimal | taut / optimal | "
+                "ms / query | preprocessing s |", "|---|---|---|---|---|---|---|---|"]
         for method, r in d["methods"].items():
             if "skipped" in r:
-                out.append(f"| {method} | skipped: {r['skipped']} | | | | | |")
+                out.append(f"| {method} | skipped: {r['skipped']} | | | | | | |")
                 continue
             out.append(f"| {method} | {r['success']:.0%} | {r['N_median']:.0f} "
                        f"({r['N_p95']:.0f}) | {r['length_median']:.3f} | "
-                       f"{r['ratio_to_optimal_median']:.3f} ({r['ratio_to_optimal_p95']:.3f}) | "
+                       f"{_ratio(r, 'raw_ratio_to_optimal')} | {_ratio(r, 'ratio_to_optimal')} | "
                        f"{r['seconds_median'] * 1e3:.3f} ({r['seconds_p95'] * 1e3:.2f}) | "
                        f"{r['preprocessing_s']:.2f} |")
         pe = d.get("peers", {})

@@ -11,6 +11,7 @@ import json
 import math
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 from . import __version__
@@ -494,10 +495,19 @@ def cmd_route(args) -> int:
     if args.output is not None:
         _check_output_dir(args.output)
     pairs = _route_pairs(args)
+    t0 = time.perf_counter()
     planner = load(args.model)
-    paths = [planner.route(s, g, method=args.method, divergence=args.divergence,
-                           taut=not args.raw) for s, g in pairs]
-    ends = [{"start": list(s), "goal": list(g)} for s, g in pairs]
+    load_s = time.perf_counter() - t0
+    paths, setup = [], []
+    for s, g in pairs:
+        t0 = time.perf_counter()
+        paths.append(planner.route(s, g, method=args.method, divergence=args.divergence,
+                                   taut=not args.raw))
+        # The route's own time is its seconds; the rest of the call is the set-up its
+        # first use needs (point locator, topology, the method's engines).
+        setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0))
+    ends = [{"start": list(s), "goal": list(g), "load_seconds": load_s,
+             "setup_seconds": u} for (s, g), u in zip(pairs, setup)]
     if fmt == "json":
         docs = [{**e, **p.to_dict()} for e, p in zip(ends, paths)]
         text = json.dumps(docs[0] if len(docs) == 1 else docs, indent=2)
@@ -510,6 +520,8 @@ def cmd_route(args) -> int:
             f"{p.method} path {i}: length {p.length:.4g} (raw {p.raw_length:.4g}), {p.hops} hops, "
             f"{p.evaluated} evaluated, stuck {p.stuck}, {p.seconds * 1e3:.2f} ms, "
             f"reached {p.reached}" for i, p in enumerate(paths))
+        text += (f"\nmodel loaded in {load_s * 1e3:.0f} ms; set-up on first use (point "
+                 f"locator, topology, the method's engines) {sum(setup) * 1e3:.0f} ms")
     _emit(text, args.output)
     return 0 if all(p.reached for p in paths) else 1
 

@@ -28,7 +28,6 @@ from numpy.typing import NDArray
 from .errors import ResourceLimitError
 from .laplacian import cotangent_laplacian, dirichlet_split
 from .mesh import Mesh
-from .solvers import CholeskyFactor
 
 COORD_FLOOR = 1e-300
 #: Default memory limit of the full Poisson kernel (bytes); change it with ``memory_limit=``.
@@ -63,6 +62,8 @@ class HarmonicSolver:
         self._perm = np.searchsorted(boundary, self.boundary_order)
         self.L_IB = L_IB
         t0 = time.perf_counter()
+        from .solvers import CholeskyFactor  # scipy.sparse.linalg: only where a build needs it
+
         self.factor = CholeskyFactor(L_II, backend=backend)
         self.factor_seconds = time.perf_counter() - t0
         self.solve_seconds = 0.0

@@ -9,7 +9,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
+from ._jit import njit
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
+from .locate import Locator
 from .topology import Topology, vertex_graph
 
 MIN_VERTICES = 100
@@ -142,7 +144,7 @@ class Mesh:
 
     def __getstate__(self) -> dict:
         """The mesh without its caches (topology, point locator, trees): rebuilt on demand,
-        so it pickles small (and matplotlib's triangulation does not pickle at all)."""
+        so it pickles small."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @cached_property
@@ -206,11 +208,13 @@ class Mesh:
         return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
     @cached_property
-    def _trifinder(self):
-        from matplotlib.tri import Triangulation
-
-        tri = Triangulation(self.vertices[:, 0], self.vertices[:, 1], self.triangles)
-        return tri.get_trifinder()
+    def locator(self) -> Locator:
+        """The point locator of the triangles grown by :attr:`tolerance`
+        (:class:`divroute.locate.Locator`: a uniform grid of triangle lists; the lowest-
+        numbered triangle holding a point exactly, else the lowest-numbered one holding it
+        within the tolerance), built on first use in about 35 ms at k = 200k; read-only, so
+        threads share it; left behind when the mesh is pickled."""
+        return Locator.from_triangles(self.vertices, self.triangles, self.tolerance)
 
     @cached_property
     def _boundary_edges(self):
@@ -226,7 +230,7 @@ class Mesh:
         """How far outside its boundary a point may be and still be located: 5 % of the median
         boundary edge, above the 1 % of the spacing by which the meshed boundary may depart
         from the domain's (``SIMPLIFY_FRACTION``)."""
-        _, E, _ = self._boundary_edges
+        E = self.topology.boundary_edges
         lengths = np.linalg.norm(self.vertices[E[:, 0]] - self.vertices[E[:, 1]], axis=1)
         return 0.05 * float(np.median(lengths))
 
@@ -261,11 +265,27 @@ class Mesh:
         bary = self.barycentric(Q, tri)
         return tri, bary
 
+    def locate_checked(self, P: NDArray[np.float64]
+                       ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """:meth:`locate` of a contiguous (N, 2) float64 array of finite points (a route's
+        checked start and goal), with the same results and none of the argument checks:
+        a few microseconds where every point lies in a triangle."""
+        tri = self.locator.find(P)
+        if tri.min(initial=0) < 0:
+            return self.locate(P)
+        return tri, _clipped_weights(self.vertices, self.triangles, tri, P)
+
     def find_triangles(self, points: ArrayLike, snap: float
                        ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """Containing triangles of points (N, 2), without raising: a point outside the mesh
-        but within ``snap`` of its boundary gets the triangle of its nearest boundary edge
-        and is moved onto that edge; a point farther out gets -1.
+        """Containing triangles of points (N, 2), without raising.
+
+        A point in a triangle grown by :attr:`tolerance` gets the triangle :attr:`locator`
+        names (the lowest-numbered one holding it exactly, else the lowest-numbered one
+        holding it within the tolerance: a point on an edge or vertex gets the
+        lowest-numbered triangle around it that its rounded distances put it in) and stays
+        where it is; a point outside them but within ``snap`` of the boundary gets the
+        triangle of its nearest boundary edge and is moved onto that edge; a point farther
+        out gets -1.
 
         Returns
         -------
@@ -273,7 +293,7 @@ class Mesh:
         moved : (N, 2) float64, the points, those snapped moved onto the boundary
         """
         P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        tri = np.asarray(self._trifinder(P[:, 0], P[:, 1]), dtype=np.int64)
+        tri = self.locator.find(P)
         bad = np.flatnonzero(tri < 0)
         Q = P
         if len(bad):
@@ -296,10 +316,12 @@ class Mesh:
     def barycentric(self, points: ArrayLike, tri: ArrayLike) -> NDArray[np.float64]:
         """Barycentric weights of ``points`` in the triangles ``tri`` (clipped to >= 0 and
         renormalised: a point rounded just outside its triangle gets weights on its edge)."""
-        P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        W = barycentric(self.vertices[self.triangles[np.asarray(tri)]], P)
-        W = np.clip(W, 0.0, None)
-        return W / W.sum(axis=1, keepdims=True)
+        P = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        t = np.ascontiguousarray(tri, dtype=np.int64).reshape(-1)
+        if len(t) != len(P) or len(t) and (t.min() < 0 or t.max() >= len(self.triangles)):
+            raise ParameterError(f"barycentric: {len(P)} points need as many triangle "
+                                 f"indices in 0..{len(self.triangles) - 1}")
+        return _clipped_weights(self.vertices, self.triangles, t, P)
 
     def onto_triangle(self, tri: int, point: ArrayLike) -> NDArray[np.float64]:
         """``point`` itself when it lies in triangle ``tri``, else the point of the triangle
@@ -374,6 +396,30 @@ def barycentric(T: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
     l2 = ((b[..., 0] - a[..., 0]) * (P[..., 1] - a[..., 1])
           - (P[..., 0] - a[..., 0]) * (b[..., 1] - a[..., 1])) / det
     return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+@njit
+def _clipped_weights(V, F, tri, P):
+    """:func:`barycentric` of P[i] in triangle tri[i], clipped to >= 0 and renormalised:
+    the same operations in the same order as the numpy formula, so bit for bit."""
+    W = np.empty((len(P), 3))
+    for i in range(len(P)):
+        a, b, c = F[tri[i], 0], F[tri[i], 1], F[tri[i], 2]
+        ax, ay = V[a, 0], V[a, 1]
+        bx, by = V[b, 0], V[b, 1]
+        cx, cy = V[c, 0], V[c, 1]
+        px, py = P[i, 0], P[i, 1]
+        det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+        l1 = ((px - ax) * (cy - ay) - (cx - ax) * (py - ay)) / det
+        l2 = ((bx - ax) * (py - ay) - (px - ax) * (by - ay)) / det
+        w0 = max(1.0 - l1 - l2, 0.0)
+        w1 = max(l1, 0.0)
+        w2 = max(l2, 0.0)
+        s = w0 + w1 + w2
+        W[i, 0] = w0 / s
+        W[i, 1] = w1 / s
+        W[i, 2] = w2 / s
+    return W
 
 
 def barycentric_point(T: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:

@@ -48,14 +48,20 @@ ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 def _write_npz(fh, payload: dict) -> None:
     """An ``.npz`` that `numpy.load` reads, byte-for-byte reproducible: members in the given
-    order, a fixed timestamp and permissions (``numpy.savez`` stamps the current time)."""
+    order, a fixed timestamp and permissions (``numpy.savez`` stamps the current time).
+
+    Floating-point members are stored, the others deflated: reduced coordinates deflate to
+    93 % of their size (a 200k-vertex model's 49 MB to 46 MB) at 0.3 s of inflating on every
+    load, while index arrays deflate to a quarter.  Readers take either member kind."""
     with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, arr in payload.items():
+            arr = np.asanyarray(arr)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            info.compress_type = (zipfile.ZIP_STORED if arr.dtype.kind in "fc"
+                                  else zipfile.ZIP_DEFLATED)
             info.external_attr = 0o644 << 16
             with zf.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
+                np.lib.format.write_array(member, arr, allow_pickle=False)
 
 
 def _umask() -> int:

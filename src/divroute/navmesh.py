@@ -27,10 +27,10 @@ Rules, as built here:
 * Coordinates go to Triangle as they are (its predicates are exact), so the vertices are the
   loops' own floats.
 
-Cost (measured, 2-core machine, k = 200k dense meshes): 0.15 ms for the office (100
-vertices, 108 triangles, at any k; 1.5 ms with the topology, edge lines and location grid
-derived on first use), 5.5 ms for a 100 x 100 square with 1,000 square holes (4,004
-vertices, 6,002 triangles; 14 ms with the rest).
+Cost (measured, shared 2-core machine, k = 200k dense meshes): 0.25 ms for the office (100
+vertices, 108 triangles, at any k; 0.45 ms with the topology, edge lines and point locator
+derived on first use), 6.5 ms for a 100 x 100 square with 1,000 square holes (4,004
+vertices, 6,002 triangles; 8 ms with the rest).
 """
 
 from __future__ import annotations
@@ -42,14 +42,9 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import njit
 from .errors import InvalidDomainError, ParameterError
+from .locate import edge_lines
 from .mesh import SIMPLIFY_FRACTION, BoundaryLoops, Mesh
-
-# Cells of the point-location grid per triangle, and the most bounding-box cells its lists
-# may hold per triangle before the grid is made coarser (long thin triangles).
-_CELLS_PER_TRIANGLE = 1.0
-_MAX_ENTRIES_PER_TRIANGLE = 16
 
 
 class NavMesh(Mesh):
@@ -81,67 +76,25 @@ class NavMesh(Mesh):
     def edge_lines(self) -> NDArray[np.float64]:
         """(t, 3, 3) float64: for the edge opposite each corner, (nx, ny, c) with
         ``nx x + ny y + c`` the signed distance of (x, y) to the edge's line, positive on
-        the triangle's side (the tautening's test that a point stays in a triangle)."""
-        P = self.vertices[self.triangles]
-        a = np.roll(P, -1, axis=1)  # corner i + 1
-        b = np.roll(P, -2, axis=1)  # corner i + 2
-        e = b - a
-        length = np.hypot(e[..., 0], e[..., 1])
-        nx, ny = -e[..., 1] / length, e[..., 0] / length
-        c = -(nx * a[..., 0] + ny * a[..., 1])
-        return np.ascontiguousarray(np.stack([nx, ny, c], axis=-1))
+        the triangle's side (the tautening's test that a point stays in a triangle;
+        :func:`divroute.locate.edge_lines`, whose operations the locator's test repeats)."""
+        return edge_lines(self.vertices, self.triangles)
 
-    @cached_property
+    @property
     def grid(self) -> tuple:
-        """The point-location grid: (x0, y0, 1 / h, nx, ny, ptr, tri) with cell (i, j) the
-        square of side h at (x0 + i h, y0 + j h) and ``tri[ptr[c]:ptr[c + 1]]`` the
-        triangles whose bounding box, grown as the triangle grown by the tolerance is,
-        meets cell c = j nx + i.
-
-        About one cell per triangle, coarser where long thin triangles would fill more than
-        16 cells each on average; built in about 1 ms for 6,000 triangles."""
-        F = self.triangles
-        tol = self.tolerance
-        P = self.vertices[F]
-        # The triangle grown by tol reaches tol / sin(angle / 2) beyond each corner.
-        a = np.roll(P, -1, axis=1) - P
-        b = np.roll(P, -2, axis=1) - P
-        cos = np.einsum("tik,tik->ti", a, b) / (np.linalg.norm(a, axis=2)
-                                                 * np.linalg.norm(b, axis=2))
-        half = np.sqrt(np.clip(0.5 * (1.0 - cos), 1e-300, 1.0))  # sin(angle / 2)
-        grow = (2 * tol / half.min(axis=1))[:, None]
-        bmin, bmax = P.min(axis=1) - grow, P.max(axis=1) + grow
-        lo, hi = bmin.min(axis=0), bmax.max(axis=0)
-        extent = np.maximum(hi - lo, tol)
-        h = float(np.sqrt(extent[0] * extent[1] / (_CELLS_PER_TRIANGLE * len(F))))
-        while True:
-            n = np.ceil(extent / h).astype(np.int64) + 1
-            i0 = np.clip(np.floor((bmin - lo) / h), 0, n - 1).astype(np.int64)
-            i1 = np.clip(np.floor((bmax - lo) / h), 0, n - 1).astype(np.int64)
-            w = i1 - i0 + 1
-            counts = w[:, 0] * w[:, 1]
-            if counts.sum() <= _MAX_ENTRIES_PER_TRIANGLE * len(F):
-                break
-            h *= 2.0
-        # Strategy: one entry per (triangle, cell of its box), cells enumerated row by row
-        # inside each box, then a counting sort by cell.
-        tri = np.repeat(np.arange(len(F), dtype=np.int64), counts)
-        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        j = np.arange(len(tri)) - np.repeat(first, counts)
-        wx = np.repeat(w[:, 0], counts)
-        cell = ((np.repeat(i0[:, 1], counts) + j // wx) * n[0]
-                + np.repeat(i0[:, 0], counts) + j % wx)
-        order = np.argsort(cell, kind="stable")
-        ptr = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=n[0] * n[1]))])
-        return (float(lo[0]), float(lo[1]), 1.0 / h, int(n[0]), int(n[1]),
-                ptr.astype(np.int64), np.ascontiguousarray(tri[order]))
+        """The point-location grid of :attr:`locator`, (x0, y0, inv_h, nx, ny, ptr, tri):
+        cell (i, j) the square of side h = 1 / inv_h at (x0 + i h, y0 + j h) and
+        ``tri[ptr[c]:ptr[c + 1]]`` the triangles whose bounding box, grown as far as the
+        triangle grown by the tolerance reaches, meets cell c = j nx + i
+        (:class:`divroute.locate.Locator`)."""
+        return self.locator.grid
 
     def triangle_at(self, x: float, y: float) -> int:
-        """A triangle holding point (x, y) grown by the tolerance (the lowest-numbered
-        one in its grid cell), or -1 when none does (numba, about 0.3 us)."""
-        x0, y0, inv_h, nx, ny, ptr, tri = self.grid
-        return int(_triangle_at(self.edge_lines, x0, y0, inv_h, nx, ny, ptr, tri,
-                                float(x), float(y), self.tolerance))
+        """The triangle holding point (x, y) by the locator's rule (the lowest-numbered one
+        holding it exactly, else the lowest-numbered one holding it grown by the
+        tolerance, by the distances of :attr:`edge_lines`), or -1 when none does (numba,
+        about 1 us)."""
+        return self.locator.triangle_at(x, y)
 
     @property
     def departure(self) -> float:
@@ -150,25 +103,6 @@ class NavMesh(Mesh):
     def __repr__(self) -> str:
         return (f"NavMesh(vertices={self.n_vertices}, triangles={len(self.triangles)}, "
                 f"holes={len(self.loop_vertices) - 1})")
-
-
-@njit
-def _triangle_at(G, x0, y0, inv_h, nx, ny, ptr, tri, x, y, tol):
-    i = int(math.floor((x - x0) * inv_h))
-    j = int(math.floor((y - y0) * inv_h))
-    if i < 0 or j < 0 or i >= nx or j >= ny:
-        return -1
-    c = j * nx + i
-    for k in range(ptr[c], ptr[c + 1]):
-        t = tri[k]
-        ok = True
-        for e in range(3):
-            if G[t, e, 0] * x + G[t, e, 1] * y + G[t, e, 2] < -tol:
-                ok = False
-                break
-        if ok:
-            return t
-    return -1
 
 
 def coarse_triangulation(source, *, departure: float | None = None) -> NavMesh:

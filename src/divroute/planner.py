@@ -33,7 +33,6 @@ from .mesh import (
     triangulate,
 )
 from .partition import BASES, RULES, Partition, basis_values, make_partition
-from .path import polyline_length
 from .progress import as_progress
 from .query import LazyCache, PerThread, Query, Workspace
 
@@ -508,7 +507,7 @@ class Planner:
         strategy.check(self, div)
         t1 = time.perf_counter()
         strategy.prepare(self, opts, div)
-        nav = self.navmesh() if taut else None
+        nav = self.navmesh()
         prepared = time.perf_counter() - t1
         if prepared > 1e-3:
             self.timings.setdefault(f"prepare_{method}", prepared)
@@ -516,37 +515,43 @@ class Planner:
         q = Query.locate(self.mesh, self.coordinates, start, goal, div)
         result = strategy.solve(self, q, self.workspace(), opts)
         result.method = method
-        if result.reached and not self.path_inside(result.points):
-            result.reached = False
-            result.info["reason"] = "the path leaves the domain"
-        if taut and result.reached:
-            from .taut import taut as pull_taut
-
-            try:
-                P, _ = pull_taut(nav, result.points)
-            except OutsideDomainError as exc:  # the raw path strays past the navmesh's slack
-                P, why = None, str(exc)
-            else:
-                why = "the taut path would leave the domain"
-            # The taut path bends at the simplified loops' reflex vertices, within the mesh's
-            # documented departure from the domain; checked like every path.
-            if P is not None and self.path_inside(P):
-                result.raw_points, result.raw_length = result.points, result.length
-                result.points, result.length = P, polyline_length(P)
-            else:
-                result.info["taut"] = f"not applied: {why}"
+        if result.reached:
+            self._check_and_pull(nav, result, taut)
         result.seconds = time.perf_counter() - t0 - prepared
         return result
 
+    @staticmethod
+    def _check_and_pull(nav, result, taut: bool) -> None:
+        """Check that a route stays inside the domain and pull it taut, in one trace through
+        the navmesh (:mod:`divroute.taut`): a path that leaves the domain by more than the
+        mesh's documented departure from it (1 % of its spacing) is not ``reached``
+        (``info["reason"]``).  The taut path lies in the triangles the route passed, so
+        inside too; it replaces the route's, which stays in ``raw_points``."""
+        from .taut import leaving_segment
+        from .taut import taut as pull_taut
+
+        if taut:
+            try:
+                P, info = pull_taut(nav, result.points)
+            except OutsideDomainError:
+                P = None
+            if P is not None:
+                result.raw_points, result.raw_length = result.points, result.length
+                result.points, result.length = P, info["length"]
+                return
+        elif leaving_segment(nav, result.points) < 0:
+            return
+        result.reached = False
+        result.info["reason"] = "the path leaves the domain"
+
     def _prepare_thread(self) -> None:
         """What every query needs, built on first use: the mesh's point locator and
-        topology, and this thread's workspace and prepared polygons."""
+        topology, and this thread's workspace and prepared polygon."""
         self.workspace()
         self._geometry("exact")
-        self._geometry("mesh")
         m = self.mesh
         m.topology  # noqa: B018 - cached on first use
-        m._trifinder  # noqa: B018
+        m.locator  # noqa: B018
 
     def evaluated_vertices(self, method: str, result) -> NDArray[np.int64] | None:
         """The mesh vertices (sites, for ``"graph"``) whose distance this thread's latest

@@ -64,7 +64,7 @@ class Query:
 
     def _where(self):
         if self._located is None:
-            tri, W = self.mesh.locate(np.stack([self.start, self.goal]))
+            tri, W = self.mesh.locate_checked(np.stack([self.start, self.goal]))
             self._located = (int(tri[0]), int(tri[1]), W[0], W[1])
         return self._located
 

@@ -487,8 +487,12 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         path = mesh_geodesic(mesh, int(vert[a]), int(vert[b]))
         return taut(nav, np.concatenate([points[[a]], mesh.vertices[path], points[[b]]]))[0]
 
-    return build_site_graph(points, C, div, inside=segments_inside, geodesic=geodesic,
-                            vertices=vert, segment_lengths=segment_lengths)
+    from .graphroute import vertex_catchment
+
+    g = build_site_graph(points, C, div, inside=segments_inside, geodesic=geodesic,
+                         vertices=vert, segment_lengths=segment_lengths)
+    g.catchment = vertex_catchment(mesh, vert)
+    return g
 
 
 def entry_site(points, p, segments_inside, *, candidates: int = CANDIDATES) -> int:
@@ -514,13 +518,26 @@ def entry_site(points, p, segments_inside, *, candidates: int = CANDIDATES) -> i
 
 
 def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
-    """Start -> the nearest site that sees it -> greedy route -> the site nearest the goal
-    that sees it -> goal, for query q (:class:`divroute.query.Query`).  Visibility is the mesh
-    walk's (:func:`divroute.walk.segments_inside`, from the point's triangle).  A point that
-    sees no site within its 16 nearest joins the nearest site along the mesh's shortest path
-    from its nearest interior corner.  ``ws`` (a workspace) is accepted for the uniform
-    engine call; greedy routing needs no per-query scratch.  ``seconds`` is left to the
-    caller's clock."""
+    """Start -> its site -> greedy route -> the goal's site -> goal, for query q
+    (:class:`divroute.query.Query`).  A graph whose sites are mesh vertices enters and
+    leaves through its catchment (:mod:`divroute.graphroute`: along mesh edges to the site
+    whose mesh geodesic Voronoi region holds the point's triangle corner), with no
+    visibility test.  Otherwise a point enters through the nearest of its 16 nearest sites
+    that it sees (the mesh walk's :func:`divroute.walk.segments_inside`), or, seeing none,
+    through the nearest site along the mesh's shortest path.  ``ws`` is the thread's
+    workspace (output buffers); ``seconds`` is left to the caller's clock."""
+    from .graphroute import catchment_of, route_through_catchment
+
+    catch = catchment_of(graph, mesh)
+    found = None if catch is None else route_through_catchment(graph, mesh, catch, q, ws)
+    pts, sites, s0, s1 = found if found is not None else _route_by_sight(graph, mesh, q)
+    evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
+    return PathResult(pts, polyline_length(pts), len(sites) - 1, evaluated, 0, 0.0, True,
+                      "graph", sites, info={"entry_site": s0, "exit_site": s1})
+
+
+def _route_by_sight(graph: SiteGraph, mesh, q):
+    """The route of a graph without a catchment: in and out through visible sites."""
     from .walk import segments_inside
 
     legs = []
@@ -550,8 +567,4 @@ def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
     middle = site_path_points(graph, sites)
     pts = np.concatenate([legs[0][:-1], middle, legs[1][::-1][1:]])
     keep = np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]
-    pts = pts[keep]
-    evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
-    return PathResult(pts, polyline_length(pts), len(sites) - 1, evaluated, 0, 0.0, True,
-                      "graph", sites,
-                      info={"entry_site": ends[0], "exit_site": ends[1]})
+    return pts[keep], sites, ends[0], ends[1]

@@ -5,7 +5,7 @@ Both files are ``.npz`` archives of plain arrays (never pickles) plus a JSON ``_
 ``{"kind", "version", ...}``, written atomically and byte-for-byte reproducibly: every member
 is cast to the dtype listed here, so equal content gives equal bytes.
 
-Model file (kind ``"model"``), version 2
+Model file (kind ``"model"``), version 3
 ----------------------------------------
 Header: ``params`` (the build parameters), ``domain_name``, ``partition_rule``,
 ``mesh_info``, ``divroute_version``, ``divergence`` (the planner's divergence, see below) and,
@@ -35,7 +35,12 @@ graph_polylines / _offsets  float64/int64 edge polylines, concatenated
 graph_vertices              int64         (m,) mesh vertex of each site, or (0,)
 graph_segment_lengths       float64       (n,) the segment lengths the graph's distances
                                           weigh "l2" by, or (0,) for equal weights
+graph_catchment_site        int64         (k,) the site each mesh vertex joins, or (0,)
+graph_catchment_parent      int64         (k,) its next vertex towards it (-1 at a site)
 ==========================  ============  =============================================
+
+New in version 3: the graph's catchment (:mod:`divroute.graphroute`), how graph routes
+enter and leave the graph; a version-2 graph gets it computed on its first route.
 
 A divergence is stored as :func:`divroute.divergence.describe` gives it: a built-in's name,
 or ``{"function": "module:qualname", "name", "f0", "fstar0"}`` for a custom f.  Saving
@@ -82,9 +87,9 @@ from .partition import Partition
 from .sitegraph import SiteGraph, site_distances
 
 MODEL_KIND = "model"
-MODEL_VERSION = 2
+MODEL_VERSION = 3
 #: The model file versions this divroute reads (older ones are migrated on read).
-MODEL_VERSIONS = (1, 2)
+MODEL_VERSIONS = (1, 2, 3)
 TABLE_KIND = "routing-table"
 TABLE_VERSION = 2
 TABLE_VERSIONS = (1, 2)
@@ -101,7 +106,8 @@ _GRAPH_MEMBERS = {
     "graph_points": np.float64, "graph_coords": np.float32, "graph_edges": np.int64,
     "graph_augmented": np.bool_, "graph_polylines": np.float64,
     "graph_polyline_offsets": np.int64, "graph_vertices": np.int64,
-    "graph_segment_lengths": np.float64,
+    "graph_segment_lengths": np.float64, "graph_catchment_site": np.int64,
+    "graph_catchment_parent": np.int64,
 }
 _TABLE_MEMBERS = {
     "points": np.float64, "coords": np.float32, "indptr": np.int64, "indices": np.int64,
@@ -112,6 +118,8 @@ _TABLE_MEMBERS = {
 #: Members a version-1 file may lack (added in version 2).
 _NEW_IN_2 = ("graph_segment_lengths", "segment_lengths", "domain_outer", "domain_holes",
              "domain_hole_offsets")
+#: Members a version-1 or -2 model may lack (added in version 3).
+_NEW_IN_3 = ("graph_catchment_site", "graph_catchment_parent")
 
 
 @dataclass
@@ -242,6 +250,9 @@ def save_model(planner, path) -> Path:
     }, _MODEL_MEMBERS)
     g = planner.graph
     if g is not None:
+        from .graphroute import catchment_of
+
+        catch = catchment_of(g, mesh)
         poly, poly_off = pack_list([np.asarray(q) for q in g.polylines])
         arrays.update(_cast({
             "graph_points": g.points, "graph_coords": g.coords, "graph_edges": g.edges,
@@ -251,6 +262,8 @@ def save_model(planner, path) -> Path:
             "graph_vertices": g.vertices if g.vertices is not None else np.zeros(0),
             "graph_segment_lengths": g.segment_lengths if g.segment_lengths is not None
             else np.zeros(0),
+            "graph_catchment_site": catch.site if catch is not None else np.zeros(0),
+            "graph_catchment_parent": catch.parent if catch is not None else np.zeros(0),
         }, _GRAPH_MEMBERS))
         # Build times are a run's, not the model's: leaving them out keeps equal models
         # byte-identical.
@@ -326,7 +339,8 @@ def read_model(path) -> ModelParts:
 
 def _read_graph(a: dict, meta: dict, path, version: int, part: Partition, k: int,
                 model_div: Divergence):
-    require(a, path, [n for n in _GRAPH_MEMBERS if n not in _NEW_IN_2 or version >= 2])
+    require(a, path, [n for n in _GRAPH_MEMBERS if (n not in _NEW_IN_2 or version >= 2)
+                      and (n not in _NEW_IN_3 or version >= 3)])
     desc = meta.get("divergence", "kl" if version == 1 else None)
     if version == 1:
         gdiv = _v1_divergence(desc, path, "routing graph")
@@ -356,15 +370,30 @@ def _read_graph(a: dict, meta: dict, path, version: int, part: Partition, k: int
                                            or not np.all(np.isfinite(seglen) & (seglen > 0)))
                 or not (np.isfinite(C).all() and (C >= 0).all() and (C.sum(axis=1) > 0).all())):
             raise ModelFileError(f"{path}: corrupt routing graph (inconsistent arrays)")
+        catch = _read_catchment(a, path, k, m) if version >= 3 and len(verts) else None
         stats = meta.get("stats", {})
         return SiteGraph(P, C, site_distances(gdiv, C, seglen), E, aug, polylines, gdiv,
                          verts if len(verts) else None,
                          dict(stats) if isinstance(stats, dict) else {},
-                         segment_lengths=seglen)
+                         segment_lengths=seglen, catchment=catch)
     except ModelFileError:
         raise
     except (DivrouteError, ValueError, IndexError, KeyError, TypeError) as exc:
         raise ModelFileError(f"{path}: corrupt routing graph ({exc})") from exc
+
+
+def _read_catchment(a: dict, path, k: int, m: int):
+    """The stored catchment, range-checked (a cycle in a corrupt parent array is caught by
+    the route's step limit, and the route then enters by sight)."""
+    from .graphroute import Catchment
+
+    site = a["graph_catchment_site"].astype(np.int64)
+    parent = a["graph_catchment_parent"].astype(np.int64)
+    if (site.shape != (k,) or parent.shape != (k,) or site.min(initial=-1) < -1
+            or site.max(initial=-1) >= m or parent.min(initial=-1) < -1
+            or parent.max(initial=-1) >= k):
+        raise ModelFileError(f"{path}: corrupt routing graph (inconsistent catchment)")
+    return Catchment(site, parent)
 
 
 # --------------------------------------------------------------------------- tables

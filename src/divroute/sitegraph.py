@@ -107,6 +107,8 @@ class SiteGraph:
     stats : dict of timings and counts
     segment_lengths : (n,) or None, the partition's segment lengths that ``D`` was computed
         with (they weigh ``"l2"``; None: equal weights)
+    catchment : :class:`divroute.graphroute.Catchment` or None, every mesh vertex's site
+        along the mesh graph (how graph routes enter and leave it), made on first use
     """
 
     points: NDArray[np.float64]
@@ -119,6 +121,7 @@ class SiteGraph:
     vertices: NDArray[np.int64] | None = None
     stats: dict = field(default_factory=dict)
     segment_lengths: NDArray[np.float64] | None = None
+    catchment: object | None = None
 
     def __post_init__(self) -> None:
         self._build_csr()

@@ -421,6 +421,34 @@ def taut(nav, points: ArrayLike) -> tuple[NDArray[np.float64], dict]:
     return pts, _info(ids, length, crossings, cancelled, sleeve, slacked)
 
 
+def leaving_segment(nav, points: ArrayLike) -> int:
+    """The first segment of a polyline that leaves the domain, or -1 when it stays inside
+    (numba: the trace of :func:`taut`, with its slack; a few microseconds for a route).
+
+    This is the inside check of every route (:meth:`divroute.planner.Planner.route`): a
+    segment passes when the walk through the coarse triangulation crosses no boundary edge
+    by more than ``nav.departure + nav.tolerance``, the mesh's documented departure from the
+    domain.  A single point is checked to lie in the domain the same way.
+
+    Raises
+    ------
+    ParameterError
+        If ``points`` is not a finite (p, 2) array with p >= 1.
+    """
+    _check_nav(nav)
+    P = _polyline(points)
+    try:
+        t0 = start_triangle(nav, P[0])
+    except OutsideDomainError:
+        return 0
+    if len(P) == 1:
+        return -1
+    T = nav.topology
+    bad = _trace(nav.vertices, nav.triangles, nav.edge_lines, T.nbr, T.vt_ptr, T.vt_idx, P,
+                 t0, nav.tolerance, _slack(nav))[0]
+    return int(bad)
+
+
 def _info(ids, length, crossings, cancelled, sleeve, slacked) -> dict:
     return {"vertices": ids[1:-1], "crossings": crossings, "cancelled": cancelled,
             "sleeve": sleeve, "slack": slacked, "length": length}

@@ -1,0 +1,232 @@
+"""Graph routes between points on the dense mesh: in through the catchment, greedy between
+sites, out through the catchment, in one compiled call.
+
+The *catchment* of a site graph (:class:`Catchment`) gives every mesh vertex the site it
+reaches first along the mesh graph (a multi-source Dijkstra from the sites' mesh vertices,
+:func:`vertex_catchment`; the mesh's geodesic Voronoi regions of the sites) and its next
+vertex on the shortest mesh path there.  A route from point p:
+
+1. p lies in its triangle (point location, :meth:`divroute.mesh.Mesh.locate`; a point in
+   the boundary sliver is located at its nearest boundary point); the leg goes straight to
+   that triangle's corner of largest barycentric weight (inside the triangle, which is
+   convex), then along the mesh edges of the catchment's tree to its site's mesh vertex,
+   then straight to the site (a site given as a point lies in a triangle of that vertex);
+2. greedy routing on the site graph (:func:`divroute.routing.route_sites`; guaranteed to
+   arrive, property (7)), along the stored edge polylines;
+3. out to the goal the same way, reversed.
+
+Every leg is inside the meshed domain by construction: mesh edges and straight segments in
+one triangle.  The legs zig-zag along mesh edges; the route's tautening
+(:mod:`divroute.taut`, the default) pulls them straight.  No shapely and no visibility test
+is in the query: the cost is the greedy loop and the polyline, a few microseconds.
+
+The catchment is built with the graph (0.1-0.2 s at k = 200k) and stored in the model file
+(version 3); a graph read from an older file gets it on its first route.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._jit import njit
+from .errors import NoPathError
+
+
+@dataclass(frozen=True, eq=False)
+class Catchment:
+    """Per mesh vertex: ``site`` (k,) int64, the site it joins (-1 where no site is
+    reachable), and ``parent`` (k,) int64, its next vertex on the shortest mesh path to that
+    site's vertex (-1 at a site's vertex and where unreachable)."""
+
+    site: NDArray[np.int64]
+    parent: NDArray[np.int64]
+
+
+def vertex_catchment(mesh, site_vertices) -> Catchment:
+    """The catchment of sites at mesh vertices ``site_vertices`` (m,): a multi-source
+    Dijkstra on the mesh graph (Euclidean edge lengths).  Where two sites share a vertex,
+    the first one keeps it."""
+    from scipy.sparse.csgraph import dijkstra
+
+    sv = np.asarray(site_vertices, dtype=np.int64)
+    k = mesh.n_vertices
+    first = np.full(k, -1, np.int64)
+    first[sv[::-1]] = np.arange(len(sv))[::-1]  # the first site at each vertex
+    sources = np.unique(sv)
+    _, pred, src = dijkstra(mesh.adjacency, indices=sources, min_only=True,
+                            return_predecessors=True)
+    src = np.asarray(src, np.int64)
+    site = np.where(src >= 0, first[np.maximum(src, 0)], -1)
+    parent = np.asarray(pred, np.int64)
+    parent[parent < 0] = -1
+    return Catchment(site.astype(np.int64), parent)
+
+
+_lock = threading.Lock()
+
+
+def catchment_of(graph, mesh) -> Catchment | None:
+    """The graph's catchment on ``mesh``, computed once (under a lock) when the graph has
+    none yet; None for a graph whose sites carry no mesh vertices."""
+    if graph.catchment is None and graph.vertices is not None:
+        with _lock:
+            if graph.catchment is None:
+                graph.catchment = vertex_catchment(mesh, graph.vertices)
+    return graph.catchment
+
+
+def edge_polylines(graph) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The edge polylines concatenated (N, 2) with offsets (e + 1,), cached on the graph."""
+    flat = graph.__dict__.get("_flat_polylines")
+    if flat is None:
+        sizes = np.array([len(p) for p in graph.polylines], dtype=np.int64)
+        off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        P = (np.ascontiguousarray(np.concatenate(graph.polylines), dtype=np.float64)
+             if len(graph.polylines) else np.zeros((0, 2)))
+        flat = (P, off)
+        graph.__dict__["_flat_polylines"] = flat
+    return flat
+
+
+@njit
+def _leg(V, parent, corner, site_vertex, out, n):
+    """Append the catchment path from ``corner`` to ``site_vertex`` to out[n:]; the new n,
+    or -1 if the tree does not reach it (a corrupt catchment)."""
+    v = corner
+    steps = 0
+    limit = len(parent)
+    while True:
+        out[n, 0] = V[v, 0]
+        out[n, 1] = V[v, 1]
+        n += 1
+        if v == site_vertex:
+            return n
+        v = parent[v]
+        steps += 1
+        if v < 0 or steps > limit:
+            return -1
+
+
+@njit
+def _route(V, F, start, goal, st, sw, gt, gw, csite, cparent, spoints, svert, indptr,
+           indices, edge_index, edges, D, poly, poly_off, sites, out):
+    """The whole route into ``out`` (points) and ``sites``: (points, sites) counts, or
+    (-1, entry, exit) when the catchment or the greedy routing fails."""
+    # Ends: the corner of largest weight, its site.
+    c0 = F[st, np.argmax(sw)]
+    c1 = F[gt, np.argmax(gw)]
+    s0 = csite[c0]
+    s1 = csite[c1]
+    if s0 < 0 or s1 < 0:
+        return -1, s0, s1
+    # Greedy between the sites: always to the neighbour strictly closest to s1.
+    m = len(spoints)
+    ns = 0
+    cur = s0
+    sites[ns] = cur
+    ns += 1
+    while cur != s1:
+        best = -1
+        dbest = D[s1, cur]
+        for p in range(indptr[cur], indptr[cur + 1]):
+            u = indices[p]
+            if D[s1, u] < dbest:
+                dbest = D[s1, u]
+                best = u
+        if best < 0 or ns > m:
+            return -2, s0, s1
+        cur = best
+        sites[ns] = cur
+        ns += 1
+    n = 0
+    out[n, 0] = start[0]
+    out[n, 1] = start[1]
+    n += 1
+    n = _leg(V, cparent, c0, svert[s0], out, n)
+    if n < 0:
+        return -1, s0, s1
+    out[n, 0] = spoints[s0, 0]
+    out[n, 1] = spoints[s0, 1]
+    n += 1
+    for i in range(ns - 1):
+        a = sites[i]
+        b = sites[i + 1]
+        e = -1
+        for p in range(indptr[a], indptr[a + 1]):
+            if indices[p] == b:
+                e = edge_index[p]
+                break
+        lo = poly_off[e]
+        hi = poly_off[e + 1]
+        if edges[e, 0] == a:
+            for j in range(lo + 1, hi):
+                out[n, 0] = poly[j, 0]
+                out[n, 1] = poly[j, 1]
+                n += 1
+        else:
+            for j in range(hi - 2, lo - 1, -1):
+                out[n, 0] = poly[j, 0]
+                out[n, 1] = poly[j, 1]
+                n += 1
+    # The exit leg: the catchment path from the goal's corner, written reversed.
+    a = n
+    n = _leg(V, cparent, c1, svert[s1], out, n)
+    if n < 0:
+        return -1, s0, s1
+    i, j = a, n - 1
+    while i < j:
+        for c in range(2):
+            tmp = out[i, c]
+            out[i, c] = out[j, c]
+            out[j, c] = tmp
+        i += 1
+        j -= 1
+    out[n, 0] = goal[0]
+    out[n, 1] = goal[1]
+    n += 1
+    # Consecutive repeats (a site at its vertex, a point at a corner) are dropped.
+    w = 1
+    for r in range(1, n):
+        if out[r, 0] != out[w - 1, 0] or out[r, 1] != out[w - 1, 1]:
+            out[w, 0] = out[r, 0]
+            out[w, 1] = out[r, 1]
+            w += 1
+    return w, ns, 0
+
+
+def capacity(graph, mesh) -> int:
+    """An upper bound on a route's points: two catchment paths (each at most k vertices),
+    every edge polyline once per hop (at most m hops), and the ends."""
+    _, off = edge_polylines(graph)
+    longest = int(np.diff(off).max(initial=2))
+    return 2 * mesh.n_vertices + graph.m * longest + 8
+
+
+def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
+    """(points, sites, entry site, exit site) of the graph route for query q, or None when
+    the catchment misses an end (see :func:`_route`).
+
+    Raises
+    ------
+    NoPathError
+        If greedy routing is stuck (impossible in a verified graph: a corrupt one)."""
+    poly, off = edge_polylines(graph)
+    buf = ws.cached(("graph-route", id(graph)), lambda: (
+        np.empty((capacity(graph, mesh), 2)), np.empty(graph.m + 1, np.int64))) \
+        if ws is not None else (np.empty((capacity(graph, mesh), 2)),
+                                np.empty(graph.m + 1, np.int64))
+    out, sites = buf
+    n, a, b = _route(mesh.vertices, mesh.triangles, q.start, q.goal, q.start_tri,
+                     q.start_weights, q.goal_tri, q.goal_weights, catch.site, catch.parent,
+                     graph.points, graph.vertices, graph.indptr, graph.indices,
+                     graph.edge_index, graph.edges, graph.D, poly, off, sites, out)
+    if n == -2:
+        raise NoPathError(f"greedy routing is stuck on the way from site {a} to site {b}")
+    if n < 0:
+        return None
+    s = sites[:a].copy()
+    return out[:n].copy(), s, int(s[0]), int(s[-1])
