@@ -159,7 +159,9 @@ def test_descent_evaluated_counts_every_evaluation(monkeypatch):
         monkeypatch.setattr(_Tracer, "value", value)
         monkeypatch.setattr(MeshDescent, "vertex_distance", vd)
         monkeypatch.setattr(MeshDescent, "walk", walk)
-        r = engine.route_descent(q, ws)
+        # The plain twin, whose calls can be counted; the compiled descent gives the same
+        # counts (tests/test_descent_kernel.py).
+        r = engine.route_descent_reference(q, ws)
         monkeypatch.undo()
         # Every gradient/value evaluation, every vertex distance and the walk's own count.
         assert r.evaluated == counts["n"]

@@ -120,7 +120,7 @@ def _as_version_2(src: Path, dst: Path) -> Path:
 def test_version_2_model_gets_the_catchment_on_its_first_graph_route(small, tmp_path):
     v3 = small.save(tmp_path / "m3.npz")
     v2 = _as_version_2(v3, tmp_path / "m2.npz")
-    old, new = divroute.load(v2), divroute.load(v3)
+    old, new = divroute.load(v2, prepare=False), divroute.load(v3, prepare=False)
     assert old.graph.catchment is None and new.graph.catchment is not None
     pts = gallery.points_inside(small.domain, 40, seed=5)
     for a, b in zip(pts[0::2], pts[1::2]):
@@ -676,3 +676,17 @@ def test_a_point_on_a_site_and_the_table_helpers(small):
     with pytest.raises(ParameterError, match="inconsistent points, coordinates, edges"):
         RoutingTable(g.points, g.coords[:-1], g.indptr, g.indices, g.edges, g.polylines,
                      g.divergence)
+
+
+@pytest.mark.parametrize("member", ["vertices", "mesh_loops", "domain_outer"])
+def test_non_finite_geometry_in_a_model_is_refused(small, tmp_path, member):
+    path = small.save(tmp_path / "m.npz")
+
+    def poison(a):
+        a = a.copy()
+        a.flat[1] = np.nan
+        return a
+
+    bad = rewrite_member(path, tmp_path / "bad.npz", member, poison)
+    with pytest.raises(ModelFileError, match=f"{member} holds values that are not finite"):
+        divroute.load(bad)

@@ -787,3 +787,17 @@ def test_trace_twin_and_cancellation_on_a_zigzag(square):
     P, info = _both(nav, zig)
     assert info["crossings"] == 10 and info["cancelled"] == 10 and info["sleeve"] == 0
     assert len(P) == 2
+
+
+@pytest.mark.parametrize("bad, match", [(np.nan, "not finite"), (1e300, "not a valid domain")])
+def test_loops_triangle_cannot_take_are_refused_not_crashed(bad, match):
+    """NaN made Triangle crash the process, and a coordinate of 1e300 raised its bare
+    RuntimeError: both are the loops' InvalidDomainError now."""
+    from divroute.errors import InvalidDomainError
+    from divroute.mesh import BoundaryLoops
+
+    outer = np.array([[0, 0], [3, 0], [3, 3], [0, 3]], float)
+    outer[1, 0] = bad
+    hole = np.array([[1, 1], [1, 2], [2, 2], [2, 1]], float)
+    with pytest.raises(InvalidDomainError, match=match):
+        coarse_triangulation(BoundaryLoops((outer, hole)))

@@ -408,7 +408,7 @@ def model_summary(planner) -> dict:
 def cmd_inspect(args) -> int:
     from .planner import load
 
-    planner = load(args.model)
+    planner = load(args.model, prepare=False)
     info = model_summary(planner)
     if args.at is not None:
         planner.check_inside(args.at)
@@ -496,7 +496,7 @@ def cmd_route(args) -> int:
         _check_output_dir(args.output)
     pairs = _route_pairs(args)
     t0 = time.perf_counter()
-    planner = load(args.model)
+    planner = load(args.model, prepare=False)
     load_s = time.perf_counter() - t0
     paths, setup = [], []
     for s, g in pairs:
@@ -547,7 +547,7 @@ def cmd_plot(args) -> int:
     _check_output_dir(args.output)
     if args.goal is None and not args.graph:
         raise UsageError("plot needs --to X Y (a field and paths) or --graph")
-    planner = load(args.model)
+    planner = load(args.model, prepare=False)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -581,7 +581,7 @@ def cmd_plot(args) -> int:
 def cmd_check(args) -> int:
     from .planner import load
 
-    planner = load(args.model)
+    planner = load(args.model, prepare=False)
     rep = planner.check_greedy()
     if args.json:
         print(json.dumps(rep, indent=2))
@@ -598,7 +598,7 @@ def cmd_export(args) -> int:
     from .planner import load
 
     _check_output_dir(args.output)
-    planner = load(args.model)
+    planner = load(args.model, prepare=False)
     path = planner.export_table(args.output)
     g = planner.graph
     print(f"wrote {path}: {g.m} sites x {g.coords.shape[1]} coords, {len(g.edges)} edges "
@@ -616,7 +616,7 @@ def cmd_scen(args) -> int:
     scenarios = read_scenarios(args.scen)
     suffix = Path(args.map).suffix.lower()
     if suffix == ".npz":
-        planner = load(args.map)
+        planner = load(args.map, prepare=False)
     elif suffix == ".map":
         from .maps.movingai import scenario_domains
 

@@ -20,14 +20,17 @@ Boundary vertices keep their exact basis values, zeros included (see
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .errors import ResourceLimitError
 from .laplacian import cotangent_laplacian, dirichlet_split
 from .mesh import Mesh
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 COORD_FLOOR = 1e-300
 #: Default memory limit of the full Poisson kernel (bytes); change it with ``memory_limit=``.
@@ -98,6 +101,8 @@ class HarmonicSolver:
         -------
         U : (k, r) array; boundary rows equal G, interior rows are discrete harmonic.
         """
+        import scipy.sparse as sp
+
         k = self.mesh.n_vertices
         Gs = (
             sp.csr_matrix(G)[np.argsort(self._perm)]
@@ -149,6 +154,8 @@ def full_poisson_kernel(
     ``np.concatenate(mesh.loop_vertices)[c]``.  Refuses up front, with the estimate, when
     :func:`full_kernel_bytes` exceeds ``memory_limit`` (bytes; None for no limit).
     """
+    import scipy.sparse as sp
+
     need = full_kernel_bytes(solver.mesh, block=block)
     if memory_limit is not None and need > memory_limit:
         k, b = solver.mesh.n_vertices, len(solver.mesh.boundary)

@@ -13,24 +13,52 @@ Greedy walk (``method="mesh"``)
 
 Continuous descent (``method="descent"``)
     Coordinates are linear in each triangle, so ``grad phi_j`` is constant there and
-    ``grad d_f(y, z) = sum_j f'(phi_j(z) / y_j) grad phi_j`` is exact by the chain rule.  The
-    path follows ``-grad d_f`` straight across a triangle to its exit edge (the gradient is
-    re-evaluated at every entry), and is finished with a straight segment once it is in the
-    goal's triangle or a triangle sharing a vertex with it (when that segment stays inside).
-    Special cases, each a documented rule:
+    ``grad d_f(y, z) = sum_j f'(phi_j(z) / y_j) grad phi_j`` is exact by the chain rule.  Along
+    a segment inside a triangle or along an edge the coordinates are affine, so ``d_f`` is
+    convex there and every move is an exact convex line search (bisection of the derivative
+    to 1e-12 of the move's length).  The path is a sequence of states (a point in a
+    triangle, a point on an edge, a vertex) and moves, each a documented rule:
 
-    * *valley along an edge*: when the direction in the next triangle points straight back,
-      the path slides along the shared edge to the vertex downhill;
-    * *domain boundary*: the path never leaves the mesh; a direction pointing out through a
-      boundary edge is projected onto that edge;
-    * *vertices*: leaving a vertex, the path enters the incident triangle whose own descent
-      direction points into it; if none does, it steps along the edge to the lowest neighbour;
-    * *saddles* (multiply-connected domains; the gradient vanishes there): where the descent
-      stalls (the gradient is below 1e-12 of its typical size, or ``d_f`` fails to decrease
-      over a triangle), it takes one greedy step along a mesh edge to the lowest neighbouring
-      vertex, which leaves the saddle's stable curve, and resumes;
-    * as a last resort, after ``max_steps`` or a non-decreasing run, it finishes with the
-      greedy mesh walk; ``stuck`` counts these fallbacks.
+    * *across a triangle*: the path follows ``-grad d_f`` (evaluated where it is) to the exit
+      edge when ``d_f`` still decreases there; within 1e-9 (barycentric) of a corner it is at
+      that vertex, else it enters the triangle beyond when that triangle's own descent
+      direction points into it.  When ``d_f`` stops decreasing inside the triangle, the path
+      stops at the minimum along the ray and turns; a stop within 1e-4 (barycentric) of an
+      edge slides along that edge instead, and after more than six turns in a row the path
+      goes to the least point of the triangle's edges (stalled if none is lower);
+    * *valley along an edge, domain boundary*: when the triangle beyond the exit edge points
+      straight back, or the edge is on the boundary (the path never leaves the mesh), the path
+      slides along the edge downhill: to its end vertex when ``d_f`` decreases all the way,
+      else to the minimum on the edge, where it enters an adjacent triangle whose own
+      direction points into it (stalled if none does);
+    * *vertices*: leaving a vertex, the path enters the steepest of the incident triangles
+      whose own descent direction points into them; if none does, it slides along the
+      steepest descending edge (stalled if none descends);
+    * *stalls* (the saddles of multiply-connected domains, where the gradient vanishes, and
+      the discrete critical points of the piecewise-linear field: a zero or non-finite
+      gradient, or a stall above): a best-first search on ``d_f`` from the corners of the
+      current triangle finds the interior vertex nearest in that order that is strictly lower
+      than ``d_f`` where the path stalled; the path follows the search's mesh edges there and
+      resumes from that vertex (``info["escapes"]``);
+    * *finish*: in the goal's triangle, at one of its corners, or, when the straight segment
+      to the goal stays inside, in a triangle around one of its corners, on an edge ending at
+      one of its corners or at a corner of those triangles, the path ends with that segment;
+    * *last resort*: after ``max_steps`` moves (default ``20 sqrt(t) + 1000``), or at a stall
+      with no lower vertex, it finishes with the greedy mesh walk from the current triangle
+      (with legs through a triangle corner where a straight leg would leave); ``stuck``
+      counts the escapes, this fallback and the walk's own escapes, ``info["fallback"]``
+      names the reason.
+
+    The descent is compiled (numba, the GIL released) for the built-in divergences, which
+    the kernel knows by an integer code (:data:`KERNEL_CODES`); a custom f, a target with a
+    zero coordinate and a missing numba take the plain-Python twin
+    (:meth:`MeshDescent.route_descent_reference`), the tests' reference.  The twins do the
+    same floating-point operations (elementwise, with dot products summed in index order,
+    never a BLAS product, whose rounding depends on the CPU), so they give the same path and
+    counts bit for bit, except where numpy's logarithm and libm's differ in the last bit (the
+    values of KL and reverse KL, reverse KL's coefficients) and in two small BLAS products of
+    the plain twin's helpers (:meth:`divroute.mesh.Mesh.onto_triangle` for a goal located
+    from the boundary sliver, the nearest corner in a leg through a corner).
 
 Whether a straight leg (to or from a query point) "stays inside" is decided by walking it
 through the mesh (:func:`divroute.walk.segment_inside`, the closed meshed domain to 1e-9 of
@@ -41,17 +69,19 @@ own :class:`divroute.query.Workspace`.
 from __future__ import annotations
 
 import heapq
+import math
 import threading
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import njit_dot
-from .divergence import Divergence, affine_transform, affine_weights, naive_distance
+from ._jit import HAVE_NUMBA, njit, njit_dot
+from .divergence import Divergence, _l2_weights, affine_transform, affine_weights, naive_distance
 from .errors import NoPathError
 from .mesh import barycentric_point as _bary
 from .path import PathResult, polyline_length
 from .query import Query, Workspace
+from .walk import _walk as _segment_walk
 from .walk import segment_inside
 
 # --------------------------------------------------------------------------- greedy walk
@@ -240,10 +270,13 @@ class MeshDescent:
     def _init_cache(self) -> None:
         self._transforms: dict[str, tuple] = {}
         self._lock = threading.Lock()
+        self._kernel_arrays: tuple | None = None
 
     def __getstate__(self) -> dict:
-        """Without the transform cache and its lock (rebuilt on demand)."""
-        return {k: v for k, v in self.__dict__.items() if k not in ("_transforms", "_lock")}
+        """Without the transform cache, its lock and the kernel's array tuple (rebuilt on
+        demand)."""
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_transforms", "_lock", "_kernel_arrays")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -347,10 +380,76 @@ class MeshDescent:
         with np.errstate(all="ignore"):
             return div.derivative(np.maximum(phi, 1e-300) / y)
 
+    def _kernel_inputs(self) -> tuple:
+        """The mesh and coordinate arrays of the descent kernel, C-contiguous, made once (two
+        threads making them at once make the same tuple)."""
+        hit = self._kernel_arrays
+        if hit is None:
+            m = self.mesh
+            T = m.topology
+            mesh = (m.vertices, m.triangles, m.barycentric_gradients, T.nbr, T.vt_ptr,
+                    T.vt_idx, T.indptr, T.indices, m.is_boundary)
+            mesh = tuple(np.ascontiguousarray(a) for a in mesh)
+            Phi = np.ascontiguousarray(self.Phi, dtype=np.float64)
+            wl2 = np.ascontiguousarray(_l2_weights(self.segment_lengths, Phi.shape[1]))
+            hit = self._kernel_arrays = (mesh, Phi, wl2)
+        return hit
+
     def route_descent(self, q: Query, ws: Workspace, *, max_steps: int | None = None
                       ) -> PathResult:
         """Continuous gradient descent for query q (rules in the module docstring;
-        ``seconds`` is left to the caller's clock)."""
+        ``seconds`` is left to the caller's clock).
+
+        Compiled (:func:`_trace_kernel`, then :func:`_fallback_kernel` when the trace falls
+        back) for the built-in divergences; a custom f, a target with a zero coordinate or
+        a missing numba take the plain twin :meth:`route_descent_reference`.  Both give the
+        same path, counts and info (see the module docstring for the exceptions, in the last
+        bit of a logarithm or of two helpers' products).  The kernel's scratch is allocated
+        per call; the escapes' searches mark ``ws.seen`` / ``ws.parent`` with new
+        ``ws.epoch`` values, and the fallback walk stamps ``ws`` under this engine's name, as
+        :meth:`walk` does.
+        """
+        div, y = q.divergence, q.target
+        if not (HAVE_NUMBA and div.is_builtin and bool(np.all(y > 0))):
+            return self.route_descent_reference(q, ws, max_steps=max_steps)
+        m = self.mesh
+        max_steps = max_steps or 20 * int(np.sqrt(len(m.triangles))) + 1000
+        mesh, Phi, wl2 = self._kernel_inputs()
+        fld = (Phi, KERNEL_CODES[div.name], np.ascontiguousarray(y, dtype=np.float64), wl2,
+               float(div.f0), float(div.fstar0))
+        goal = np.asarray(q.goal, dtype=np.float64)
+        goal_tri, tol = int(q.goal_tri), float(m.tolerance)
+        P, c, last_tri, reason, ws.epoch = _trace_kernel(
+            mesh, fld, np.asarray(q.start, dtype=np.float64), goal, int(q.start_tri), goal_tri,
+            tol, int(max_steps), ws.seen, ws.parent, ws.epoch)
+        evaluated, escapes, reached = int(c[0]), int(c[3]), bool(c[4])
+        stuck = escapes
+        if not reached:
+            # Last resort: the greedy mesh walk from here (counted as stuck), on the affine
+            # transform (built on first use, as the walk does).
+            T, row = self.transform(div)
+            a, w = affine_weights(div, y, self.segment_lengths)
+            has_row = row is not None
+            walk_field = (T, row if has_row else np.zeros(1), has_row, float(a),
+                          np.ascontiguousarray(w))
+            qid = ws.new_query(self.engine_name)
+            tail, wc, reached, ws.epoch = _fallback_kernel(
+                mesh, walk_field, float(P[-1, 0]), float(P[-1, 1]), int(last_tri), goal,
+                goal_tri, tol, ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
+            evaluated += int(wc[0])
+            stuck += 1 + int(wc[1])
+            P = np.concatenate([P, tail])
+        P = _dedupe(P)
+        return PathResult(P, polyline_length(P), len(P) - 1, evaluated, stuck, 0.0,
+                          bool(reached), "descent",
+                          info={"edge_steps": int(c[1]), "line_searches": int(c[2]),
+                                "escapes": escapes,
+                                "fallback": _REASONS[reason] if stuck > escapes else ""})
+
+    def route_descent_reference(self, q: Query, ws: Workspace, *,
+                                max_steps: int | None = None) -> PathResult:
+        """Plain-Python twin of :meth:`route_descent` (the moves of :class:`_Tracer`), for a
+        custom f and as the tests' reference."""
         div, y = q.divergence, q.target
         start_tri, goal_tri = q.start_tri, q.goal_tri
         tracer = _Tracer(self, div, y)
@@ -439,7 +538,16 @@ class _Tracer:
     States: ``("tri", t, z)`` at point z in triangle t, ``("edge", a, b, z)`` on edge ab,
     ``("vertex", v)``, and ``("stuck", reason)``.  The coordinates are affine along any
     segment inside a triangle or along an edge, so ``d_f`` is convex there and every move
-    is an exact convex line search: ``d_f`` strictly decreases and the trace cannot cycle.
+    is an exact convex line search: ``d_f`` never increases.  A trace can still stall in a
+    two-state cycle at one point, a triangle step onto an edge whose line search enters the
+    triangle again (measured at k = 5000 on 50 seeded pairs: 4 KL and 10 Hellinger routes on
+    the office, 11 Hellinger routes on the spiral, 4 on holes5); ``max_steps`` ends it.
+
+    The products over corners and coordinates are written out elementwise and the dot
+    products over the n coordinates summed in index order (:func:`_ordered_sum`): numpy's
+    BLAS products (``@``) round in an order that depends on the CPU's kernel, and the trace
+    amplifies last-bit differences in its valleys (measured: from 1e-15 to 1e-9 within 50
+    moves), so the compiled twin, which repeats these operations, could not match them.
     """
 
     def __init__(self, engine: MeshDescent, div: Divergence, y) -> None:
@@ -461,13 +569,27 @@ class _Tracer:
         self.evaluated += 1
         return self.e._coefficients(self.div, phi, self.y)
 
+    def slope(self, phi, r) -> float:
+        """``coef(phi) . r``: the derivative of d_f along r at coordinates phi."""
+        return float(_ordered_sum(self.coef(phi) * r))
+
+    def _gradient_rows(self, t):
+        """(2, n): ``G[t].T @ Phi[F[t]]``, the gradients of the coordinates in triangle t."""
+        G = self.G[t]
+        return np.stack([_mix_corners(G[:, 0], self.Phi[self.F[t]]),
+                         _mix_corners(G[:, 1], self.Phi[self.F[t]])])
+
+    def _gradient(self, gphi, c):
+        """(2,) ``gphi @ c``: the gradient of d_f from coefficients c."""
+        return _ordered_sum(gphi * c)
+
     def _search(self, phi0, r, s_max):
         """Minimiser of the convex ``s -> d(phi0 + s r)`` on [0, s_max] (derivative bisection)."""
         self.line_searches += 1
         lo, hi = 0.0, s_max
         for _ in range(48):
             mid = 0.5 * (lo + hi)
-            if self.coef(phi0 + mid * r) @ r < 0:
+            if self.slope(phi0 + mid * r, r) < 0:
                 lo = mid
             else:
                 hi = mid
@@ -478,29 +600,27 @@ class _Tracer:
     def _enters(self, t, z, back_corner):
         """Descent direction of triangle t at z, if it points into t across the edge
         opposite ``back_corner`` (else None)."""
-        Pt = self.Phi[self.F[t]]
-        phi = _bary(self.V[self.F[t]], z) @ Pt
-        g = (self.G[t].T @ Pt) @ self.coef(phi)
-        return g if self.G[t][back_corner] @ (-g) > 0 else None
+        phi = _mix_corners(_bary(self.V[self.F[t]], z), self.Phi[self.F[t]])
+        g = self._gradient(self._gradient_rows(t), self.coef(phi))
+        return g if _dot2(self.G[t][back_corner], -g) > 0 else None
 
     def triangle_step(self, t, z):
         V, F, G = self.V, self.F, self.G
-        Pt = self.Phi[F[t]]
         lam = _bary(V[F[t]], z)
-        phi = lam @ Pt
-        gphi = G[t].T @ Pt
-        g = gphi @ self.coef(phi)
+        phi = _mix_corners(lam, self.Phi[F[t]])
+        gphi = self._gradient_rows(t)
+        g = self._gradient(gphi, self.coef(phi))
         gn = float(np.hypot(g[0], g[1]))
         if not (np.isfinite(gn) and gn > 0):
             return ("stuck", "zero-gradient")
         direction = -g / gn
-        rate = G[t] @ direction
+        rate = np.array([_dot2(G[t][i], direction) for i in range(3)])
         with np.errstate(divide="ignore", invalid="ignore"):
             s_exit = np.where(rate < 0, -lam / rate, np.inf)
         i = int(np.argmin(s_exit))
         s = float(s_exit[i])
-        r = gphi.T @ direction
-        if self.coef(np.maximum(phi + s * r, 0.0)) @ r < 0:
+        r = gphi[0] * direction[0] + gphi[1] * direction[1]
+        if self.slope(np.maximum(phi + s * r, 0.0), r) < 0:
             z_new = z + s * direction
             self.in_triangle = 0
             lam_new = _bary(V[F[t]], z_new)
@@ -525,7 +645,7 @@ class _Tracer:
             # Converging onto an edge (a valley): slide along it instead of zig-zagging.
             a, b = int(F[t][(i + 1) % 3]), int(F[t][(i + 2) % 3])
             e = V[b] - V[a]
-            u = float(np.clip((z_new - V[a]) @ e / (e @ e), 0.0, 1.0))
+            u = float(np.clip(_dot2(z_new - V[a], e) / _dot2(e, e), 0.0, 1.0))
             return ("edge", a, b, V[a] + u * e)
         return ("tri", t, z_new)
 
@@ -562,10 +682,10 @@ class _Tracer:
         self.edge_steps += 1
         e = V[b] - V[a]
         L = float(np.hypot(*e))
-        u = float(np.clip((z - V[a]) @ e / (L * L), 0.0, 1.0))
+        u = float(np.clip(_dot2(z - V[a], e) / (L * L), 0.0, 1.0))
         phi = (1 - u) * self.Phi[a] + u * self.Phi[b]
         r = (self.Phi[b] - self.Phi[a]) / L
-        D = self.coef(phi) @ r
+        D = self.slope(phi, r)
         if D < 0:
             end, s_max, direction = b, (1 - u) * L, e / L
         elif D > 0:
@@ -574,7 +694,7 @@ class _Tracer:
             return ("stuck", "edge-minimum")
         if s_max <= 0:
             return ("vertex", int(end))
-        if self.coef(np.maximum(phi + s_max * r, 0.0)) @ r < 0:
+        if self.slope(np.maximum(phi + s_max * r, 0.0), r) < 0:
             return ("vertex", int(end))
         s_star = self._search(phi, r, s_max)
         z_new = z + s_star * direction
@@ -593,8 +713,7 @@ class _Tracer:
         interior vertex strictly lower than d_f at z; None if there is none."""
         e, F = self.e, self.F
         is_b = e.mesh.is_boundary
-        Pt = self.Phi[F[t]]
-        d0 = self.value(_bary(self.V[F[t]], z) @ Pt)
+        d0 = self.value(_mix_corners(_bary(self.V[F[t]], z), self.Phi[F[t]]))
         heap, parent = [], {}
         for v in F[t]:
             v = int(v)
@@ -627,21 +746,38 @@ class _Tracer:
         c = self.coef(phi)
         best, best_norm = -1, 0.0
         for t in self.vt_idx[self.vt_ptr[v]:self.vt_ptr[v + 1]]:
-            g = (G[t].T @ self.Phi[F[t]]) @ c
+            g = self._gradient(self._gradient_rows(t), c)
             corner = int(np.flatnonzero(F[t] == v)[0])
-            rates = G[t][[(corner + 1) % 3, (corner + 2) % 3]] @ (-g)
+            rates = [_dot2(G[t][(corner + k) % 3], -g) for k in (1, 2)]
             gn = float(np.hypot(g[0], g[1]))
-            if np.all(rates > 0) and gn > best_norm:
+            if rates[0] > 0 and rates[1] > 0 and gn > best_norm:
                 best, best_norm = int(t), gn
         if best >= 0:
             return ("tri", best, self.V[v].copy())
         nb = self.e.neighbours(v)
-        lengths = np.linalg.norm(self.V[nb] - self.V[v], axis=1)
-        D = ((self.Phi[nb] - phi) / lengths[:, None]) @ c
+        d = self.V[nb] - self.V[v]
+        lengths = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        D = _ordered_sum(((self.Phi[nb] - phi) / lengths[:, None]) * c)
         j = int(np.argmin(D))
         if D[j] < 0:
             return ("edge", int(v), int(nb[j]), self.V[v].copy())
         return ("stuck", "vertex-minimum")
+
+
+def _mix_corners(w, P):
+    """``w @ P`` for three weights and rows, summed in corner order."""
+    return w[0] * P[0] + w[1] * P[1] + w[2] * P[2]
+
+
+def _ordered_sum(X):
+    """Sums along the last axis in index order (``np.add.accumulate``'s last column), which
+    a plain loop repeats bit for bit; ``np.sum`` adds pairwise."""
+    return np.add.accumulate(X, axis=-1)[..., -1]
+
+
+def _dot2(a, b) -> float:
+    """``a @ b`` of two 2-vectors, in Python floats (no fused multiply-add)."""
+    return float(a[0]) * float(b[0]) + float(a[1]) * float(b[1])
 
 
 def _corner_opposite(tri, a, b) -> int:
@@ -654,3 +790,686 @@ def _corner_opposite(tri, a, b) -> int:
 def _dedupe(P):
     keep = np.r_[True, np.any(np.abs(np.diff(P, axis=0)) > 0, axis=1)]
     return P[keep]
+
+
+# --------------------------------------------------------------------------- descent kernel
+#
+# The compiled twin of :meth:`MeshDescent.route_descent_reference` (:class:`_Tracer`): the same
+# moves, decisions and counts in the same floating-point operations, so the same bits
+# (elementwise IEEE operations, dot products summed in index order, divergence values in
+# numpy's pairwise order), except where the module docstring says.
+# States are (kind, i, j, x, y): _TRI (triangle i, at (x, y)), _EDGE (on edge ij at (x, y)),
+# _VERTEX (vertex i, at it) and _STUCK (reason i).
+
+_TRI, _EDGE, _VERTEX, _STUCK = 0, 1, 2, 3
+#: The kernel's integer code of each built-in divergence (a custom f takes the plain twin).
+KERNEL_CODES = {"kl": 0, "rkl": 1, "hellinger": 2, "chi2": 3, "l2": 4}
+#: Why a trace ended before the goal, by its code in the kernel (0: it did not).
+_REASONS = ("", "max-steps", "zero-gradient", "triangle-minimum", "edge-minimum",
+            "vertex-minimum")
+# Rows of the kernel's (n,) scratch: the point's coordinates, the search direction, a trial
+# point, coefficients, the two rows of grad phi; the same four for a neighbour's test (written
+# by `enters` only, see `memo`); two work rows of the triangle minimum and the escape.
+_PHI, _R, _TRIAL, _C, _GX, _GY, _NPHI, _NC, _NGX, _NGY, _W1, _W2, _ROWS = range(13)
+# Counters: evaluated, edge steps, line searches, in-triangle turns in a row.
+_EVAL, _EDGES, _SEARCHES, _TURNS = range(4)
+
+
+@njit
+def _floored(x, floor):
+    """``np.maximum(x, floor)`` (NaN stays NaN)."""
+    return x if x >= floor or x != x else floor
+
+
+@njit
+def _argmin3(a0, a1, a2):
+    """``np.argmin`` of three values: the first least, or the first NaN."""
+    if a0 != a0:
+        return 0
+    i, m = 0, a0
+    if a1 != a1:
+        return 1
+    if a1 < m:
+        i, m = 1, a1
+    if a2 != a2:
+        return 2
+    if a2 < m:
+        i = 2
+    return i
+
+
+@njit
+def _block_sum(a, n):
+    """numpy's sum of ``a[:n]``, ``n <= 128``: eight accumulators over blocks of eight, then
+    the rest in order (fewer than 8 values: in order from 0)."""
+    if n < 8:
+        s = 0.0
+        for i in range(n):
+            s += a[i]
+        return s
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    m = n - (n & 7)
+    for i in range(8, m, 8):
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(m, n):
+        s += a[i]
+    return s
+
+
+@njit
+def _long_sum(a, n):
+    """numpy's pairwise sum of ``a[:n]``, ``n > 128``: halves in multiples of 8, summed
+    left + right, down to blocks of at most 128.
+
+    Strategy: the recursion runs on an explicit stack of (start, size, stage) frames, since
+    numba's on-disk cache crashes on recursive functions (measured: a segfault on load)."""
+    lo = np.empty(64, np.int64)
+    size = np.empty(64, np.int64)
+    stage = np.zeros(64, np.int64)  # 0: new, 1: left half pending, 2: right half pending
+    left = np.empty(64)
+    top = 0
+    lo[0], size[0] = 0, n
+    while True:
+        if size[top] > 128 and stage[top] == 0:
+            half = size[top] // 2
+            half -= half % 8
+            stage[top] = 1
+            top += 1
+            lo[top], size[top], stage[top] = lo[top - 1], half, 0
+            continue
+        v = _block_sum(a[lo[top]:], size[top])
+        top -= 1
+        while top >= 0 and stage[top] == 2:
+            v = left[top] + v
+            top -= 1
+        if top < 0:
+            return v
+        left[top], stage[top] = v, 2
+        half = size[top] // 2
+        half -= half % 8
+        top += 1
+        lo[top], size[top], stage[top] = lo[top - 1] + half, size[top - 1] - half, 0
+
+
+@njit
+def _pairwise_sum(a, n):
+    """``np.sum(a[:n])`` bit for bit (numpy's pairwise summation)."""
+    if n <= 128:
+        return _block_sum(a, n)
+    return _long_sum(a, n)
+
+
+@njit
+def _barycentric(V, F, t, zx, zy):
+    """:func:`divroute.mesh.barycentric_point` of (zx, zy) in triangle t, the same
+    operations."""
+    ax, ay = V[F[t, 0], 0], V[F[t, 0], 1]
+    bx, by = V[F[t, 1], 0], V[F[t, 1], 1]
+    cx, cy = V[F[t, 2], 0], V[F[t, 2], 1]
+    det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+    l1 = ((zx - ax) * (cy - ay) - (cx - ax) * (zy - ay)) / det
+    l2 = ((bx - ax) * (zy - ay) - (zx - ax) * (by - ay)) / det
+    return 1.0 - l1 - l2, l1, l2
+
+
+@njit
+def _onto_triangle(V, F, t, px, py):
+    """:meth:`divroute.mesh.Mesh.onto_triangle`."""
+    w0, w1, w2 = _barycentric(V, F, t, px, py)
+    if min(w0, w1, w2) >= 0.0:
+        return px, py
+    w0, w1, w2 = max(w0, 0.0), max(w1, 0.0), max(w2, 0.0)
+    s = w0 + w1 + w2
+    w0, w1, w2 = w0 / s, w1 / s, w2 / s
+    a, b, c = F[t, 0], F[t, 1], F[t, 2]
+    return (w0 * V[a, 0] + w1 * V[b, 0] + w2 * V[c, 0],
+            w0 * V[a, 1] + w1 * V[b, 1] + w2 * V[c, 1])
+
+
+@njit
+def _inside(mesh, t, px, py, qx, qy, tol):
+    """:func:`divroute.walk.segment_inside` of pq from triangle t."""
+    ok, _, _, _ = _segment_walk(mesh[0], mesh[1], mesh[3], mesh[4], mesh[5], t, px, py, qx,
+                                qy, tol, False)
+    return ok
+
+
+@njit
+def _in(values, x):
+    for u in values:
+        if u == x:
+            return True
+    return False
+
+
+@njit
+def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, seen, parent,
+                  epoch):
+    """The continuous descent of :meth:`MeshDescent.route_descent_reference` up to its
+    fallback: (points, counters, last triangle, reason code, epoch).  Counters: evaluated,
+    edge steps, line searches, escapes, reached.
+
+    ``mesh`` is (V, F, barycentric gradients, nbr, vt_ptr, vt_idx, indptr, indices,
+    is_boundary), ``fld`` (Phi, divergence code, target y, l2 weights, f(0), f*(0)); the
+    escapes' best-first searches mark ``seen`` / ``parent`` with epochs after ``epoch``.
+
+    Strategy: every move is an inner function, which numba inlines.  A call to a separate
+    jitted function increments and decrements the reference count of each array it is given
+    (atomic operations): with the moves as module functions taking the array tuples, a route
+    on the office at k = 200k took twice as long (1.7 ms against 0.85 ms median, measured).
+    """
+    V, F, G, nbr, vt_ptr, vt_idx, indptr, indices, is_b = mesh
+    Phi, code, y, wl2, f0, fstar0 = fld
+    n = Phi.shape[1]
+    S = np.empty((_ROWS, n))
+    # The latest `enters` (triangle, z, gradient): a triangle step from that very point takes
+    # its coordinates and gradient from there (the same values, still counted).
+    memo = np.full(5, -1.0)
+    cnt = np.zeros(4, np.int64)
+
+    def dot(a, b):
+        """:func:`_ordered_sum` of ``a * b``, the reference's form of ``a @ b``."""
+        s = a[0] * b[0]
+        for j in range(1, n):
+            s += a[j] * b[j]
+        return s
+
+    def mix(t, l0, l1, l2, out):
+        """``_mix_corners(lam, Phi[F[t]])``: the coordinates at weights lam in triangle t."""
+        a, b, c = F[t, 0], F[t, 1], F[t, 2]
+        for j in range(n):
+            out[j] = l0 * Phi[a, j] + l1 * Phi[b, j] + l2 * Phi[c, j]
+
+    def grad_rows(t, gx, gy):
+        """:meth:`_Tracer._gradient_rows`: the gradients of the coordinates in triangle t."""
+        a, b, c = F[t, 0], F[t, 1], F[t, 2]
+        for j in range(n):
+            gx[j] = G[t, 0, 0] * Phi[a, j] + G[t, 1, 0] * Phi[b, j] + G[t, 2, 0] * Phi[c, j]
+            gy[j] = G[t, 0, 1] * Phi[a, j] + G[t, 1, 1] * Phi[b, j] + G[t, 2, 1] * Phi[c, j]
+
+    def coefficients(phi, out):
+        """:meth:`MeshDescent._coefficients` (not counted here)."""
+        if code == 4:
+            for j in range(n):
+                out[j] = 2.0 * (phi[j] - y[j]) / wl2[j]
+        elif code == 0:
+            for j in range(n):
+                out[j] = -1.0 / (_floored(phi[j], 1e-300) / y[j])
+        elif code == 1:
+            for j in range(n):
+                out[j] = math.log(_floored(phi[j], 1e-300) / y[j]) + 1.0
+        elif code == 2:
+            for j in range(n):
+                out[j] = -1.0 / math.sqrt(_floored(phi[j], 1e-300) / y[j])
+        else:
+            for j in range(n):
+                out[j] = 2.0 * (_floored(phi[j], 1e-300) / y[j])
+
+    def slope(phi, r):
+        """:meth:`_Tracer.slope`: the derivative of d_f along r at phi (one evaluation)."""
+        cnt[_EVAL] += 1
+        coefficients(phi, S[_C])
+        return dot(S[_C], r)
+
+    def value(phi, tmp):
+        """:meth:`_Tracer.value`: ``d_f(y, .)`` at coordinates phi (one evaluation)."""
+        cnt[_EVAL] += 1
+        for j in range(n):
+            if code == 4:
+                e = phi[j] - y[j]
+                tmp[j] = e * e / wl2[j]
+            else:
+                x = _floored(phi[j], 1e-300) / y[j]
+                if code == 0:
+                    f = -math.log(x)
+                elif code == 1:
+                    f = x * math.log(x)
+                elif code == 2:
+                    f = 2.0 * (1.0 - math.sqrt(x))
+                else:
+                    f = x * x - 1.0
+                tmp[j] = y[j] * f
+        return _pairwise_sum(tmp, n)
+
+    def vertex_distance(v, tmp):
+        """:meth:`MeshDescent.vertex_distance` of vertex v: formula (4) with the zero
+        conventions of :mod:`divroute.divergence` (not counted here)."""
+        for j in range(n):
+            yj, zj = y[j], Phi[v, j]
+            if code == 4:
+                e = zj - yj
+                tmp[j] = e * e / wl2[j]
+            elif yj > 0.0 and zj > 0.0:
+                x = zj / yj
+                if code == 0:
+                    tmp[j] = yj * -math.log(x)
+                elif code == 1:
+                    tmp[j] = yj * (x * math.log(x))
+                elif code == 2:
+                    tmp[j] = yj * (2.0 * (1.0 - math.sqrt(x)))
+                else:
+                    tmp[j] = zj * x - yj
+            elif zj == 0.0 and yj > 0.0:
+                tmp[j] = yj * f0 if math.isfinite(f0) else np.inf
+            elif yj == 0.0 and zj > 0.0:
+                tmp[j] = zj * fstar0 if math.isfinite(fstar0) else np.inf
+            else:
+                tmp[j] = 0.0
+        return _pairwise_sum(tmp, n)
+
+    def search(phi0, r, s_max):
+        """:meth:`_Tracer._search`: the minimiser of the convex ``s -> d(phi0 + s r)`` on
+        [0, s_max] by bisection of the derivative."""
+        cnt[_SEARCHES] += 1
+        trial = S[_TRIAL]
+        lo, hi = 0.0, s_max
+        for _ in range(48):
+            mid = 0.5 * (lo + hi)
+            for j in range(n):
+                trial[j] = phi0[j] + mid * r[j]
+            if slope(trial, r) < 0:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-12 * s_max:
+                break
+        return lo
+
+    def opposite(t, a, b):
+        """:func:`_corner_opposite`: the corner of triangle t that is neither a nor b."""
+        for i in range(3):
+            if F[t, i] != a and F[t, i] != b:
+                return i
+        return -1
+
+    def enters(t, zx, zy, back):
+        """:meth:`_Tracer._enters`: whether triangle t's descent direction at z points into
+        t across the edge opposite its corner ``back`` (the gradient kept in ``memo``)."""
+        phi, c, gx, gy = S[_NPHI], S[_NC], S[_NGX], S[_NGY]
+        l0, l1, l2 = _barycentric(V, F, t, zx, zy)
+        mix(t, l0, l1, l2, phi)
+        grad_rows(t, gx, gy)
+        cnt[_EVAL] += 1
+        coefficients(phi, c)
+        g0, g1 = dot(gx, c), dot(gy, c)
+        memo[0], memo[1], memo[2], memo[3], memo[4] = t, zx, zy, g0, g1
+        return G[t, back, 0] * -g0 + G[t, back, 1] * -g1 > 0
+
+    def triangle_minimum(t, phi):
+        """:meth:`_Tracer._triangle_minimum`: slide to the least point of triangle t's
+        edges when it is below d_f at phi, else stuck."""
+        r, trial = S[_R], S[_W1]
+        best_d = value(phi, S[_W2])
+        ba, bb, bx, by = np.int64(-1), np.int64(-1), 0.0, 0.0
+        for i in range(3):
+            a, b = F[t, (i + 1) % 3], F[t, (i + 2) % 3]
+            ex, ey = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1]
+            L = math.hypot(ex, ey)
+            for j in range(n):
+                r[j] = (Phi[b, j] - Phi[a, j]) / L
+            s = search(Phi[a], r, L)
+            for j in range(n):
+                trial[j] = Phi[a, j] + s * r[j]
+            d = value(trial, S[_W2])
+            if d < best_d:
+                w = s / L
+                ba, bb, bx, by, best_d = a, b, V[a, 0] + w * ex, V[a, 1] + w * ey, d
+        cnt[_TURNS] = 0
+        if ba < 0:
+            return _STUCK, np.int64(3), np.int64(-1), 0.0, 0.0
+        return _EDGE, ba, bb, bx, by
+
+    def triangle_step(t, zx, zy):
+        """:meth:`_Tracer.triangle_step` from z in triangle t."""
+        phi, r, trial, c, gx, gy = S[_PHI], S[_R], S[_TRIAL], S[_C], S[_GX], S[_GY]
+        l0, l1, l2 = _barycentric(V, F, t, zx, zy)
+        cnt[_EVAL] += 1
+        if memo[0] == t and memo[1] == zx and memo[2] == zy:
+            # Entered by `enters` at this very point: its coordinates and gradient.
+            phi[:] = S[_NPHI]
+            gx[:] = S[_NGX]
+            gy[:] = S[_NGY]
+            g0, g1 = memo[3], memo[4]
+        else:
+            mix(t, l0, l1, l2, phi)
+            grad_rows(t, gx, gy)
+            coefficients(phi, c)
+            g0, g1 = dot(gx, c), dot(gy, c)
+        gn = math.hypot(g0, g1)
+        if not (math.isfinite(gn) and gn > 0):
+            return _STUCK, np.int64(2), np.int64(-1), zx, zy
+        dx, dy = -g0 / gn, -g1 / gn
+        s0 = s1 = s2 = np.inf
+        rate = G[t, 0, 0] * dx + G[t, 0, 1] * dy
+        if rate < 0:
+            s0 = -l0 / rate
+        rate = G[t, 1, 0] * dx + G[t, 1, 1] * dy
+        if rate < 0:
+            s1 = -l1 / rate
+        rate = G[t, 2, 0] * dx + G[t, 2, 1] * dy
+        if rate < 0:
+            s2 = -l2 / rate
+        i = _argmin3(s0, s1, s2)
+        s = s0 if i == 0 else (s1 if i == 1 else s2)
+        for j in range(n):
+            r[j] = gx[j] * dx + gy[j] * dy
+            trial[j] = _floored(phi[j] + s * r[j], 0.0)
+        if slope(trial, r) < 0:
+            nx, ny = zx + s * dx, zy + s * dy
+            cnt[_TURNS] = 0
+            m0, m1, m2 = _barycentric(V, F, t, nx, ny)
+            for k, m in ((0, m0), (1, m1), (2, m2)):
+                if m > 1 - 1e-9:
+                    v = F[t, k]
+                    return _VERTEX, v, np.int64(-1), V[v, 0], V[v, 1]
+            a, b = F[t, (i + 1) % 3], F[t, (i + 2) % 3]
+            nb = nbr[t, i]
+            if nb >= 0 and enters(nb, nx, ny, opposite(nb, a, b)):
+                return _TRI, nb, np.int64(-1), nx, ny
+            return _EDGE, a, b, nx, ny  # a valley along ab, or the domain's boundary
+        # The minimum along the ray is inside the triangle: stop there, turn, go on.
+        cnt[_TURNS] += 1
+        if cnt[_TURNS] > 6:
+            return triangle_minimum(t, phi)
+        s_star = search(phi, r, s)
+        nx, ny = zx + s_star * dx, zy + s_star * dy
+        m0, m1, m2 = _barycentric(V, F, t, nx, ny)
+        i = _argmin3(m0, m1, m2)
+        if (m0 if i == 0 else (m1 if i == 1 else m2)) < 1e-4:
+            # Converging onto an edge (a valley): slide along it instead of zig-zagging.
+            a, b = F[t, (i + 1) % 3], F[t, (i + 2) % 3]
+            ex, ey = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1]
+            u = ((nx - V[a, 0]) * ex + (ny - V[a, 1]) * ey) / (ex * ex + ey * ey)
+            u = min(max(u, 0.0), 1.0) if u == u else u
+            return _EDGE, a, b, V[a, 0] + u * ex, V[a, 1] + u * ey
+        return _TRI, t, np.int64(-1), nx, ny
+
+    def edge_triangle(a, b, k):
+        """The k-th (in increasing order) triangle holding edge ab, or -1."""
+        for p in range(vt_ptr[a], vt_ptr[a + 1]):
+            t = vt_idx[p]
+            for q in range(vt_ptr[b], vt_ptr[b + 1]):
+                if vt_idx[q] == t:
+                    if k == 0:
+                        return t
+                    k -= 1
+                    break
+        return np.int64(-1)
+
+    def edge_step(a, b, zx, zy):
+        """:meth:`_Tracer.edge_step`: slide along edge ab from z, downhill."""
+        phi, r, trial = S[_PHI], S[_R], S[_TRIAL]
+        cnt[_EDGES] += 1
+        ex, ey = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1]
+        L = math.hypot(ex, ey)
+        u = ((zx - V[a, 0]) * ex + (zy - V[a, 1]) * ey) / (L * L)
+        u = min(max(u, 0.0), 1.0) if u == u else u
+        for j in range(n):
+            phi[j] = (1 - u) * Phi[a, j] + u * Phi[b, j]
+            r[j] = (Phi[b, j] - Phi[a, j]) / L
+        D = slope(phi, r)
+        if D < 0:
+            end, s_max, dx, dy = b, (1 - u) * L, ex / L, ey / L
+        elif D > 0:
+            end, s_max, dx, dy = a, u * L, -ex / L, -ey / L
+            for j in range(n):
+                r[j] = -r[j]
+        else:
+            return _STUCK, np.int64(4), np.int64(-1), zx, zy
+        if s_max <= 0:
+            return _VERTEX, end, np.int64(-1), V[end, 0], V[end, 1]
+        for j in range(n):
+            trial[j] = _floored(phi[j] + s_max * r[j], 0.0)
+        if slope(trial, r) < 0:
+            return _VERTEX, end, np.int64(-1), V[end, 0], V[end, 1]
+        s_star = search(phi, r, s_max)
+        nx, ny = zx + s_star * dx, zy + s_star * dy
+        for k in range(2):
+            t = edge_triangle(a, b, k)
+            if t < 0:
+                break
+            if enters(t, nx, ny, opposite(t, a, b)):
+                return _TRI, t, np.int64(-1), nx, ny
+        return _STUCK, np.int64(4), np.int64(-1), zx, zy
+
+    def vertex_step(v):
+        """:meth:`_Tracer.vertex_step`: leave vertex v into a triangle or along an edge."""
+        c, gx, gy = S[_C], S[_GX], S[_GY]
+        cnt[_EVAL] += 1
+        coefficients(Phi[v], c)
+        best, best_norm = np.int64(-1), 0.0
+        for p in range(vt_ptr[v], vt_ptr[v + 1]):
+            t = vt_idx[p]
+            grad_rows(t, gx, gy)
+            g0, g1 = dot(gx, c), dot(gy, c)
+            corner = 0
+            while F[t, corner] != v:
+                corner += 1
+            i, k = (corner + 1) % 3, (corner + 2) % 3
+            rate_i = G[t, i, 0] * -g0 + G[t, i, 1] * -g1
+            rate_k = G[t, k, 0] * -g0 + G[t, k, 1] * -g1
+            gn = math.hypot(g0, g1)
+            if rate_i > 0 and rate_k > 0 and gn > best_norm:
+                best, best_norm = t, gn
+        if best >= 0:
+            return _TRI, best, np.int64(-1), V[v, 0], V[v, 1]
+        # The steepest edge (np.argmin: the first least, or the first NaN).
+        u_best, d_best = np.int64(-1), 0.0
+        for p in range(indptr[v], indptr[v + 1]):
+            u = indices[p]
+            ex, ey = V[u, 0] - V[v, 0], V[u, 1] - V[v, 1]
+            length = math.sqrt(ex * ex + ey * ey)
+            D = (Phi[u, 0] - Phi[v, 0]) / length * c[0]
+            for j in range(1, n):
+                D += (Phi[u, j] - Phi[v, j]) / length * c[j]
+            if u_best < 0 or D < d_best or (D != D and d_best == d_best):
+                u_best, d_best = u, D
+                if D != D:
+                    break
+        if d_best < 0:
+            return _EDGE, v, u_best, V[v, 0], V[v, 1]
+        return _STUCK, np.int64(5), np.int64(-1), V[v, 0], V[v, 1]
+
+    def escape(zx, zy, t, epoch):
+        """:meth:`_Tracer.escape`: the vertices from triangle t's corners to the first
+        interior vertex, in best-first order on d_f, strictly lower than d_f at z (empty if
+        none); the search marks ``seen`` with ``epoch``."""
+        tmp = S[_W2]
+        l0, l1, l2 = _barycentric(V, F, t, zx, zy)
+        mix(t, l0, l1, l2, S[_W1])
+        d0 = value(S[_W1], tmp)
+        heap = [(0.0, np.int64(0))]
+        heap.pop()
+        for i in range(3):
+            v = F[t, i]
+            seen[v] = epoch
+            parent[v] = -1
+            if not is_b[v]:
+                heapq.heappush(heap, (vertex_distance(v, tmp), v))
+                cnt[_EVAL] += 1
+        while len(heap) > 0:
+            dv, v = heapq.heappop(heap)
+            if dv < d0:
+                size = 1
+                u = v
+                while parent[u] >= 0:
+                    u = parent[u]
+                    size += 1
+                chain = np.empty(size, np.int64)
+                u = v
+                for i in range(size - 1, -1, -1):
+                    chain[i] = u
+                    u = parent[u]
+                return chain
+            for p in range(indptr[v], indptr[v + 1]):
+                u = indices[p]
+                if seen[u] != epoch:
+                    du = vertex_distance(u, tmp)
+                    cnt[_EVAL] += 1
+                    seen[u] = epoch
+                    parent[u] = v
+                    if not is_b[u] and math.isfinite(du):
+                        heapq.heappush(heap, (du, u))
+        return np.zeros(0, np.int64)
+
+    # The goal's triangle, the triangles around its corners, and their corners.
+    ox, oy = _onto_triangle(V, F, goal_tri, goal[0], goal[1])
+    zone = [np.int64(0)]
+    zone.pop()
+    for i in range(3):
+        v = F[goal_tri, i]
+        for p in range(vt_ptr[v], vt_ptr[v + 1]):
+            zone.append(vt_idx[p])
+    ring = [np.int64(0)]
+    ring.pop()
+    for t in zone:
+        for i in range(3):
+            ring.append(F[t, i])
+    corners = F[goal_tri]
+    xs, ys = [start[0]], [start[1]]
+    kind, i1, i2, zx, zy = _TRI, np.int64(start_tri), np.int64(-1), start[0], start[1]
+    reached, reason, last_tri, escapes = False, 1, np.int64(start_tri), 0
+    for _ in range(max_steps):
+        if kind == _TRI:
+            last_tri = i1
+            if i1 == goal_tri or (_in(zone, i1) and _inside(mesh, i1, zx, zy, ox, oy, tol)):
+                reached = True
+                break
+            kind, i1, i2, zx, zy = triangle_step(i1, zx, zy)
+        elif kind == _EDGE:
+            last_tri = edge_triangle(i1, i2, 0)
+            if (_in(corners, i1) or _in(corners, i2)) and _inside(mesh, last_tri, zx, zy,
+                                                                 ox, oy, tol):
+                reached = True
+                break
+            kind, i1, i2, zx, zy = edge_step(i1, i2, zx, zy)
+        else:
+            last_tri = vt_idx[vt_ptr[i1]]
+            if _in(corners, i1) or (_in(ring, i1) and _inside(
+                    mesh, last_tri, V[i1, 0], V[i1, 1], ox, oy, tol)):
+                reached = True
+                break
+            kind, i1, i2, zx, zy = vertex_step(i1)
+        if kind == _STUCK:
+            # A discrete critical point: escape by best-first search to a strictly lower
+            # vertex, then go on.
+            epoch += 1
+            chain = escape(xs[-1], ys[-1], last_tri, epoch)
+            if len(chain) == 0:
+                reason = i1
+                break
+            escapes += 1
+            for v in chain:
+                xs.append(V[v, 0])
+                ys.append(V[v, 1])
+            v = chain[-1]
+            kind, i1, i2, zx, zy = _VERTEX, v, np.int64(-1), V[v, 0], V[v, 1]
+            continue
+        xs.append(zx)
+        ys.append(zy)
+    if reached:
+        reason = 0
+        xs.append(goal[0])
+        ys.append(goal[1])
+    P = np.empty((len(xs), 2))
+    for i in range(len(xs)):
+        P[i, 0] = xs[i]
+        P[i, 1] = ys[i]
+    out = np.array([cnt[_EVAL], cnt[_EDGES], cnt[_SEARCHES], escapes, int(reached)])
+    return P, out, last_tri, reason, epoch
+
+
+@njit
+def _interior_corners(mesh, t, ring):
+    """:meth:`divroute.mesh.Mesh.interior_corners`."""
+    F, indptr, indices, is_b = mesh[1], mesh[6], mesh[7], mesh[8]
+    if not ring:
+        count = 0
+        for i in range(3):
+            if not is_b[F[t, i]]:
+                count += 1
+        if count:
+            out = np.empty(count, np.int64)
+            count = 0
+            for i in range(3):
+                if not is_b[F[t, i]]:
+                    out[count] = F[t, i]
+                    count += 1
+            return out
+    size = 3
+    for i in range(3):
+        size += indptr[F[t, i] + 1] - indptr[F[t, i]]
+    around = np.empty(size, np.int64)
+    around[:3] = F[t]
+    k = 3
+    for i in range(3):
+        for p in range(indptr[F[t, i]], indptr[F[t, i] + 1]):
+            around[k] = indices[p]
+            k += 1
+    around = np.unique(around)
+    inner = around[~is_b[around]]
+    if len(inner):
+        return inner
+    return F[t].copy()
+
+
+@njit
+def _leg_corner(mesh, v, t, px, py, tol):
+    """:meth:`MeshDescent._final_leg`: -1 when the leg from vertex v to the point (in
+    triangle t) is straight, else the corner of t it goes through."""
+    V, F, indptr, indices = mesh[0], mesh[1], mesh[6], mesh[7]
+    ox, oy = _onto_triangle(V, F, t, px, py)
+    if _inside(mesh, t, ox, oy, V[v, 0], V[v, 1], tol):
+        return -1
+    best, best_d = F[t, 0], np.inf
+    found = False
+    for i in range(3):
+        c = F[t, i]
+        linked = c == v
+        for p in range(indptr[v], indptr[v + 1]):
+            if indices[p] == c:
+                linked = True
+        if linked:
+            ex, ey = V[c, 0] - V[v, 0], V[c, 1] - V[v, 1]
+            d = math.sqrt(ex * ex + ey * ey)
+            if not found or d < best_d:
+                best, best_d, found = c, d, True
+    return best
+
+
+@njit
+def _fallback_kernel(mesh, walk_field, zx, zy, last_tri, goal, goal_tri, tol, dist, stamp,
+                     seen, parent, qid, epoch):
+    """The last resort of the descent: the greedy mesh walk from triangle ``last_tri``
+    (where the trace stopped at z) to the goal's, with the legs from z and to the goal:
+    (points, walk counters (evaluated, stuck), reached, epoch)."""
+    V = mesh[0]
+    T, row, has_row, a, w = walk_field
+    starts = _interior_corners(mesh, last_tri, False)
+    goals = _interior_corners(mesh, goal_tri, True)
+    verts, counters, epoch = _walk_kernel(mesh[6], mesh[7], T, row, has_row, a, w, starts,
+                                          goals, dist, stamp, seen, parent, qid, epoch)
+    lead = _leg_corner(mesh, verts[0], last_tri, zx, zy, tol)
+    tail = _leg_corner(mesh, verts[-1], goal_tri, goal[0], goal[1], tol)
+    m = len(verts) + 1 + (lead >= 0) + (tail >= 0)
+    P = np.empty((m, 2))
+    k = 0
+    if lead >= 0:
+        P[k] = V[lead]
+        k += 1
+    for v in verts:
+        P[k] = V[v]
+        k += 1
+    if tail >= 0:
+        P[k] = V[tail]
+        k += 1
+    P[k, 0], P[k, 1] = goal[0], goal[1]
+    return P, counters[:2].copy(), _in(goals, verts[-1]), epoch

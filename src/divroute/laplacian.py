@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 def cotangent_weights(V: ArrayLike, F: ArrayLike) -> NDArray[np.float64]:
@@ -58,6 +62,8 @@ def cotangent_laplacian(V: ArrayLike, F: ArrayLike) -> sp.csr_matrix:
     paper before the Dirichlet rows are replaced.  On a constrained Delaunay triangulation
     every interior edge weight is non-negative.
     """
+    import scipy.sparse as sp
+
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     k = len(V)
@@ -131,6 +137,8 @@ def dirichlet_split(
     The discrete harmonic extension of boundary values ``g`` is ``u_I = -L_II^{-1} L_IB g``,
     which is eq. (6) of the paper with the boundary rows of A replaced by the identity.
     """
+    import scipy.sparse as sp
+
     L = sp.csr_matrix(L)
     k = L.shape[0]
     boundary = np.unique(np.asarray(boundary, dtype=np.int64))

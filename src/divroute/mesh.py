@@ -4,15 +4,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ._jit import njit
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
 from .locate import Locator
 from .topology import Topology, vertex_graph
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 MIN_VERTICES = 100
 MAX_VERTICES = 5_000_000
@@ -173,6 +176,8 @@ class Mesh:
     def adjacency(self) -> sp.csr_matrix:
         """(k, k) symmetric CSR matrix of Euclidean edge lengths (the mesh graph), sharing
         the topology's arrays."""
+        import scipy.sparse as sp
+
         T = self.topology
         k = self.n_vertices
         return sp.csr_matrix((T.lengths, T.indices, T.indptr), shape=(k, k))
@@ -655,6 +660,7 @@ def triangulate(
 
 def _locality_order(k: int, F: NDArray[np.int64]) -> NDArray[np.int64]:
     """A vertex order in which mesh neighbours have nearby indices (reverse Cuthill-McKee)."""
+    import scipy.sparse as sp
     from scipy.sparse.csgraph import reverse_cuthill_mckee
 
     indptr, indices = vertex_graph(k, F)

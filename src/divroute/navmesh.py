@@ -161,13 +161,18 @@ def coarse_triangulation(source, *, departure: float | None = None) -> NavMesh:
         raise InvalidDomainError(f"every loop needs at least 3 vertices, got sizes "
                                  f"{sizes.tolist()}")
     V = np.ascontiguousarray(np.concatenate(rings))
+    if not np.isfinite(V).all():  # Triangle crashes the process on NaN
+        raise InvalidDomainError("the loops hold a coordinate that is not finite")
     n, h = len(V), len(rings) - 1
     start = np.concatenate([[0], np.cumsum(sizes)])
     ring = np.repeat(np.arange(len(rings)), sizes)
     idx = np.arange(n)
     nxt = idx + 1
     nxt[start[1:] - 1] = start[:-1]  # each ring closes on its first vertex
-    result = tr.triangulate({"vertices": V, "segments": np.stack([idx, nxt], axis=1)}, "p")
+    try:
+        result = tr.triangulate({"vertices": V, "segments": np.stack([idx, nxt], axis=1)}, "p")
+    except RuntimeError as exc:  # Triangle's own refusal of degenerate input
+        raise InvalidDomainError(f"the loops are not a valid domain (Triangle: {exc})") from None
     out = np.asarray(result["vertices"], dtype=np.float64)
     if out.shape != V.shape or not np.array_equal(out, V):
         raise InvalidDomainError(

@@ -22,13 +22,16 @@ Segments are numbered loop by loop (outer ring first) and along each loop in ord
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .errors import ParameterError
 from .mesh import BoundaryLoops, point_at_arclength
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 RULES = ("uniform", "edges")
 BASES = ("box", "tent", "gaussian")
@@ -220,6 +223,8 @@ def basis_values(
     -------
     G : (b, n) csr_matrix, rows in the order of ``np.concatenate(loop_vertices)``
     """
+    import scipy.sparse as sp
+
     if basis not in BASES:
         raise ParameterError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
     if width is not None and (isinstance(width, bool) or

@@ -19,7 +19,7 @@ from ._validate import (
 from .coordinates import COORD_FLOOR, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
 from .domain import Domain, thread_copy
-from .errors import OutsideDomainError, ParameterError
+from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
 from .laplacian import negative_cotangent_weights
 from .maps import resolve_domain
 from .mesh import (
@@ -544,6 +544,55 @@ class Planner:
         result.reached = False
         result.info["reason"] = "the path leaves the domain"
 
+    def prepare(self, methods=("mesh", "descent", "graph")) -> float:
+        """Build now what the first route of each of ``methods`` would build: the point
+        locator, the topology and the navmesh, the calling thread's workspace, each method's
+        engines (the walk's float64 transform, the graph's catchment), and the compiled
+        kernels, loaded by one route between two interior mesh vertices per method (its
+        result is dropped).  Methods that cannot run here (no routing graph, a divergence
+        without a transform) are skipped.  Returns the seconds it took, also kept in
+        ``timings["prepare"]``."""
+        import threading
+
+        from .methods.walks import prepare_walk
+
+        t0 = time.perf_counter()
+        # Strategy: the walk's transform (a logarithm of k x n values for KL) runs in numpy,
+        # which releases the GIL, so it is made on a second thread while this one builds the
+        # locator and topology (compiled, GIL released too) and loads compiled code.
+        helper, failed = None, []
+
+        def walk_transform():
+            try:
+                prepare_walk(self, self._divergence)
+            except BaseException as exc:  # noqa: BLE001 - raised again on this thread
+                failed.append(exc)
+
+        if {"mesh", "descent"} & set(methods) and self._divergence.transform is not None:
+            helper = threading.Thread(target=walk_transform, name="divroute-prepare",
+                                      daemon=True)
+            helper.start()
+        try:
+            self._prepare_thread()
+            self.navmesh()
+        finally:
+            if helper is not None:
+                helper.join()
+        if failed:
+            raise failed[0]
+        inner = np.flatnonzero(~self.mesh.is_boundary)
+        if len(inner) >= 2:
+            a, b = self.mesh.vertices[inner[[0, len(inner) // 2]]]
+            for method in methods:
+                if method == "graph" and self.graph is None:
+                    continue
+                try:
+                    self.route(a, b, method=method)
+                except DivrouteError:  # e.g. a custom divergence: nothing to warm
+                    pass
+        self.timings["prepare"] = time.perf_counter() - t0
+        return self.timings["prepare"]
+
     def _prepare_thread(self) -> None:
         """What every query needs, built on first use: the mesh's point locator and
         topology, and this thread's workspace and prepared polygon."""
@@ -662,9 +711,15 @@ class Planner:
         return planner
 
 
-def load(path) -> Planner:
+def load(path, *, prepare: bool = True) -> Planner:
     """Read a model written by :meth:`Planner.save` (any version that
     :data:`divroute.schema.MODEL_VERSIONS` lists; older ones are migrated).
+
+    With ``prepare`` (the default) the planner comes back ready to route: what the first
+    route of the mesh walk, descent and the routing graph would otherwise build is built
+    here (:meth:`Planner.prepare`; about 0.1-0.2 s at k = 200k), so that route is as fast
+    as the next one.  ``prepare=False`` leaves all of it to first use (the command line's
+    ``inspect``, and ``route``, which prepares only its method and reports that apart).
 
     Raises
     ------
@@ -676,7 +731,18 @@ def load(path) -> Planner:
     """
     from . import schema
 
-    return Planner._from_parts(schema.read_model(path))
+    prepare = check_bool(prepare, "prepare")
+    planner = Planner._from_parts(schema.read_model(path))
+    if prepare:
+        # The file's arrays passed their checks; what fails while they are put to use
+        # (inconsistent shapes, loops no triangulation takes) is a corrupt file too.
+        try:
+            planner.prepare()
+        except (DivrouteError, ArithmeticError, IndexError, KeyError, TypeError,
+                ValueError) as exc:
+            raise ModelFileError(f"{path}: corrupt model ({type(exc).__name__} while "
+                                 f"preparing it: {exc})") from exc
+    return planner
 
 
 __all__ = ["build", "load", "Planner", "OutsideDomainError"]

@@ -292,6 +292,10 @@ def read_model(path) -> ModelParts:
             raise ModelFileError(f"{path}: corrupt model header ({key} is not a mapping)")
     require(a, path, list(_MODEL_MEMBERS))
     _real_arrays(a, path, "model")
+    for name in ("vertices", "mesh_loops", "domain_outer", "domain_holes"):
+        if not np.isfinite(a[name]).all():  # Triangle and the walks would crash on them
+            raise ModelFileError(f"{path}: corrupt model ({name} holds values that are not "
+                                 "finite)")
     params = dict(header.get("params", {}))
     if version == 1:
         div = _v1_divergence(params.get("divergence", "kl"), path, "model")

@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ._jit import HAVE_NUMBA, njit
@@ -41,6 +41,9 @@ from .divergence import (
     termwise_distance,
 )
 from .errors import NoPathError, OutsideDomainError, ParameterError
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 SITE_METHODS = ("fps", "random")
 
@@ -142,6 +145,8 @@ class SiteGraph:
 
     def adjacency(self) -> sp.csr_matrix:
         """(m, m) CSR matrix of edge lengths (the polylines' lengths)."""
+        import scipy.sparse as sp
+
         lengths = np.array([_polyline_length(p) for p in self.polylines])
         return sp.csr_matrix((lengths[self.edge_index], self.indices, self.indptr),
                              shape=(self.m, self.m))

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 
 from .._validate import check_bool, check_choice
-from ..baselines.harmonic import VARIANTS
 from . import RouteMethod, register
 
 
@@ -25,6 +24,8 @@ class HarmonicOptions:
     log_space: bool = True
 
     def __post_init__(self):
+        from ..baselines.harmonic import VARIANTS  # scipy.sparse: only where it is used
+
         check_bool(self.log_space, "log_space")
         check_choice(self.variant, "variant", VARIANTS)
 
