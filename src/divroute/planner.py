@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import (
@@ -502,7 +503,10 @@ class Planner:
         ready = time.perf_counter() - t0  # this thread's first query builds its caches
         start = as_point(start, "start")
         goal = as_point(goal, "goal")
-        self.check_inside(np.stack([start, goal]), what=("start", "goal"))
+        ends = np.stack([start, goal])
+        # Finite already (as_point): the polygon test alone, the message from check_inside.
+        if not shapely.contains_xy(self._geometry("exact"), ends[:, 0], ends[:, 1]).all():
+            self.check_inside(ends, what=("start", "goal"))
         div = self._div(divergence)
         strategy.check(self, div)
         t1 = time.perf_counter()
@@ -580,9 +584,16 @@ class Planner:
                 helper.join()
         if failed:
             raise failed[0]
-        inner = np.flatnonzero(~self.mesh.is_boundary)
-        if len(inner) >= 2:
-            a, b = self.mesh.vertices[inner[[0, len(inner) // 2]]]
+        # Two interior vertices a few edges apart: short routes load the kernels.
+        inner = ~self.mesh.is_boundary
+        topo = self.mesh.topology
+        first = np.flatnonzero(inner)[:1]
+        ring = first
+        for _ in range(4):
+            ring = np.unique(np.concatenate([ring] + [topo.neighbours(v) for v in ring]))
+        far = [int(v) for v in ring if inner[v] and v != first[0]] if len(first) else []
+        if far:
+            a, b = self.mesh.vertices[[int(first[0]), far[-1]]]
             for method in methods:
                 if method == "graph" and self.graph is None:
                     continue
