@@ -7,8 +7,8 @@ one planner at k vertices with a routing graph of m sites; the same seeded pairs
 method.  Per method: length / optimal of the raw and of the taut path (median, p95, max),
 how often tautening was not applied, and warm route times (medians; every method is warmed
 by one untimed route first).  The cost of tautening is measured twice: ``taut()`` alone on
-the raw paths, and the route time with ``taut=True`` minus the route time with
-``taut=False`` on the same pairs, interleaved.
+the raw paths, and the median route time with ``taut=True`` minus the median with
+``taut=False`` on the same pairs, interleaved, each going first on every other pair.
 
 Prints markdown and writes ``results/taut.{md,json}`` (``taut_quick`` with ``--quick``).
 
@@ -85,8 +85,14 @@ def domain_rows(name, k, n, m, pairs, folder, seed=0):
         p.route(starts[0], goals[0], method=method, taut=False)
         raw, tight, t_taut, t_raw, cost, skipped, reached = [], [], [], [], [], 0, 0
         for i, (s, g) in enumerate(zip(starts, goals)):
-            r = p.route(s, g, method=method)
-            r0 = p.route(s, g, method=method, taut=False)
+            # Alternate which goes first: the second route of a pair finds the first one's
+            # vertices in the CPU caches.
+            if i % 2 == 0:
+                r = p.route(s, g, method=method)
+                r0 = p.route(s, g, method=method, taut=False)
+            else:
+                r0 = p.route(s, g, method=method, taut=False)
+                r = p.route(s, g, method=method)
             t_taut.append(r.seconds)
             t_raw.append(r0.seconds)
             if not r.reached:
@@ -126,8 +132,9 @@ def markdown(result):
            f"{result['sites']} sites. Same seeded pairs for every method. Ratios: length / "
            "optimal (the exact Euclidean shortest path), median (p95) [max]. Times: warm "
            "medians, each method warmed by one untimed route. taut(): the tautening alone on "
-           "the raw paths; added: route time with taut minus without, same pairs, "
-           "interleaved (it includes the inside check of the taut path).", "",
+           "the raw paths; added: the median route time with taut minus the median without, same "
+           "pairs, interleaved, each first on every other pair (without taut a route still "
+           "traces its path through the navmesh, as the inside check).", "",
            "| domain | holes | k | navmesh triangles | method | raw / optimal | "
            "taut / optimal | at optimum | not applied | taut() us | added us | "
            "ms / route (taut) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
