@@ -147,7 +147,7 @@ def convergence(name, k, ns, sources_count=6, seed=3):
         for n in ns:
             p = divroute.build(name, vertices=k, coords=n)
             hd = [shapely.hausdorff_distance(
-                shapely.LineString(p.route(s, target, method="descent",
+                shapely.LineString(p.route(s, target, method="descent", taut=False,
                                            divergence=div_name).points),
                 shapely.LineString(fp)) for s, fp in zip(sources, full_paths)]
             rows.append({"domain": name, "divergence": div_name, "n": n,
@@ -213,7 +213,8 @@ def markdown(result):
         out += ["", "## Reduced paths converge to the full-coordinate paths (Figs. 2, 3)", "",
                 "Hausdorff distance between the descent path with n reduced coordinates and "
                 "the one with the full Poisson kernel (one coordinate per boundary vertex), "
-                "same sources and target.", "",
+                "same sources and target; raw paths (pulled taut, paths of one homotopy "
+                "class are one path).", "",
                 "| domain | divergence | n | full n | Hausdorff median | max | median / width |",
                 "|---|---|---|---|---|---|---|"]
         for r in result["convergence"]:

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from ._jit import njit
 from .errors import NoPathError
+from .routing import _next_hop
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,13 +131,7 @@ def _route(V, F, start, goal, st, sw, gt, gw, csite, cparent, spoints, svert, in
     sites[ns] = cur
     ns += 1
     while cur != s1:
-        best = -1
-        dbest = D[s1, cur]
-        for p in range(indptr[cur], indptr[cur + 1]):
-            u = indices[p]
-            if D[s1, u] < dbest:
-                dbest = D[s1, u]
-                best = u
+        best = _next_hop(indptr, indices, D, s1, cur)
         if best < 0 or ns > m:
             return -2, s0, s1
         cur = best
