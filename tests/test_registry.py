@@ -258,3 +258,13 @@ def test_plot_raw_draws_the_raw_path_dashed_beside_the_taut_one(planner, tmp_pat
         counts.append(out.read_text().count("stroke-dasharray"))
     capsys.readouterr()
     assert counts[1] > counts[0]
+
+
+def test_path_inside_is_the_routes_own_check(planner):
+    lo, hi = planner.domain.holes[0].min(axis=0), planner.domain.holes[0].max(axis=0)
+    mid = 0.5 * (lo + hi)
+    across = [(lo[0] - 0.05, mid[1]), (hi[0] + 0.05, mid[1])]
+    assert not planner.path_inside(across)
+    r = planner.route(*across, method="mesh")
+    assert r.reached and planner.path_inside(r.points) and planner.path_inside(r.raw_points)
+    assert planner.path_inside([across[0]]) and not planner.path_inside([mid])

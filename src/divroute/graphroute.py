@@ -210,11 +210,15 @@ def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
     NoPathError
         If greedy routing is stuck (impossible in a verified graph: a corrupt one)."""
     poly, off = edge_polylines(graph)
-    buf = ws.cached(("graph-route", id(graph)), lambda: (
-        np.empty((capacity(graph, mesh), 2)), np.empty(graph.m + 1, np.int64))) \
-        if ws is not None else (np.empty((capacity(graph, mesh), 2)),
-                                np.empty(graph.m + 1, np.int64))
-    out, sites = buf
+    size = capacity(graph, mesh)
+
+    def buffers():
+        return np.empty((size, 2)), np.empty(graph.m + 1, np.int64)
+
+    # Keyed by the sizes too: the kernel writes without bounds checks, and a graph built
+    # later may reuse a freed one's id.
+    out, sites = (buffers() if ws is None
+                  else ws.cached(("graph-route", id(graph), size, graph.m), buffers))
     n, a, b = _route(mesh.vertices, mesh.triangles, q.start, q.goal, q.start_tri,
                      q.start_weights, q.goal_tri, q.goal_weights, catch.site, catch.parent,
                      graph.points, graph.vertices, graph.indptr, graph.indices,

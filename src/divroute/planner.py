@@ -27,7 +27,6 @@ from .mesh import (
     GUARD_FRACTION,
     MAX_VERTICES,
     MIN_VERTICES,
-    SIMPLIFY_FRACTION,
     Mesh,
     mesh_spacing,
     simplified_loops,
@@ -36,6 +35,8 @@ from .mesh import (
 from .partition import BASES, RULES, Partition, basis_values, make_partition
 from .progress import as_progress
 from .query import LazyCache, PerThread, Query, Workspace
+from .taut import leaving_segment
+from .taut import taut as pull_taut
 
 MIN_COORDS = 3
 
@@ -361,15 +362,11 @@ class Planner:
 
     def _geometry(self, grow: str):
         """The calling thread's prepared copy of the domain's polygon: ``"exact"``, or grown
-        by 1e-9 of its diameter (``"tight"``: rounding on the boundary counts as inside), or
-        also by the mesh's documented departure from the domain (``"mesh"``: 1 % of the
-        mesh spacing, :data:`divroute.mesh.SIMPLIFY_FRACTION`).  The polygons are made once;
-        each thread prepares a copy of its own (:func:`divroute.domain.thread_copy`)."""
+        by 1e-9 of its diameter (``"tight"``: rounding on the boundary counts as inside).
+        The polygons are made once; each thread prepares a copy of its own
+        (:func:`divroute.domain.thread_copy`)."""
         def make():
-            if grow == "exact":
-                return self.domain.to_shapely()
-            extra = SIMPLIFY_FRACTION * float(self.mesh.info.get("spacing", 0.0))
-            return self.domain.grown(extra if grow == "mesh" else 0.0)
+            return self.domain.to_shapely() if grow == "exact" else self.domain.grown(0.0)
 
         base = self._engines.get(("polygon", grow), make)
         return self.workspace().cached(("geometry", grow), lambda: thread_copy(base))
@@ -444,12 +441,9 @@ class Planner:
     def path_inside(self, points) -> bool:
         """Whether a polyline stays inside the domain, up to the mesh's documented departure
         from it (1 % of the mesh spacing, where the meshed boundary simplifies the domain's)
-        and rounding (1e-9 of the diameter)."""
-        import shapely
-
-        P = np.asarray(points, float).reshape(-1, 2)
-        geom = shapely.points(P[0]) if len(P) < 2 else shapely.linestrings(P)
-        return bool(shapely.covers(self._geometry("mesh"), geom))
+        and rounding: the check every route's path passes, a trace through the navmesh
+        (:func:`divroute.taut.leaving_segment`)."""
+        return leaving_segment(self.navmesh(), points) < 0
 
     def navmesh(self):
         """The coarse triangulation of the mesh's loops (no Steiner points) that paths are
@@ -531,9 +525,6 @@ class Planner:
         mesh's documented departure from it (1 % of its spacing) is not ``reached``
         (``info["reason"]``).  The taut path lies in the triangles the route passed, so
         inside too; it replaces the route's, which stays in ``raw_points``."""
-        from .taut import leaving_segment
-        from .taut import taut as pull_taut
-
         if taut:
             try:
                 P, info = pull_taut(nav, result.points)
@@ -728,9 +719,10 @@ def load(path, *, prepare: bool = True) -> Planner:
 
     With ``prepare`` (the default) the planner comes back ready to route: what the first
     route of the mesh walk, descent and the routing graph would otherwise build is built
-    here (:meth:`Planner.prepare`; about 0.1-0.2 s at k = 200k), so that route is as fast
-    as the next one.  ``prepare=False`` leaves all of it to first use (the command line's
-    ``inspect``, and ``route``, which prepares only its method and reports that apart).
+    here (:meth:`Planner.prepare`; 0.3-0.6 s at k = 200k, measured in fresh processes),
+    so that route is as fast as the next one.  ``prepare=False`` leaves all of it to first
+    use (the command line's ``inspect``, and ``route``, which prepares only its method and
+    reports that apart).
 
     Raises
     ------
