@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -150,3 +152,133 @@ def test_npz_writer_matches_numpy_reader(tmp_path):
         assert got[k].dtype == v.dtype and np.array_equal(got[k], v)
     with zipfile.ZipFile(tmp_path / "x.npz") as z:
         assert {i.date_time for i in z.infolist()} == {modelfile.ZIP_EPOCH}
+
+
+def _data_offsets(path):
+    """Where each member's array data starts in the file (its local header, then numpy's)."""
+    out = {}
+    with zipfile.ZipFile(path) as z, open(path, "rb") as fh:
+        for info in z.infolist():
+            fh.seek(info.header_offset + 26)
+            n, m = np.frombuffer(fh.read(4), "<u2")
+            start = info.header_offset + 30 + int(n) + int(m)
+            fh.seek(start)
+            prefix = fh.read(12)
+            width = 2 if prefix[6] == 1 else 4
+            out[info.filename] = (start + 8 + width
+                                  + int.from_bytes(prefix[8:8 + width], "little"), info)
+    return out
+
+
+ODD_ARRAYS = {
+    "f": np.arange(7.0), "i": np.arange(12, dtype=np.int64).reshape(3, 4),
+    "fortran": np.asfortranarray(np.arange(12.0).reshape(3, 4)),
+    "empty": np.zeros((0, 3), np.int64), "scalar": np.array(2.5),
+    "flags": np.array([1, 0, 1], bool),
+    "f32": np.ones((5, 2), np.float32), "u8": np.arange(3, dtype=np.uint8),
+}
+
+
+def test_npz_members_are_stored_aligned_and_read_in_place(tmp_path):
+    """Every member is stored (no deflate) with its array data at a multiple of ALIGN bytes
+    of the file; the reader hands the arrays out where they lie in the bytes it read:
+    writable, aligned, no copies; numpy reads the same file the same."""
+    path = modelfile.save_npz(tmp_path / "x.npz", "test", 1, {}, ODD_ARRAYS)
+    for name, (offset, info) in _data_offsets(path).items():
+        assert info.compress_type == zipfile.ZIP_STORED, name
+        assert offset % modelfile.ALIGN == 0, name
+    _, got = modelfile.load_npz(path, "test", (1,))
+    ref = np.load(path)
+    for k, v in ODD_ARRAYS.items():
+        assert got[k].dtype == v.dtype and got[k].shape == v.shape and np.array_equal(got[k], v)
+        assert np.array_equal(ref[k], v)
+        assert got[k].flags.writeable and got[k].flags.aligned, k
+        assert got[k].flags.f_contiguous if k == "fortran" else got[k].flags.c_contiguous
+        if v.size:
+            assert got[k].base is not None, k  # a view of the bytes read
+    # The padding follows the offset: every remainder of the local header's end.
+    for offset in range(2 * modelfile.ALIGN):
+        pad = modelfile._alignment_field(offset, 11)
+        assert (offset + 30 + 11 + 20 + len(pad)) % modelfile.ALIGN == 0
+        assert not pad or len(pad) >= 6
+
+
+def _old_style(src, dst, *, first=None):
+    """``src`` as files were written before members were stored and aligned: integers
+    deflated, and (with ``first``, a member put first) every member's data off the grid."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        if first is not None:
+            buf = io.BytesIO()
+            np.save(buf, first)
+            zout.writestr("first.npy", buf.getvalue())
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            arr = np.load(io.BytesIO(data))
+            kind = zipfile.ZIP_STORED if arr.dtype.kind in "fcU" else zipfile.ZIP_DEFLATED
+            zout.writestr(info.filename, data, compress_type=kind)
+    return dst
+
+
+@pytest.mark.parametrize("first", [None, np.zeros(3, np.uint8)], ids=["as-is", "shifted"])
+def test_older_files_deflated_and_unaligned_read_the_same(tmp_path, first):
+    """Deflated members are inflated, and stored ones that lie off the grid are copied
+    (the reader aligns only the largest stored member, by where it puts the bytes)."""
+    path = modelfile.save_npz(tmp_path / "x.npz", "test", 1, {}, ODD_ARRAYS)
+    old = _old_style(path, tmp_path / "old.npz", first=first)
+    members = _data_offsets(old)
+    assert any(info.compress_type == zipfile.ZIP_DEFLATED for _, info in members.values())
+    if first is not None:
+        assert len({off % 8 for off, info in members.values()
+                    if info.compress_type == zipfile.ZIP_STORED}) > 1
+    _, got = modelfile.load_npz(old, "test", (1,))
+    for k, v in ODD_ARRAYS.items():
+        assert got[k].dtype == v.dtype and got[k].shape == v.shape and np.array_equal(got[k], v)
+        assert got[k].flags.writeable and got[k].flags.aligned, k
+    stored = [k for k, v in ODD_ARRAYS.items()
+              if v.size and members[f"{k}.npy"][1].compress_type == zipfile.ZIP_STORED]
+    copied = {k for k in stored if got[k].base is None}
+    assert copied or first is None  # the members off the grid were copied
+
+
+def test_the_model_files_of_the_data_folder_read_as_numpy_reads_them():
+    data = Path(__file__).parent / "data"
+    for name in ("model_v1.npz", "model_v1_nograph.npz", "table_v1.npz"):
+        kind = "routing-table" if name.startswith("table") else "model"
+        _, got = modelfile.load_npz(data / name, kind, (1,))
+        ref = np.load(data / name)
+        for k, v in got.items():
+            assert v.dtype == ref[k].dtype and np.array_equal(v, ref[k]), (name, k)
+            assert v.flags.writeable and v.flags.aligned
+
+
+@pytest.mark.parametrize("damage", ["crc", "crc-large", "name", "magic", "claim", "deflate"])
+def test_damaged_members_are_refused(tmp_path, damage):
+    size = 300_000 if damage == "crc-large" else 100  # 2.4 MB: its CRC comes as it is read
+    path = modelfile.save_npz(tmp_path / "x.npz", "test", 1, {}, {"a": np.arange(size * 1.0),
+                                                                  "b": np.arange(size)})
+    if damage == "deflate":
+        path = _old_style(path, tmp_path / "old.npz")
+    raw = bytearray(path.read_bytes())
+    offset, info = _data_offsets(path)["a.npy"]
+    if damage.startswith("crc"):
+        raw[offset + 8 * size - 9] ^= 0x40
+        match = "Bad CRC-32"
+    elif damage == "deflate":
+        _, info = _data_offsets(path)["b.npy"]
+        start = info.header_offset + 30 + len("b.npy")
+        raw[start + info.compress_size // 2] ^= 0xFF
+        match = "corrupt"
+    elif damage == "name":
+        start = info.header_offset + 30
+        raw[start:start + 1] = b"b"
+        match = "File name in directory"
+    elif damage == "magic":
+        raw[info.header_offset:info.header_offset + 4] = b"PK\x05\x06"
+        match = "Bad magic number"
+    else:  # a central directory claiming more bytes than the archive holds
+        raw = raw[:offset + 100] + raw[offset + 800:]
+        match = "unreadable or truncated"
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(ModelFileError, match=match):
+        modelfile.load_npz(bad, "test", (1,))

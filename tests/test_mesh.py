@@ -4,7 +4,16 @@ from scipy.spatial import cKDTree
 
 from divroute import gallery
 from divroute.errors import OutsideDomainError, ParameterError
-from divroute.mesh import mesh_spacing, point_at_arclength, simplified_loops, triangulate
+from divroute.mesh import (
+    Mesh,
+    barycentric_gradients_plain,
+    cached_per_mesh,
+    load_kernels,
+    mesh_spacing,
+    point_at_arclength,
+    simplified_loops,
+    triangulate,
+)
 from divroute.partition import make_partition
 
 
@@ -159,3 +168,66 @@ def test_find_triangles_never_raises_and_pickle_drops_caches():
     assert set(copy.__dict__) == {"vertices", "triangles", "loop_vertices", "loop_arclength",
                                   "loops", "info"}
     np.testing.assert_array_equal(copy.locate(V[:3])[0], m.locate(V[:3])[0])
+
+
+@pytest.mark.parametrize("name", ["holes5", "office"])
+def test_barycentric_gradients_are_their_plain_twin(name):
+    """The compiled gradients, bit for bit the numpy formula (no fastmath), and a gradient's
+    dot product with the edges out of its corner is -1 and 0 (barycentric coordinates)."""
+    m = triangulate(gallery.get(name), 3000)
+    G = m.barycentric_gradients
+    want = barycentric_gradients_plain(m.vertices, m.triangles)
+    assert G.shape == (len(m.triangles), 3, 2) and G.dtype == np.float64
+    assert G.tobytes() == want.tobytes()
+    P = m.vertices[m.triangles]
+    for i in range(3):
+        to_next = P[:, (i + 1) % 3] - P[:, i]
+        np.testing.assert_allclose(np.einsum("ij,ij->i", G[:, i], to_next), -1.0, atol=1e-9)
+        np.testing.assert_allclose(np.einsum("ij,ij->i", G[:, (i + 1) % 3],
+                                             P[:, (i + 2) % 3] - P[:, i]), 0.0, atol=1e-9)
+    assert m.barycentric_gradients is G
+
+
+def test_load_kernels_leaves_no_mesh_behind():
+    load_kernels()  # the kernels the topology, locator and gradients run: loaded or compiled
+    load_kernels()
+
+
+class _Slow:
+    """Instances whose cached value waits for an event (for the lock test)."""
+
+    calls = 0
+
+    def __init__(self, gate):
+        self.gate = gate
+
+    @cached_per_mesh
+    def value(self):
+        """The value."""
+        type(self).calls += 1
+        self.gate.wait(30)
+        return id(self)
+
+
+def test_cached_properties_of_one_mesh_do_not_wait_for_another_meshs():
+    """functools.cached_property in Python 3.11 holds one lock for every instance: a thread
+    deriving one mesh's topology made the navmesh's wait.  One lock per instance: another
+    instance goes on, two first uses of one instance derive it once."""
+    import threading
+
+    blocked, free = threading.Event(), threading.Event()
+    free.set()
+    slow, fast = _Slow(blocked), _Slow(free)
+    got = []
+    threads = [threading.Thread(target=lambda: got.append(slow.value)) for _ in range(2)]
+    for t in threads:
+        t.start()
+    other = threading.Thread(target=lambda: got.append(fast.value))
+    other.start()
+    other.join(5)
+    assert not other.is_alive() and got == [id(fast)]  # it did not wait for the other one
+    blocked.set()
+    for t in threads:
+        t.join()
+    assert got == [id(fast), id(slow), id(slow)] and _Slow.calls == 2  # once each
+    assert _Slow.value.__doc__ == "The value." and isinstance(Mesh.topology, cached_per_mesh)

@@ -79,6 +79,60 @@ def test_save_load_round_trip_bit_for_bit(disk_planner, tmp_path):
     assert not list(tmp_path.glob("*.part"))
 
 
+@pytest.fixture(scope="module")
+def graph_model(tmp_path_factory):
+    path = tmp_path_factory.mktemp("prepared") / "m.npz"
+    return divroute.build("holes3", vertices=3000, coords=10, sites=30).save(path)
+
+
+def test_load_comes_back_prepared(graph_model):
+    """load reads on a second thread and prepares there and here; the planner comes back
+    with everything the first routes of mesh, descent and graph would build, and those
+    routes give what a planner prepared by hand gives."""
+    p = divroute.load(graph_model)
+    cached = p.mesh.__dict__
+    assert {"topology", "locator", "barycentric_gradients"} <= set(cached)
+    assert p.peek_engine("descent")._transforms and p.peek_engine("navmesh") is not None
+    assert p.timings["prepare"] > 0
+    q = divroute.load(graph_model, prepare=False)
+    assert "topology" not in q.mesh.__dict__ and q.peek_engine("descent") is None
+    a, b = divroute.gallery.points_inside(p.domain, 2, seed=3)
+    for method in ("mesh", "descent", "graph"):
+        np.testing.assert_array_equal(p.route(a, b, method=method).points,
+                                      q.route(a, b, method=method).points)
+
+
+@pytest.mark.parametrize("methods", [("graph",), ("mesh",), ("descent", "dijkstra"), ()])
+def test_prepare_some_methods(graph_model, methods):
+    p = divroute.load(graph_model, prepare=False)
+    assert p.prepare(methods) == p.timings["prepare"] > 0
+    cached = p.mesh.__dict__
+    assert {"topology", "locator"} <= set(cached)  # every method's first route needs them
+    assert ("barycentric_gradients" in cached) == ("descent" in methods)
+    engine = p.peek_engine("descent")
+    assert (engine is not None and bool(engine._transforms)) == bool(
+        {"mesh", "descent"} & set(methods))
+    a, b = divroute.gallery.points_inside(p.domain, 2, seed=4)
+    assert p.route(a, b, method="mesh").reached
+
+
+def test_load_of_a_model_that_fails_while_preparing(graph_model, tmp_path, monkeypatch):
+    """What fails on load's second thread, or in prepare, is a corrupt model."""
+    from divroute.topology import Topology
+
+    real = Topology.from_triangles
+
+    def broken(cls, V, F):
+        if len(F) > 1:  # the model's mesh, not load_kernels' one triangle
+            raise ParameterError("triangles must put each edge in at most two triangles")
+        return real(V, F)
+
+    monkeypatch.setattr(Topology, "from_triangles", classmethod(broken))
+    with pytest.raises(ModelFileError, match=r"corrupt model \(ParameterError while "
+                                             r"preparing it: triangles must"):
+        divroute.load(graph_model)
+
+
 def test_load_bad_files(tmp_path, disk_planner):
     with pytest.raises(ModelFileError, match="no such file"):
         divroute.load(tmp_path / "missing.npz")

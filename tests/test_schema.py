@@ -629,6 +629,41 @@ def test_site_distance_rows_against_the_plain_formula(div):
     assert np.all(np.diag(D) == 0) and D.min() >= 0
 
 
+@pytest.mark.parametrize("div", [*NAMES, SQH], ids=str)
+@pytest.mark.parametrize("numpy_sums", [True, False], ids=["numpy", "compiled"])
+def test_the_site_distance_matrix_is_its_rows_bit_for_bit(div, numpy_sums, monkeypatch):
+    """site_distances makes the affine rows all at once (numpy up to NUMPY_SUMS products,
+    else one compiled call): the bits of SiteDistances.row, which routing tables use."""
+    from divroute import sitegraph
+
+    monkeypatch.setattr(sitegraph, "NUMPY_SUMS", 1 << 40 if numpy_sums else 0)
+    rng = np.random.default_rng(21)
+    C = rng.dirichlet(np.ones(9), size=60).astype(np.float32)
+    C[5, 3] = C[17, 0] = 0.0  # targets with a zero coordinate: the elementwise formula
+    C[30] = C[31]  # two equal sites: the refined entries below REFINE_BELOW
+    C[40] = C[41] * np.float32(1 + 1e-7)
+    C[40] /= C[40].sum()
+    seglen = rng.uniform(0.5, 2.0, 9)
+    sd = SiteDistances(get_divergence(div), C, seglen)
+    D = site_distances(get_divergence(div), C, seglen)
+    assert D.tobytes() == sd.matrix().tobytes()
+    assert np.all(np.diag(D) == 0) and D.min() >= 0
+
+
+def test_all_rows_kernel_is_its_plain_twin():
+    from divroute.sitegraph import _add_rows, _add_rows_numpy, _add_rows_plain
+
+    rng = np.random.default_rng(5)
+    TT, W = rng.standard_normal((23, 97)), rng.standard_normal((11, 23))
+    rows = np.array([0, 3, 4, 8, 9, 10, 12, 13, 14, 15, 16])
+    outs = [np.full((17, 97), 0.25) for _ in range(3)]
+    _add_rows(TT, W, rows, outs[0])
+    _add_rows_plain(TT, W, rows, outs[1])
+    _add_rows_numpy(TT, W, rows, outs[2])
+    assert outs[0].tobytes() == outs[1].tobytes() == outs[2].tobytes()
+    assert np.all(outs[0][[1, 2, 5, 6, 7, 11]] == 0.25)  # the other rows untouched
+
+
 def test_descriptions_that_cannot_be_read_or_written():
     import dataclasses
 

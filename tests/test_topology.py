@@ -219,3 +219,28 @@ def test_empty_and_refused_meshes():
         Topology.from_triangles(V, [[0, 1, 2], [1, 3, 2], [4, 1, 2]])
     with pytest.raises(ParameterError, match="shape"):
         Topology.from_triangles(V, [0, 1, 2])
+
+
+def test_the_walk_engine_reads_the_topology_on_first_use(mesh):
+    """MeshDescent takes the adjacency from mesh.topology when it first needs it, so that
+    Planner.prepare can make the engine and its transform on one thread while another
+    derives the topology."""
+    from divroute.descent import MeshDescent
+
+    fresh = Mesh(mesh.vertices, mesh.triangles, mesh.loop_vertices, mesh.loop_arclength,
+                 mesh.loops)
+    engine = MeshDescent(fresh, np.full((fresh.n_vertices, 3), 1 / 3))
+    assert "topology" not in fresh.__dict__
+    assert engine.indptr is fresh.topology.indptr and engine.indices is fresh.topology.indices
+    np.testing.assert_array_equal(engine.neighbours(7), mesh.topology.neighbours(7))
+
+
+def test_one_kernel_loads_the_topology():
+    """Every compiled step runs in the one entry point (one kernel to load from numba's
+    cache); its checks come back through the status array, with their messages."""
+    from divroute import topology
+
+    T = Topology.from_triangles(np.eye(3)[:, :2], [[0, 1, 2]])
+    assert T.edges.tolist() == [[0, 1], [0, 2], [1, 2]] and T.boundary_edges.shape == (3, 2)
+    if hasattr(topology._derive, "signatures"):  # compiled
+        assert len(topology._derive.signatures) >= 1

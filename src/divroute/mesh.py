@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -119,6 +121,44 @@ def _orient_like(ring: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray
     return ring
 
 
+class cached_per_mesh:  # noqa: N801 - a decorator, named like functools.cached_property
+    """:func:`functools.cached_property` with one lock per instance.
+
+    Python 3.11's holds one lock per property for all instances, so a thread deriving one
+    mesh's topology made every other thread wait for any other mesh's (the navmesh's, which
+    a graph route needs while :meth:`divroute.planner.Planner.prepare` derives the dense
+    mesh's on a second thread); 3.12's holds none, so two threads may both derive it.
+    Here concurrent first uses of one mesh's property wait for one derivation, and other
+    meshes' do not wait."""
+
+    def __init__(self, func) -> None:
+        self.func = func
+        self.attrname = func.__name__
+        self.__doc__ = func.__doc__
+        self._locks: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._guard = threading.Lock()
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.attrname = name
+
+    def __get__(self, instance, owner=None):
+        if instance is None:
+            return self
+        cache = instance.__dict__
+        try:
+            return cache[self.attrname]
+        except KeyError:
+            pass
+        with self._guard:
+            lock = self._locks.setdefault(instance, threading.RLock())
+        with lock:
+            try:
+                return cache[self.attrname]
+            except KeyError:
+                value = cache[self.attrname] = self.func(instance)
+                return value
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     """A triangle mesh of a planar domain with its boundary loops in order.
@@ -150,18 +190,18 @@ class Mesh:
         so it pickles small."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
-    @cached_property
+    @cached_per_mesh
     def boundary(self) -> NDArray[np.int64]:
         """Sorted indices of all boundary vertices."""
         return np.sort(np.concatenate(self.loop_vertices))
 
-    @cached_property
+    @cached_per_mesh
     def is_boundary(self) -> NDArray[np.bool_]:
         mask = np.zeros(self.n_vertices, dtype=bool)
         mask[self.boundary] = True
         return mask
 
-    @cached_property
+    @cached_per_mesh
     def topology(self) -> Topology:
         """Edges, vertex graph, boundary edges, triangle neighbours, vertex-to-triangle lists
         and link order, derived once (:class:`divroute.topology.Topology`)."""
@@ -172,7 +212,7 @@ class Mesh:
         """(e, 2) unique undirected edges, smaller index first, in lexicographic order."""
         return self.topology.edges
 
-    @cached_property
+    @cached_per_mesh
     def adjacency(self) -> sp.csr_matrix:
         """(k, k) symmetric CSR matrix of Euclidean edge lengths (the mesh graph), sharing
         the topology's arrays."""
@@ -182,7 +222,7 @@ class Mesh:
         k = self.n_vertices
         return sp.csr_matrix((T.lengths, T.indices, T.indptr), shape=(k, k))
 
-    @cached_property
+    @cached_per_mesh
     def tolerance(self) -> float:
         """Rounding tolerance of the mesh's geometric predicates (the segment walk): 1e-9 of
         the bounding box's diagonal, and at least a few ulps of the coordinates (a domain
@@ -191,28 +231,25 @@ class Mesh:
         diagonal = float(np.hypot(*(V.max(axis=0) - V.min(axis=0))))
         return max(1e-9 * diagonal, 16 * np.finfo(np.float64).eps * float(np.abs(V).max()))
 
-    @cached_property
+    @cached_per_mesh
     def barycentric_gradients(self) -> NDArray[np.float64]:
         """(t, 3, 2) the constant gradient of each corner's barycentric coordinate in each
         triangle (``grad lambda_i``: the edge opposite corner i turned inwards, over twice
-        the area)."""
-        P = self.vertices[self.triangles]
-        area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
-                 - (P[:, 2, 0] - P[:, 0, 0]) * (P[:, 1, 1] - P[:, 0, 1]))
-        G = np.empty((len(P), 3, 2))
-        for i in range(3):
-            e = P[:, (i + 2) % 3] - P[:, (i + 1) % 3]
-            G[:, i, 0] = -e[:, 1] / area2
-            G[:, i, 1] = e[:, 0] / area2
+        the area); compiled, bit for bit :func:`barycentric_gradients_plain` (9 ms at
+        k = 200k, where the numpy formula and its temporaries took 80-170 ms)."""
+        V = np.ascontiguousarray(self.vertices, dtype=np.float64)
+        F = np.ascontiguousarray(self.triangles, dtype=np.int64)
+        G = np.empty((len(F), 3, 2))  # numpy's allocation: huge pages (see topology.py)
+        _barycentric_gradients(V, F, G)
         return G
 
-    @cached_property
+    @cached_per_mesh
     def triangle_areas(self) -> NDArray[np.float64]:
         P = self.vertices[self.triangles]
         a, b = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
         return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
-    @cached_property
+    @cached_per_mesh
     def locator(self) -> Locator:
         """The point locator of the triangles grown by :attr:`tolerance`
         (:class:`divroute.locate.Locator`: a uniform grid of triangle lists; the lowest-
@@ -221,7 +258,7 @@ class Mesh:
         threads share it; left behind when the mesh is pickled."""
         return Locator.from_triangles(self.vertices, self.triangles, self.tolerance)
 
-    @cached_property
+    @cached_per_mesh
     def _boundary_edges(self):
         """Boundary edges (each in one triangle): their STRtree, vertex pairs and triangles."""
         import shapely
@@ -230,7 +267,7 @@ class Mesh:
         lines = shapely.linestrings(self.vertices[T.boundary_edges])
         return shapely.STRtree(lines), T.boundary_edges, T.boundary_owner
 
-    @cached_property
+    @cached_per_mesh
     def snap_distance(self) -> float:
         """How far outside its boundary a point may be and still be located: 5 % of the median
         boundary edge, above the 1 % of the spacing by which the meshed boundary may depart
@@ -401,6 +438,55 @@ def barycentric(T: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
     l2 = ((b[..., 0] - a[..., 0]) * (P[..., 1] - a[..., 1])
           - (P[..., 0] - a[..., 0]) * (b[..., 1] - a[..., 1])) / det
     return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+def load_kernels() -> None:
+    """Load from numba's cache the compiled kernels that a mesh's topology, point locator,
+    point location and barycentric gradients run (on a one-triangle mesh, with arguments of
+    the types a mesh gives them).
+
+    The first compiled call of a process also sets numba itself up (about 0.3 s, mostly
+    Python holding the GIL): :func:`divroute.load` calls this while another thread reads
+    the file."""
+    V = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    F = np.array([[0, 1, 2]], dtype=np.int64)
+    Topology.from_triangles(V, F)
+    locator = Locator.from_triangles(V, F, 0.0)
+    locator.find(np.full((1, 2), 0.25))
+    locator.triangle_at(0.25, 0.25)
+    _clipped_weights(V, F, np.zeros(1, np.int64), np.full((1, 2), 0.25))
+    _barycentric_gradients(V, F, np.empty((1, 3, 2)))
+
+
+def barycentric_gradients_plain(V: ArrayLike, F: ArrayLike) -> NDArray[np.float64]:
+    """:attr:`Mesh.barycentric_gradients` in numpy: the reference of the compiled kernel."""
+    P = np.asarray(V, dtype=np.float64)[np.asarray(F)]
+    area2 = ((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1])
+             - (P[:, 2, 0] - P[:, 0, 0]) * (P[:, 1, 1] - P[:, 0, 1]))
+    G = np.empty((len(P), 3, 2))
+    for i in range(3):
+        e = P[:, (i + 2) % 3] - P[:, (i + 1) % 3]
+        G[:, i, 0] = -e[:, 1] / area2
+        G[:, i, 1] = e[:, 0] / area2
+    return G
+
+
+@njit
+def _barycentric_gradients(V, F, G):
+    """:func:`barycentric_gradients_plain` into G (t, 3, 2): the same operations in the same
+    order (no fastmath), so bit for bit."""
+    for j in range(F.shape[0]):
+        ax, ay = V[F[j, 0], 0], V[F[j, 0], 1]
+        bx, by = V[F[j, 1], 0], V[F[j, 1], 1]
+        cx, cy = V[F[j, 2], 0], V[F[j, 2], 1]
+        area2 = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+        # Corner i's opposite edge runs from corner i + 1 to corner i + 2.
+        G[j, 0, 0] = -(cy - by) / area2
+        G[j, 0, 1] = (cx - bx) / area2
+        G[j, 1, 0] = -(ay - cy) / area2
+        G[j, 1, 1] = (ax - cx) / area2
+        G[j, 2, 0] = -(by - ay) / area2
+        G[j, 2, 1] = (bx - ax) / area2
 
 
 @njit

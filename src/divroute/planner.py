@@ -531,8 +531,10 @@ class Planner:
         ends = np.empty((2, 2))
         ends[0] = start = as_point(start, "start")
         ends[1] = goal = as_point(goal, "goal")
-        # Finite already (as_point): the polygon test alone, the message from check_inside.
-        if not shapely.contains_xy(polygon, ends[:, 0], ends[:, 1]).all():
+        # Finite already (as_point): the polygon test alone, the message from check_inside
+        # (the ufunc itself: the polygon is prepared, which shapely.contains_xy ensures).
+        inside = shapely.lib.contains_xy(polygon, ends[:, 0], ends[:, 1])
+        if not (inside[0] and inside[1]):
             self.check_inside(ends, what=("start", "goal"))
         div = self._div(divergence)
         strategy.check(self, div)
@@ -575,37 +577,68 @@ class Planner:
     def prepare(self, methods=("mesh", "descent", "graph")) -> float:
         """Build now what the first route of each of ``methods`` would build: the point
         locator, the topology and the navmesh, the calling thread's workspace, each method's
-        engines (the walk's float64 transform, the graph's catchment), and the compiled
-        kernels, loaded by one route between two interior mesh vertices per method (its
-        result is dropped).  Methods that cannot run here (no routing graph, a divergence
-        without a transform) are skipped.  Returns the seconds it took, also kept in
-        ``timings["prepare"]``."""
+        engines (the walk's float64 transform, the graph's catchment), the barycentric
+        gradients (descent), and the compiled kernels, loaded by one route per method (two
+        sites of the routing graph for ``"graph"``, else two interior mesh vertices a few
+        edges apart; its result is dropped).  Methods that cannot run here (no routing
+        graph, a divergence without a transform) are skipped.  Returns the seconds it took,
+        also kept in ``timings["prepare"]``."""
+        import collections
         import threading
 
         from .methods.walks import prepare_walk
 
         t0 = time.perf_counter()
-        # Strategy: the walk's transform (a logarithm of k x n values for KL) runs in numpy,
-        # which releases the GIL, so it is made on a second thread while this one builds the
-        # locator and topology (compiled, GIL released too) and loads compiled code.
-        helper, failed = None, []
+        # Strategy: the walk's transform (numpy: a logarithm of k x n values for KL), the
+        # topology and the gradients (compiled) release the GIL, so a second thread makes
+        # them while this one makes the point locator (compiled too), its workspace, polygon
+        # and the navmesh, and loads the compiled code of the graph's route, which needs no
+        # topology; then this one takes those of the three the second has not started
+        # (where fresh memory is slow to come, each takes a while), and the walks' routes
+        # follow once all are made.
+        failed: list = []
+        walks = bool({"mesh", "descent"} & set(methods))
+        jobs = collections.deque()
+        if walks and self._divergence.transform is not None:
+            jobs.append(lambda: prepare_walk(self, self._divergence))
+        jobs.append(lambda: self.mesh.topology)
+        if "descent" in methods:
+            jobs.append(lambda: self.mesh.barycentric_gradients)
 
-        def walk_transform():
+        def work():
+            while jobs:
+                try:
+                    job = jobs.popleft()
+                except IndexError:  # the other thread took the last one
+                    return
+                job()
+
+        def warm(method, a, b):
             try:
-                prepare_walk(self, self._divergence)
+                # Its result is dropped: a corrupt file's degenerate triangle may make NaNs
+                # here, and is refused where it matters (the route's own checks).
+                with np.errstate(all="ignore"):
+                    self.route(a, b, method=method)
+            except DivrouteError:  # e.g. a custom divergence: nothing to warm
+                pass
+
+        def background():
+            try:
+                work()
             except BaseException as exc:  # noqa: BLE001 - raised again on this thread
                 failed.append(exc)
 
-        if {"mesh", "descent"} & set(methods) and self._divergence.transform is not None:
-            helper = threading.Thread(target=walk_transform, name="divroute-prepare",
-                                      daemon=True)
-            helper.start()
+        helper = threading.Thread(target=background, name="divroute-prepare", daemon=True)
+        helper.start()
         try:
-            self._prepare_thread()
+            # This thread's _READY without the topology, which the graph needs not.
+            self.workspace().cached(_READY, lambda: self._prepare_thread(topology=False))
             self.navmesh()
+            if "graph" in methods and self.graph is not None:
+                warm("graph", *self.graph.points[:2])
+            work()
         finally:
-            if helper is not None:
-                helper.join()
+            helper.join()
         if failed:
             raise failed[0]
         # Two interior vertices a few edges apart: short routes load the kernels.
@@ -619,25 +652,20 @@ class Planner:
         if far:
             a, b = self.mesh.vertices[[int(first[0]), far[-1]]]
             for method in methods:
-                if method == "graph" and self.graph is None:
-                    continue
-                try:
-                    # Its result is dropped: a corrupt file's degenerate triangle may make
-                    # NaNs here, and is refused where it matters (the route's own checks).
-                    with np.errstate(all="ignore"):
-                        self.route(a, b, method=method)
-                except DivrouteError:  # e.g. a custom divergence: nothing to warm
-                    pass
+                if method != "graph":
+                    warm(method, a, b)
         self.timings["prepare"] = time.perf_counter() - t0
         return self.timings["prepare"]
 
-    def _prepare_thread(self):
+    def _prepare_thread(self, *, topology: bool = True):
         """What every query needs, built on first use: the mesh's point locator and
-        topology, and this thread's workspace and prepared polygon, which it returns (a
-        route keeps it in the workspace under ``_READY``)."""
+        topology (which :meth:`prepare` leaves to another thread), and this thread's
+        workspace and prepared polygon, which it returns (a route keeps it in the workspace
+        under ``_READY``)."""
         self.workspace()
         m = self.mesh
-        m.topology  # noqa: B018 - cached on first use
+        if topology:
+            m.topology  # noqa: B018 - cached on first use
         m.locator  # noqa: B018
         return self._geometry("exact")
 
@@ -766,10 +794,11 @@ def load(path, *, prepare: bool = True) -> Planner:
 
     With ``prepare`` (the default) the planner comes back ready to route: what the first
     route of the mesh walk, descent and the routing graph would otherwise build is built
-    here (:meth:`Planner.prepare`; 0.3-0.6 s at k = 200k, measured in fresh processes),
-    so that route is as fast as the next one.  ``prepare=False`` leaves all of it to first
-    use (the command line's ``inspect``, and ``route``, which prepares only its method and
-    reports that apart).
+    here (:meth:`Planner.prepare`), so that route is as fast as the next one.  Reading and
+    preparing take about 0.5 s at k = 200k in a fresh process, most of it numba setting
+    itself up, which a second thread's reading of the file overlaps.  ``prepare=False``
+    leaves all of it to first use (the command line's ``inspect``, and ``route``, which
+    prepares only its method and reports that apart).
 
     Raises
     ------
@@ -779,11 +808,55 @@ def load(path, *, prepare: bool = True) -> Planner:
     ParameterError
         A path that is not a str or os.PathLike.
     """
-    from . import schema
-
     prepare = check_bool(prepare, "prepare")
-    planner = Planner._from_parts(schema.read_model(path))
-    if prepare:
+    if not prepare:
+        from . import schema
+
+        return Planner._from_parts(schema.read_model(path))
+    import contextlib
+    import threading
+
+    # What the second thread's work imports (the catchment's module with a graph), imported
+    # here: an import makes many small file system calls, each of which releases the GIL,
+    # and a thread that takes it back that often beside one that holds it waits up to the
+    # 5 ms switch interval each time (measured: load 0.52 s, against 0.59 s with the
+    # imports on the second thread).
+    from . import descent, graphroute, schema  # noqa: F401
+    from .mesh import load_kernels
+    from .methods.walks import prepare_walk
+
+    # Strategy: numba's first load of compiled code sets numba itself up (about 0.3 s, most
+    # of it Python holding the GIL), while reading the file is a few long calls that release
+    # it (the read, the CRCs), and so is making the walk's transform (numpy).  So a second
+    # thread reads the file, makes the planner and its transform, then the topology (whose
+    # kernel waits for numba's compiler lock), while this thread loads the compiled kernels;
+    # then planner.prepare() makes the rest, finding those made or being made.
+    out: list = []
+    made = threading.Event()
+
+    def read():
+        try:
+            out.append(Planner._from_parts(schema.read_model(path)))
+        except BaseException as exc:  # noqa: BLE001 - raised again on this thread
+            out.append(exc)
+            return
+        finally:
+            made.set()
+        planner = out[0]
+        # Failures here happen again in prepare(), which reports them.
+        with contextlib.suppress(Exception):
+            if planner._divergence.transform is not None:
+                prepare_walk(planner, planner._divergence)
+            planner.mesh.topology  # noqa: B018 - cached on first use
+
+    reader = threading.Thread(target=read, name="divroute-load", daemon=True)
+    reader.start()
+    try:
+        load_kernels()
+        made.wait()
+        if isinstance(out[0], BaseException):
+            raise out[0]
+        planner = out[0]
         # The file's arrays passed their checks; what fails while they are put to use
         # (inconsistent shapes, loops no triangulation takes) is a corrupt file too.
         try:
@@ -792,6 +865,8 @@ def load(path, *, prepare: bool = True) -> Planner:
                 ValueError) as exc:
             raise ModelFileError(f"{path}: corrupt model ({type(exc).__name__} while "
                                  f"preparing it: {exc})") from exc
+    finally:
+        reader.join()
     return planner
 
 

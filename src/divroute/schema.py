@@ -3,7 +3,11 @@ the migration of older versions (the ``.npz`` container itself is :mod:`divroute
 
 Both files are ``.npz`` archives of plain arrays (never pickles) plus a JSON ``__header__``
 ``{"kind", "version", ...}``, written atomically and byte-for-byte reproducibly: every member
-is cast to the dtype listed here, so equal content gives equal bytes.
+is cast to the dtype listed here, so equal content gives equal bytes.  Members are stored
+(not deflated), each one's array data at a multiple of 64 bytes of the file, so that a
+read uses the arrays where they lie in the bytes read (:func:`divroute.modelfile.load_npz`);
+files written before deflated their integer members and aligned nothing, which changes no
+member and no version: they read as before.
 
 Model file (kind ``"model"``), version 4
 ----------------------------------------

@@ -323,8 +323,39 @@ class SiteDistances:
 
 def site_distances(div: Divergence, coords, segment_lengths=None) -> NDArray[np.float64]:
     """``D[t, s] = d_f(t, s)`` between sites, from their float32 coordinates: the rows of
-    :class:`SiteDistances` (see there for the rules)."""
-    return SiteDistances(div, coords, segment_lengths).matrix()
+    :class:`SiteDistances` (see there for the rules), bit for bit.
+
+    Strategy: the affine rows' sums are made all at once, each row summed as
+    :func:`_add_columns` sums it (the same bits), not by one call per row: where the file
+    is read on a second thread (:func:`divroute.load`), each call a thread makes without
+    the GIL may wait up to the 5 ms switch interval to take it back.  Up to
+    :data:`NUMPY_SUMS` products they are n numpy operations over all rows (at m = 400,
+    n = 30: 5 ms, and no compiled code, which the reading thread would have to wait for
+    while numba sets itself up), beyond that one compiled call (:func:`_add_rows`; numpy's
+    passes over the whole matrix took 0.47 s at m = 2000, n = 60, compiled 0.03 s)."""
+    sd = SiteDistances(div, coords, segment_lengths)
+    D = np.empty((sd.m, sd.m))
+    rows = np.flatnonzero(sd._affine)
+    for t in np.flatnonzero(~sd._affine).tolist():
+        D[t] = sd.row(t)
+    if len(rows):
+        W = np.empty((len(rows), sd.C.shape[1]))
+        for q, t in enumerate(rows.tolist()):
+            a, W[q] = affine_weights(div, sd.C[t], sd.segment_lengths)
+            D[t] = a if sd._r is None else a + sd._r
+        if sd._TT.size * len(rows) <= NUMPY_SUMS:
+            _add_rows_numpy(sd._TT, W, rows, D)
+        else:
+            _add_rows(sd._TT, W, rows, D)
+        # The rest of SiteDistances.row, for these rows.
+        D[rows, rows] = np.inf
+        low = D[rows] < REFINE_BELOW
+        for q in np.flatnonzero(low.any(axis=1)).tolist():
+            t, cols = rows[q], np.flatnonzero(low[q])
+            D[t, cols] = termwise_distance(div, sd.C[t], sd.C[cols], sd.segment_lengths)
+        np.maximum(D, 0.0, out=D)  # the other rows are >= 0 already
+        D[rows, rows] = 0.0
+    return D
 
 
 def _add_columns_plain(TT, w, out):
@@ -344,8 +375,45 @@ def _add_columns(TT, w, out):
             out[i] += TT[j, i] * wj
 
 
+#: The most products (rows x sites x coordinates) that :func:`site_distances` sums in numpy.
+NUMPY_SUMS = 1 << 23
+
+
+def _add_rows_numpy(TT, W, rows, out):
+    """:func:`_add_rows` by one numpy product and sum per coordinate j, over all rows."""
+    every = len(rows) == len(out) and np.array_equal(rows, np.arange(len(out)))
+    S = out if every else out[rows]
+    term = np.empty_like(S)
+    for j in range(len(TT)):
+        np.multiply(W[:, j, None], TT[j], out=term)
+        S += term
+    if not every:
+        out[rows] = S
+
+
+def _add_rows_plain(TT, W, rows, out):
+    """:func:`_add_columns_plain` of each ``W[q]`` into ``out[rows[q]]``: the reference of
+    the compiled kernel."""
+    for q, t in enumerate(rows):
+        _add_columns_plain(TT, W[q], out[t])
+
+
+@njit
+def _add_rows(TT, W, rows, out):
+    """``out[rows[q], i] += TT[j, i] * W[q, j]`` for j in order: :func:`_add_columns` of
+    each row, so bit-for-bit :func:`_add_rows_plain`."""
+    n, m = TT.shape
+    for q in range(len(rows)):
+        t = rows[q]
+        for j in range(n):
+            wj = W[q, j]
+            for i in range(m):
+                out[t, i] += TT[j, i] * wj
+
+
 if not HAVE_NUMBA:  # pragma: no cover - the plain loop is as exact and nearly as fast
     _add_columns = _add_columns_plain  # noqa: F811
+    _add_rows = _add_rows_plain  # noqa: F811
 
 
 def length_graph(m: int, edges, polylines) -> sp.csr_matrix:
