@@ -106,6 +106,84 @@ def test_mesh_walk_matches_plain_reference(planner, divergence):
         assert len(set(path.tolist())) == len(path) or stuck > 0
 
 
+@pytest.mark.parametrize("divergence", ["kl", "rkl", "hellinger", "chi2", "l2"])
+def test_mesh_route_in_one_call_equals_its_plain_twin(planner, divergence):
+    """route_mesh (walk, legs and length in one compiled call) against route_mesh_reference
+    (the walk, then the legs by the mesh walk of segments, then the length): the same
+    result bit for bit, the same stamps and epoch, from a used workspace too, also with the
+    descent's kernel arrays made (the walk then takes the descent's mesh tuple)."""
+    div = get_divergence(divergence)
+    engine = _engine(planner)
+    ws, ws_ref = Workspace(planner.n_vertices), Workspace(planner.n_vertices)
+    starts, goals = _pairs(planner, 60, seed=17)
+    V = planner.mesh.vertices
+    corners = V[planner.mesh.triangles[:8].ravel()]  # ends on mesh vertices: ties
+    starts = np.concatenate([starts, corners[:12]])
+    goals = np.concatenate([goals, corners[12:]])
+    for i, (s, g) in enumerate(zip(starts, goals)):
+        if not planner.domain.contains(np.array([s, g])).all():
+            continue
+        if i == len(starts) // 2:
+            engine.route_descent(_query(planner, s, g, divergence), Workspace(planner.n_vertices))
+            assert engine._kernel_arrays is not None
+        q = Query.locate(planner.mesh, planner.coordinates, s, g, div)
+        r, ref = engine.route_mesh(q, ws), engine.route_mesh_reference(q, ws_ref)
+        np.testing.assert_array_equal(r.points, ref.points)
+        np.testing.assert_array_equal(r.vertices, ref.vertices)
+        assert (r.length, r.hops, r.evaluated, r.stuck, r.reached, r.method, r.info) == (
+            ref.length, ref.hops, ref.evaluated, ref.stuck, ref.reached, ref.method, ref.info)
+        assert type(r.length) is type(ref.length) and type(r.evaluated) is int
+        np.testing.assert_array_equal(ws.touched("mesh"), ws_ref.touched("mesh"))
+        assert ws.epoch == ws_ref.epoch
+
+
+def test_compiled_interior_corners_are_the_meshs():
+    """The walk's own start and goal vertices (descent._interior_corners: a sort by hand)
+    are Mesh.interior_corners, in the same order, for every triangle, with and without
+    the ring; a corridor one triangle wide has triangles with no interior vertex near."""
+    from divroute.descent import _interior_corners
+
+    outer = [(0, 0), (4, 0), (4, 1.98), (6, 1.98), (6, 0), (10, 0), (10, 4), (6, 4),
+             (6, 2.02), (4, 2.02), (4, 4), (0, 4)]
+    p = divroute.build(divroute.Domain(outer), vertices=2000, coords=6)
+    mesh = p.mesh
+    M = _engine(p)._walk_inputs()
+    widened = 0
+    for t in range(len(mesh.triangles)):
+        for ring in (False, True):
+            got = _interior_corners(M, t, ring)
+            want = mesh.interior_corners(t, ring=ring)
+            assert got.dtype == np.int64 and got.tolist() == want.tolist(), (t, ring)
+        widened += mesh.is_boundary[mesh.triangles[t]].all()
+    assert widened > 0
+
+
+def test_mesh_route_legs_through_a_corner_in_one_call_and_plain():
+    """Ends in a corridor one triangle wide, next to where it opens into a room: the walk
+    starts (ends) on a vertex around the room's reflex corner, and the straight leg would
+    leave the mesh, so the leg runs through the corner; the compiled call and the plain twin
+    agree, and both kinds of leg occur."""
+    outer = [(0, 0), (4, 0), (4, 1.98), (6, 1.98), (6, 0), (10, 0), (10, 4), (6, 4),
+             (6, 2.02), (4, 2.02), (4, 4), (0, 4)]
+    p = divroute.build(divroute.Domain(outer), vertices=3000, coords=8)
+    engine = _engine(p)
+    ws, ws_ref = Workspace(p.n_vertices), Workspace(p.n_vertices)
+    V = p.mesh.vertices
+    rng = np.random.default_rng(1)
+    ends = np.column_stack([np.r_[rng.uniform(3.9, 4.1, 10), rng.uniform(5.9, 6.1, 10)],
+                            rng.uniform(1.985, 2.015, 20)])
+    far = [(1.0, 1.0), (9.0, 3.0)]
+    lead = tail = 0
+    for e in ends:
+        for s, g in [(e, f) for f in far] + [(f, e) for f in far]:
+            q = _query(p, s, g)
+            r, ref = engine.route_mesh(q, ws), engine.route_mesh_reference(q, ws_ref)
+            assert _same(r, ref) and r.length == ref.length and r.hops == ref.hops
+            lead += not np.array_equal(r.points[1], V[r.vertices[0]])
+            tail += not np.array_equal(r.points[-2], V[r.vertices[-1]])
+    assert lead >= 3 and tail >= 3, (lead, tail)
+
+
 def test_route_result_evaluated_is_independent_count():
     p = divroute.build("holes3", vertices=5000, coords=20)
     starts, goals = _pairs(p, 20, seed=2)
@@ -145,8 +223,8 @@ def test_descent_evaluated_counts_every_evaluation(monkeypatch):
         counts["n"] += len(out)
         return out
 
-    def walk(self, *a):
-        out = orig_walk(self, *a)
+    def walk(self, *a, **kw):
+        out = orig_walk(self, *a, **kw)
         counts["n"] += out[1]
         return out
 

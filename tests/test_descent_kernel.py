@@ -134,7 +134,7 @@ def test_custom_divergence_takes_the_plain_twin(monkeypatch):
     assert a.reached and np.array_equal(a.points, b.points) and a.evaluated == b.evaluated
 
     class Refused:
-        def __init__(self, *args):
+        def __init__(self, *args, **kwargs):
             raise AssertionError("the plain tracer ran")
 
     monkeypatch.setattr(descent, "_Tracer", Refused)
@@ -147,7 +147,7 @@ def test_custom_divergence_takes_the_plain_twin(monkeypatch):
 
 def test_kernel_releases_the_gil_and_engine_pickles():
     assert descent._trace_kernel.targetoptions.get("nogil")
-    assert descent._fallback_kernel.targetoptions.get("nogil")
+    assert descent._walk_route.targetoptions.get("nogil")
     p = _planner("holes5")
     engine = _engine(p)
     (s,), (g,) = _pairs(p, 1, seed=8)

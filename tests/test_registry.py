@@ -103,8 +103,22 @@ def test_seconds_include_location_and_checks_for_every_method(planner, monkeypat
         if len(calls) > before:
             located.add(method)
             assert r.seconds >= 0.02, method
-    # Location is lazy: only the exact method, which needs no triangles, skips it.
-    assert located == set(names()) - {"optimal"}
+    # Location is lazy: only the exact method, which needs no triangles, skips it; the
+    # graph locates its points in the compiled call that routes, timed the same way.
+    assert located == set(names()) - {"optimal", "graph"}
+    import divroute.graphroute as graphroute
+
+    fused = graphroute._route_ends
+
+    def slow_route(*args):
+        calls.append(1)
+        time.sleep(0.02)
+        return fused(*args)
+
+    monkeypatch.setattr(graphroute, "_route_ends", slow_route)
+    before = len(calls)
+    r = planner.route((0.5, 0.5), (11.0, 8.0), method="graph")
+    assert len(calls) == before + 1 and r.seconds >= 0.02
 
 
 def test_preparation_is_not_query_time(planner, temporary_method):

@@ -28,7 +28,9 @@ from divroute.taut import (
     cancel_reference,
     funnel,
     funnel_reference,
+    leaving_segment,
     sleeve,
+    start_triangle,
     taut,
     taut_reference,
     trace_reference,
@@ -282,6 +284,28 @@ def test_sleeve_is_reduced_and_its_twin_agrees(case):
     # Raw paths often step back over a coarse edge: measured in 18 (disk) to 192 (spiral)
     # of these 400 paths.
     assert seen_cancel >= 10
+
+
+def test_leaving_segment_and_its_twin_agree(case):
+    """The route's inside check (the compiled call that locates the start and traces)
+    against the plain trace: every raw path stays inside; random polylines across the
+    domain, many through holes, leave at the same segment."""
+    planner, nav, pairs = case
+    for _a, _b, _opt, raw in pairs[:40]:
+        for r in raw.values():
+            assert leaving_segment(nav, r.points) == -1
+    rng = np.random.default_rng(8)
+    pts = gallery.points_inside(planner.domain, 400, seed=31)
+    left = 0
+    for i in range(0, 400, 4):
+        P = pts[i:i + 1 + int(rng.integers(1, 4))]
+        bad = leaving_segment(nav, P)
+        assert bad == trace_reference(nav, P, start_triangle(nav, P[0]))[3]
+        left += bad >= 0
+    assert leaving_segment(nav, pts[:1]) == -1
+    assert leaving_segment(nav, [(1e6, 1e6), pts[0]]) == 0
+    if len(planner.domain.holes):
+        assert left >= 10, left
 
 
 # --------------------------------------------------------------------------- winding

@@ -11,6 +11,17 @@ Greedy walk (``method="mesh"``)
     and goes on greedily.  Each greedy step strictly lowers ``d_f`` and each escape ends lower
     than it began, so the walk always ends, at the goal on a connected mesh.
 
+Plateaus
+    Where float64 cannot tell two vertices apart (equal finite ``d_f``; in practice where
+    every coordinate the target weighs is at :data:`divroute.coordinates.COORD_FLOOR`, far
+    from the target in dense clutter, see README "Cluttered maps"), the Euclidean distance to
+    the goal point breaks the tie: the walk and the escapes order vertices by ``(d_f,
+    |v - goal|)``, so a plateau is crossed towards the goal instead of in vertex-number
+    order.  The order stays strict, so the walk still ends.  Measured on a 512 x 512 grid with
+    20 % of its cells blocked at random (k = 340k, 96 % of the interior coordinates at the
+    floor): taut length / optimal 3.25 -> 1.23 at the median, the walk 152 ms -> 1.5 ms; on
+    maps without plateaus the paths are unchanged.
+
 Continuous descent (``method="descent"``)
     Coordinates are linear in each triangle, so ``grad phi_j`` is constant there and
     ``grad d_f(y, z) = sum_j f'(phi_j(z) / y_j) grad phi_j`` is exact by the chain rule.  Along
@@ -43,6 +54,10 @@ Continuous descent (``method="descent"``)
     * *finish*: in the goal's triangle, at one of its corners, or, when the straight segment
       to the goal stays inside, in a triangle around one of its corners, on an edge ending at
       one of its corners or at a corner of those triangles, the path ends with that segment;
+    * *plateaus*: when the first vertex that search meets below the stall, in the order
+      ``(d_f, distance to the goal)`` of the walk's plateaus (above), is only a tie of
+      ``d_f``, the field is flat there and the trace ends (``"plateau"``) as at the last
+      resort;
     * *last resort*: after ``max_steps`` moves (default ``20 sqrt(t) + 1000``), or at a stall
       with no lower vertex, it finishes with the greedy mesh walk from the current triangle
       (with legs through a triangle corner where a straight leg would leave); ``stuck``
@@ -79,18 +94,22 @@ from ._jit import HAVE_NUMBA, njit, njit_dot
 from .divergence import Divergence, _l2_weights, affine_transform, affine_weights, naive_distance
 from .errors import NoPathError
 from .mesh import barycentric_point as _bary
-from .path import PathResult, polyline_length
+from .path import PathResult, _length, polyline_length
 from .query import Query, Workspace
 from .walk import _walk as _segment_walk
 from .walk import segment_inside
 
 # --------------------------------------------------------------------------- greedy walk
 
+#: The kernels' arguments for "no tie-break": no vertices, no goal point.
+_NO_TIE = (np.zeros((0, 2)), 0.0, 0.0)
+
 @njit_dot
 def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, stamp, seen,
-                 parent, qid, epoch0):
+                 parent, qid, epoch0, V, gx, gy):
     counters = np.zeros(3, np.int64)  # evaluated, stuck, escape-visited
     n = T.shape[1]
+    tie = len(V) > 0  # ties of d_f broken by the distance to (gx, gy): see the module
 
     # Strategy: the lazy float64 distance of a vertex, a + row_v + T_v . w, cached for this
     # query through stamp/dist (no per-query reset of k-sized arrays).  An inner function
@@ -109,6 +128,15 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
             counters[0] += 1
         return dist[v]
 
+    def eu(v):
+        if tie:
+            return math.hypot(V[v, 0] - gx, V[v, 1] - gy)
+        return 0.0
+
+    def lower(d, e, dref, eref):
+        # (d, e) < (dref, eref), the tie only among finite values
+        return d < dref or (tie and d == dref and d < np.inf and e < eref)
+
     def is_goal(v):
         for g in goals:
             if g == v:
@@ -117,25 +145,33 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
 
     cur = starts[0]
     dcur = np.inf
+    ecur = np.inf
     for s0 in starts:  # start at the lowest of the candidate vertices
         ds = ev(s0)
-        if ds < dcur:
+        es = eu(s0)
+        if lower(ds, es, dcur, ecur):
             cur = s0
             dcur = ds
+            ecur = es
     path = [cur]
     epoch = epoch0
     while not is_goal(cur):
         best = -1
         dbest = dcur
+        ebest = ecur
         for p in range(indptr[cur], indptr[cur + 1]):
             u = indices[p]
             du = ev(u)
-            if du < dbest:
-                dbest = du
-                best = u
+            if du < dbest or (tie and du == dbest and du < np.inf):
+                e = eu(u)
+                if lower(du, e, dbest, ebest):
+                    dbest = du
+                    ebest = e
+                    best = u
         if best >= 0:
             cur = best
             dcur = dbest
+            ecur = ebest
             path.append(cur)
             continue
         # Stuck: best-first search from cur for a strictly lower vertex or a goal vertex.
@@ -143,7 +179,7 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
         epoch += 1
         seen[cur] = epoch
         parent[cur] = -1
-        heap = [(0.0, cur)]
+        heap = [(0.0, 0.0, cur)]
         heap.pop()
         for p in range(indptr[cur], indptr[cur + 1]):
             u = indices[p]
@@ -151,12 +187,12 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
             parent[u] = cur
             # Boundary vertices (d = inf) are searched through too, last: across a corridor
             # one triangle wide, interior vertices are joined only through them.
-            heapq.heappush(heap, (ev(u), u))
+            heapq.heappush(heap, (ev(u), eu(u), u))
         found = -1
         while len(heap) > 0:
-            d, v = heapq.heappop(heap)
+            d, e, v = heapq.heappop(heap)
             counters[2] += 1
-            if d < dcur or is_goal(v):
+            if lower(d, e, dcur, ecur) or is_goal(v):
                 found = v
                 break
             for p in range(indptr[v], indptr[v + 1]):
@@ -164,7 +200,7 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
                 if seen[u] != epoch:
                     seen[u] = epoch
                     parent[u] = v
-                    heapq.heappush(heap, (ev(u), u))
+                    heapq.heappush(heap, (ev(u), eu(u), u))
         if found < 0:
             break
         chain = [found]
@@ -176,18 +212,22 @@ def _walk_kernel(indptr, indices, T, row, has_row, a, w, starts, goals, dist, st
             path.append(chain[i])
         cur = found
         dcur = dist[found]
+        ecur = eu(found)
     out = np.empty(len(path), np.int64)
     for i in range(len(path)):
         out[i] = path[i]
     return out, counters, epoch
 
 
-def greedy_walk_reference(neighbours, distance, starts, goals) -> tuple[list[int], int, int]:
+def greedy_walk_reference(neighbours, distance, starts, goals, tiebreak=None
+                          ) -> tuple[list[int], int, int]:
     """Plain-Python twin of the greedy walk, for any ``distance(v) -> float`` (float64).
 
-    The walk starts at the lowest of the candidate vertices ``starts``.  Returns the visited
-    vertices, the number of distinct vertices evaluated, and the number of escapes.  Used for
-    a generic f and as the tests' reference.
+    The walk starts at the lowest of the candidate vertices ``starts``; ``tiebreak(v) ->
+    float`` (the distance to the goal point) orders vertices of equal finite distance
+    (module docstring, "Plateaus"), None keeps the first in neighbour order.  Returns the
+    visited vertices, the number of distinct vertices evaluated, and the number of escapes.
+    Used for a generic f and as the tests' reference.
     """
     goals = set(int(g) for g in goals)
     cache: dict[int, float] = {}
@@ -198,19 +238,30 @@ def greedy_walk_reference(neighbours, distance, starts, goals) -> tuple[list[int
             cache[v] = np.inf if np.isnan(val) else val
         return cache[v]
 
+    def e(v):
+        return 0.0 if tiebreak is None else float(tiebreak(v))
+
+    def lower(dv, ev, dref, eref):
+        return dv < dref or (tiebreak is not None and dv == dref < np.inf and ev < eref)
+
     starts = [int(v) for v in starts]
-    cur = min(starts, key=d)
+    cur, dcur, ecur = starts[0], np.inf, np.inf
+    for v in starts:  # the lowest of them, the first of equals
+        if lower(d(v), e(v), dcur, ecur):
+            cur, dcur, ecur = v, d(v), e(v)
     dcur = d(cur)
     path = [cur]
     stuck = 0
     while cur not in goals:
-        best, dbest = -1, dcur
+        best, dbest, ebest = -1, dcur, ecur
         for u in neighbours(cur):
             du = d(u)
-            if du < dbest:
-                best, dbest = u, du
+            if du < dbest or (tiebreak is not None and du == dbest < np.inf):
+                eu = e(u)
+                if lower(du, eu, dbest, ebest):
+                    best, dbest, ebest = u, du, eu
         if best >= 0:
-            cur, dcur = best, dbest
+            cur, dcur, ecur = best, dbest, ebest
             path.append(cur)
             continue
         stuck += 1
@@ -218,24 +269,24 @@ def greedy_walk_reference(neighbours, distance, starts, goals) -> tuple[list[int
         heap = []
         for u in neighbours(cur):
             parent[u] = cur
-            heapq.heappush(heap, (d(u), u))
+            heapq.heappush(heap, (d(u), e(u), u))
         found = -1
         while heap:
-            dv, v = heapq.heappop(heap)
-            if dv < dcur or v in goals:
+            dv, ev, v = heapq.heappop(heap)
+            if lower(dv, ev, dcur, ecur) or v in goals:
                 found = v
                 break
             for u in neighbours(v):
                 if u not in parent:
                     parent[u] = v
-                    heapq.heappush(heap, (d(u), u))
+                    heapq.heappush(heap, (d(u), e(u), u))
         if found < 0:
             break
         chain = [found]
         while parent[chain[-1]] != cur:
             chain.append(parent[chain[-1]])
         path.extend(reversed(chain))
-        cur, dcur = found, d(found)
+        cur, dcur, ecur = found, d(found), e(found)
     return path, len(cache), stuck
 
 
@@ -262,10 +313,18 @@ class MeshDescent:
         self.Phi = coordinates
         self.segment_lengths = segment_lengths
         self.engine_name = engine_name
-        T = mesh.topology
-        self.indptr = T.indptr
-        self.indices = T.indices
+        # The vertex adjacency (indptr, indices) is read from mesh.topology on first use
+        # (the properties below), not here: Planner.prepare builds this engine and its
+        # transform on a helper thread while the main thread builds the topology.
         self._init_cache()
+
+    @property
+    def indptr(self) -> NDArray[np.int64]:
+        return self.mesh.topology.indptr
+
+    @property
+    def indices(self) -> NDArray[np.int64]:
+        return self.mesh.topology.indices
 
     def _init_cache(self) -> None:
         self._transforms: dict[str, tuple] = {}
@@ -308,11 +367,13 @@ class MeshDescent:
         return naive_distance(div, y, self.Phi[np.atleast_1d(v)], self.segment_lengths)
 
     # -- the greedy walk -----------------------------------------------------------------
-    def walk(self, div: Divergence, y: NDArray[np.float64], starts, goals, ws: Workspace
-             ) -> tuple:
+    def walk(self, div: Divergence, y: NDArray[np.float64], starts, goals, ws: Workspace,
+             toward=None) -> tuple:
         """Greedy walk from the lowest of the vertices ``starts`` to any of ``goals``:
-        (vertices, evaluated, stuck).  The evaluated vertices are stamped in ``ws`` under
-        this engine's name."""
+        (vertices, evaluated, stuck).  ``toward`` (the goal point) breaks ties of equal
+        finite distance by the Euclidean distance to it (module docstring, "Plateaus");
+        None keeps the first in neighbour order.  The evaluated vertices are stamped in
+        ``ws`` under this engine's name."""
         goals = np.asarray(goals, dtype=np.int64)
         starts = np.atleast_1d(np.asarray(starts, dtype=np.int64))
         if not len(starts):  # the kernel would read starts[0] out of bounds (a segfault)
@@ -323,17 +384,25 @@ class MeshDescent:
                 ws.stamp[v] = qid
                 return self.vertex_distance(div, y, v)[0]
 
+            tiebreak = None if toward is None else self._tiebreak(toward)
             path, ev, stuck = greedy_walk_reference(
-                lambda v: self.neighbours(v).tolist(), distance, starts, goals)
+                lambda v: self.neighbours(v).tolist(), distance, starts, goals, tiebreak)
             return np.asarray(path, np.int64), ev, stuck
         T, row = self.transform(div)
         a, w = affine_weights(div, y, self.segment_lengths)
         has_row = row is not None
         r = row if has_row else np.zeros(1)
+        V, gx, gy = _NO_TIE if toward is None else (self.mesh.vertices, float(toward[0]),
+                                                    float(toward[1]))
         path, counters, ws.epoch = _walk_kernel(
             self.indptr, self.indices, T, r, has_row, float(a), np.ascontiguousarray(w),
-            starts, goals, ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
+            starts, goals, ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch, V, gx, gy)
         return path, int(counters[0]), int(counters[1])
+
+    def _tiebreak(self, toward):
+        """``v -> |V[v] - toward|``, computed as the kernel does (``math.hypot``)."""
+        V, gx, gy = self.mesh.vertices, float(toward[0]), float(toward[1])
+        return lambda v: math.hypot(V[v, 0] - gx, V[v, 1] - gy)
 
     def _final_leg(self, v: int, tri: int, point) -> list:
         """Points from vertex v (next to triangle ``tri``, which holds ``point``) to the
@@ -349,14 +418,61 @@ class MeshDescent:
         c = min(linked, key=lambda c: np.linalg.norm(V[c] - V[v])) if linked else corners[0]
         return [V[c][None], point]
 
+    def _walk_field(self, div: Divergence, y: NDArray[np.float64]) -> tuple:
+        """The walk's distances as the compiled kernels take them: (T, row, has_row, a, w)
+        of the affine form (the transform built on first use)."""
+        T, row = self.transform(div)
+        a, w = affine_weights(div, y, self.segment_lengths)
+        has_row = row is not None
+        return T, row if has_row else np.zeros(1), has_row, float(a), np.ascontiguousarray(w)
+
+    def _walk_inputs(self) -> tuple:
+        """The mesh tuple of the compiled walk (:func:`_walk_route`): the descent's
+        (:meth:`_kernel_inputs`) once it is made, else the same with an empty array for the
+        barycentric gradients, which the walk does not read (so the mesh walk does not
+        build them, and both take one compiled signature)."""
+        hit = self._kernel_arrays
+        if hit is not None:
+            return hit[0]
+        m = self.mesh
+        T = m.topology
+        return tuple(np.ascontiguousarray(a) for a in (
+            m.vertices, m.triangles, _NO_GRADIENTS, T.nbr, T.vt_ptr, T.vt_idx, T.indptr,
+            T.indices, m.is_boundary))
+
     def route_mesh(self, q: Query, ws: Workspace) -> PathResult:
-        """The greedy mesh walk for query q (``seconds`` is left to the caller's clock)."""
+        """The greedy mesh walk for query q (``seconds`` is left to the caller's clock).
+
+        Compiled in one call (:func:`_walk_route`: the walk, both legs and the length) for a
+        divergence with an affine transform and a target with no zero coordinate, else the
+        plain twin :meth:`route_mesh_reference`: the same path and counts (see the module
+        docstring for the last bits of two helpers' products, which may decide a leg)."""
+        div, y = q.divergence, q.target
+        if div.transform is None or (y <= 0).any():
+            return self.route_mesh_reference(q, ws)
+        field = self._walk_field(div, y)
+        qid = ws.new_query(self.engine_name)
+        start = q.start
+        P, verts, c, reached, length, ws.epoch = _walk_route(
+            self._walk_inputs(), field, float(start[0]), float(start[1]), q.start_tri,
+            np.asarray(q.goal, dtype=np.float64), q.goal_tri, float(self.mesh.tolerance),
+            ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
+        if not reached:
+            raise NoPathError(f"no path on the mesh from {tuple(q.start)} to "
+                              f"{tuple(q.goal)}: they are not connected")
+        return PathResult(P, length, len(verts) - 1, int(c[0]), int(c[1]), 0.0, True,
+                          self.engine_name, verts)
+
+    def route_mesh_reference(self, q: Query, ws: Workspace) -> PathResult:
+        """Plain twin of :meth:`route_mesh`: the walk by :meth:`walk` (compiled, or plain for
+        a custom f), the legs by :meth:`_final_leg`; the tests' reference."""
         # The walk ends on any interior vertex of, or next to, the goal's triangle: the
         # lowest vertex near the goal need not be a corner of its triangle.
         mesh = self.mesh
         goals = mesh.interior_corners(q.goal_tri, ring=True)
         verts, evaluated, stuck = self.walk(q.divergence, q.target,
-                                            mesh.interior_corners(q.start_tri), goals, ws)
+                                            mesh.interior_corners(q.start_tri), goals, ws,
+                                            toward=q.goal)
         reached = int(verts[-1]) in set(goals.tolist())
         if not reached:
             raise NoPathError(f"no path on the mesh from {tuple(q.start)} to "
@@ -400,7 +516,7 @@ class MeshDescent:
         """Continuous gradient descent for query q (rules in the module docstring;
         ``seconds`` is left to the caller's clock).
 
-        Compiled (:func:`_trace_kernel`, then :func:`_fallback_kernel` when the trace falls
+        Compiled (:func:`_trace_kernel`, then :func:`_walk_route` when the trace falls
         back) for the built-in divergences; a custom f, a target with a zero coordinate or
         a missing numba take the plain twin :meth:`route_descent_reference`.  Both give the
         same path, counts and info (see the module docstring for the exceptions, in the last
@@ -427,18 +543,14 @@ class MeshDescent:
         if not reached:
             # Last resort: the greedy mesh walk from here (counted as stuck), on the affine
             # transform (built on first use, as the walk does).
-            T, row = self.transform(div)
-            a, w = affine_weights(div, y, self.segment_lengths)
-            has_row = row is not None
-            walk_field = (T, row if has_row else np.zeros(1), has_row, float(a),
-                          np.ascontiguousarray(w))
+            walk_field = self._walk_field(div, y)
             qid = ws.new_query(self.engine_name)
-            tail, wc, reached, ws.epoch = _fallback_kernel(
+            tail, _, wc, reached, _, ws.epoch = _walk_route(
                 mesh, walk_field, float(P[-1, 0]), float(P[-1, 1]), int(last_tri), goal,
                 goal_tri, tol, ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
             evaluated += int(wc[0])
             stuck += 1 + int(wc[1])
-            P = np.concatenate([P, tail])
+            P = np.concatenate([P, tail[1:]])  # tail[0] is z, where P ends
         P = _dedupe(P)
         return PathResult(P, polyline_length(P), len(P) - 1, evaluated, stuck, 0.0,
                           bool(reached), "descent",
@@ -452,7 +564,7 @@ class MeshDescent:
         custom f and as the tests' reference."""
         div, y = q.divergence, q.target
         start_tri, goal_tri = q.start_tri, q.goal_tri
-        tracer = _Tracer(self, div, y)
+        tracer = _Tracer(self, div, y, toward=q.goal)
         m = self.mesh
         V, F = m.vertices, m.triangles
         vt_ptr, vt_idx = m.topology.vt_ptr, m.topology.vt_idx
@@ -497,8 +609,8 @@ class MeshDescent:
                 # escape by best-first search to a strictly lower vertex, then go on.
                 z = pts[-1]
                 chain = tracer.escape(z, last_tri)
-                if chain is None:
-                    reason = state[1]
+                if chain is None or isinstance(chain, str):
+                    reason = state[1] if chain is None else chain
                     break
                 escapes += 1
                 pts.extend(V[chain])
@@ -515,7 +627,7 @@ class MeshDescent:
             z = pts[-1]
             starts = m.interior_corners(last_tri)
             goals = m.interior_corners(goal_tri, ring=True)
-            verts, ev, st = self.walk(div, y, starts, goals, ws)
+            verts, ev, st = self.walk(div, y, starts, goals, ws, toward=goal)
             evaluated += ev
             stuck += st
             # From z to the walk's first vertex, through a corner of z's triangle if need be.
@@ -550,10 +662,11 @@ class _Tracer:
     moves), so the compiled twin, which repeats these operations, could not match them.
     """
 
-    def __init__(self, engine: MeshDescent, div: Divergence, y) -> None:
+    def __init__(self, engine: MeshDescent, div: Divergence, y, toward=None) -> None:
         self.e = engine
         self.div = div
         self.y = y
+        self.toward = None if toward is None else (float(toward[0]), float(toward[1]))
         T = engine.mesh.topology
         self.G = engine.mesh.barycentric_gradients
         self.nbr, self.vt_ptr, self.vt_idx = T.nbr, T.vt_ptr, T.vt_idx
@@ -710,19 +823,33 @@ class _Tracer:
 
     def escape(self, z, t):
         """Vertices from triangle t's corners to the nearest (by best-first order on d_f)
-        interior vertex strictly lower than d_f at z; None if there is none."""
-        e, F = self.e, self.F
+        interior vertex strictly lower than d_f at z; None if there is none; ``"plateau"``
+        when the first vertex below (d_f, distance to the goal) at z is only a tie of d_f
+        (the trace then ends: the field is flat here, the mesh walk goes on)."""
+        e, F, V = self.e, self.F, self.V
         is_b = e.mesh.is_boundary
         d0 = self.value(_mix_corners(_bary(self.V[F[t]], z), self.Phi[F[t]]))
+        if self.toward is None:
+            def ed(x, y):
+                return 0.0
+        else:
+            gx, gy = self.toward
+
+            def ed(x, y):
+                return math.hypot(x - gx, y - gy)
+        e0 = ed(float(z[0]), float(z[1]))
         heap, parent = [], {}
         for v in F[t]:
             v = int(v)
             parent[v] = -1
             if not is_b[v]:
-                heapq.heappush(heap, (float(e.vertex_distance(self.div, self.y, v)[0]), v))
+                heapq.heappush(heap, (float(e.vertex_distance(self.div, self.y, v)[0]),
+                                      ed(V[v, 0], V[v, 1]), v))
                 self.evaluated += 1
         while heap:
-            dv, v = heapq.heappop(heap)
+            dv, ev, v = heapq.heappop(heap)
+            if self.toward is not None and dv == d0 and ev < e0:
+                return "plateau"
             if dv < d0:
                 chain = [v]
                 while parent[chain[-1]] >= 0:
@@ -735,7 +862,7 @@ class _Tracer:
                 for u, du in zip(nb, dn):
                     parent[u] = v
                     if not is_b[u] and np.isfinite(du):
-                        heapq.heappush(heap, (float(du), u))
+                        heapq.heappush(heap, (float(du), ed(V[u, 0], V[u, 1]), u))
         return None
 
     def vertex_step(self, v):
@@ -806,7 +933,8 @@ _TRI, _EDGE, _VERTEX, _STUCK = 0, 1, 2, 3
 KERNEL_CODES = {"kl": 0, "rkl": 1, "hellinger": 2, "chi2": 3, "l2": 4}
 #: Why a trace ended before the goal, by its code in the kernel (0: it did not).
 _REASONS = ("", "max-steps", "zero-gradient", "triangle-minimum", "edge-minimum",
-            "vertex-minimum")
+            "vertex-minimum", "plateau")
+_PLATEAU = 6
 # Rows of the kernel's (n,) scratch: the point's coordinates, the search direction, a trial
 # point, coefficients, the two rows of grad phi; the same four for a neighbour's test (written
 # by `enters` only, see `memo`); two work rows of the triangle minimum and the escape.
@@ -974,6 +1102,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
     # its coordinates and gradient from there (the same values, still counted).
     memo = np.full(5, -1.0)
     cnt = np.zeros(4, np.int64)
+    flat = np.zeros(1, np.bool_)  # set by an escape that meets a plateau
 
     def dot(a, b):
         """:func:`_ordered_sum` of ``a * b``, the reference's form of ``a @ b``."""
@@ -1286,17 +1415,22 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
         l0, l1, l2 = _barycentric(V, F, t, zx, zy)
         mix(t, l0, l1, l2, S[_W1])
         d0 = value(S[_W1], tmp)
-        heap = [(0.0, np.int64(0))]
+        e0 = math.hypot(zx - goal[0], zy - goal[1])
+        heap = [(0.0, 0.0, np.int64(0))]
         heap.pop()
         for i in range(3):
             v = F[t, i]
             seen[v] = epoch
             parent[v] = -1
             if not is_b[v]:
-                heapq.heappush(heap, (vertex_distance(v, tmp), v))
+                heapq.heappush(heap, (vertex_distance(v, tmp),
+                                      math.hypot(V[v, 0] - goal[0], V[v, 1] - goal[1]), v))
                 cnt[_EVAL] += 1
         while len(heap) > 0:
-            dv, v = heapq.heappop(heap)
+            dv, ev, v = heapq.heappop(heap)
+            if dv == d0 and ev < e0:
+                flat[0] = True  # a plateau: the caller ends the trace
+                return np.zeros(0, np.int64)
             if dv < d0:
                 size = 1
                 u = v
@@ -1317,7 +1451,8 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
                     seen[u] = epoch
                     parent[u] = v
                     if not is_b[u] and math.isfinite(du):
-                        heapq.heappush(heap, (du, u))
+                        heapq.heappush(heap, (du, math.hypot(V[u, 0] - goal[0],
+                                                             V[u, 1] - goal[1]), u))
         return np.zeros(0, np.int64)
 
     # The goal's triangle, the triangles around its corners, and their corners.
@@ -1362,9 +1497,10 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
             # A discrete critical point: escape by best-first search to a strictly lower
             # vertex, then go on.
             epoch += 1
+            flat[0] = False
             chain = escape(xs[-1], ys[-1], last_tri, epoch)
             if len(chain) == 0:
-                reason = i1
+                reason = _PLATEAU if flat[0] else i1
                 break
             escapes += 1
             for v in chain:
@@ -1408,17 +1544,41 @@ def _interior_corners(mesh, t, ring):
     for i in range(3):
         size += indptr[F[t, i] + 1] - indptr[F[t, i]]
     around = np.empty(size, np.int64)
-    around[:3] = F[t]
+    for i in range(3):
+        around[i] = F[t, i]
     k = 3
     for i in range(3):
         for p in range(indptr[F[t, i]], indptr[F[t, i] + 1]):
             around[k] = indices[p]
             k += 1
-    around = np.unique(around)
-    inner = around[~is_b[around]]
-    if len(inner):
-        return inner
-    return F[t].copy()
+    # Strategy: an insertion sort of these few (about 20) vertices, then the repeats and
+    # boundary vertices dropped in one pass: np.unique's output, in plain loops, where
+    # numba's np.unique (a generic sort), masks and slices add milliseconds to loading
+    # the compiled code from the cache (measured 8 ms against 5 for this function alone).
+    for i in range(1, size):
+        v = around[i]
+        j = i - 1
+        while j >= 0 and around[j] > v:
+            around[j + 1] = around[j]
+            j -= 1
+        around[j + 1] = v
+    count = 0
+    last = -1
+    for i in range(size):
+        v = around[i]
+        if v != last:
+            last = v
+            if not is_b[v]:
+                around[count] = v
+                count += 1
+    if count == 0:  # no interior vertex around: the corners themselves
+        for i in range(3):
+            around[i] = F[t, i]
+        count = 3
+    out = np.empty(count, np.int64)
+    for i in range(count):
+        out[i] = around[i]
+    return out
 
 
 @njit
@@ -1445,31 +1605,40 @@ def _leg_corner(mesh, v, t, px, py, tol):
     return best
 
 
+#: The barycentric gradients' slot of a walk's mesh tuple before the descent made them.
+_NO_GRADIENTS = np.zeros((0, 3, 2))
+
+
 @njit
-def _fallback_kernel(mesh, walk_field, zx, zy, last_tri, goal, goal_tri, tol, dist, stamp,
-                     seen, parent, qid, epoch):
-    """The last resort of the descent: the greedy mesh walk from triangle ``last_tri``
-    (where the trace stopped at z) to the goal's, with the legs from z and to the goal:
-    (points, walk counters (evaluated, stuck), reached, epoch)."""
+def _walk_route(mesh, walk_field, zx, zy, start_tri, goal, goal_tri, tol, dist, stamp, seen,
+                parent, qid, epoch):
+    """The greedy mesh walk from point z in triangle ``start_tri`` to the goal's triangle,
+    with the legs from z and to the goal: :meth:`MeshDescent.route_mesh` (z the start), and
+    the last resort of the descent (z where the trace stopped).  Returns (points from z to
+    the goal, the walk's vertices, its counters (evaluated, stuck, escape-visited), reached,
+    the points' length, epoch).  Plain loops, no slices: each kind of array operation adds
+    to the time the compiled code takes to load from the cache."""
     V = mesh[0]
     T, row, has_row, a, w = walk_field
-    starts = _interior_corners(mesh, last_tri, False)
+    starts = _interior_corners(mesh, start_tri, False)
     goals = _interior_corners(mesh, goal_tri, True)
     verts, counters, epoch = _walk_kernel(mesh[6], mesh[7], T, row, has_row, a, w, starts,
-                                          goals, dist, stamp, seen, parent, qid, epoch)
-    lead = _leg_corner(mesh, verts[0], last_tri, zx, zy, tol)
+                                          goals, dist, stamp, seen, parent, qid, epoch, V,
+                                          goal[0], goal[1])
+    lead = _leg_corner(mesh, verts[0], start_tri, zx, zy, tol)
     tail = _leg_corner(mesh, verts[-1], goal_tri, goal[0], goal[1], tol)
-    m = len(verts) + 1 + (lead >= 0) + (tail >= 0)
+    m = len(verts) + 2 + (lead >= 0) + (tail >= 0)
     P = np.empty((m, 2))
-    k = 0
+    P[0, 0], P[0, 1] = zx, zy
+    k = 1
     if lead >= 0:
-        P[k] = V[lead]
+        P[k, 0], P[k, 1] = V[lead, 0], V[lead, 1]
         k += 1
     for v in verts:
-        P[k] = V[v]
+        P[k, 0], P[k, 1] = V[v, 0], V[v, 1]
         k += 1
     if tail >= 0:
-        P[k] = V[tail]
+        P[k, 0], P[k, 1] = V[tail, 0], V[tail, 1]
         k += 1
     P[k, 0], P[k, 1] = goal[0], goal[1]
-    return P, counters[:2].copy(), _in(goals, verts[-1]), epoch
+    return P, verts, counters, _in(goals, verts[-1]), _length(P), epoch

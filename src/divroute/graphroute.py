@@ -6,8 +6,9 @@ reaches first along the mesh graph (a multi-source Dijkstra from the sites' mesh
 :func:`vertex_catchment`; the mesh's geodesic Voronoi regions of the sites) and its next
 vertex on the shortest mesh path there.  A route from point p:
 
-1. p lies in its triangle (point location, :meth:`divroute.mesh.Mesh.locate`; a point in
-   the boundary sliver is located at its nearest boundary point); the leg goes straight to
+1. p lies in its triangle (point location, :meth:`divroute.mesh.Mesh.locate`, by the same
+   compiled call where the query has not located it; a point in the boundary sliver is
+   located by the mesh at its nearest boundary point); the leg goes straight to
    that triangle's corner of largest barycentric weight (inside the triangle, which is
    convex), then along the mesh edges of the catchment's tree to its site's mesh vertex,
    then straight to the site (a site given as a point lies in a triangle of that vertex);
@@ -34,6 +35,9 @@ from numpy.typing import NDArray
 
 from ._jit import njit
 from .errors import NoPathError
+from .locate import _find_one
+from .mesh import _clipped_weights
+from .path import _length
 from .routing import _next_hop
 
 
@@ -243,6 +247,53 @@ def _route(V, F, start, goal, st, sw, gt, gw, csite, cparent, spoints, svert, in
     return w, ns, 0
 
 
+#: The weights given to :func:`_route_ends` where it locates the ends itself.
+_NO_WEIGHTS = np.zeros(3)
+
+
+@njit
+def _route_ends(loc, G, ends, st, sw, gt, gw, out, sites):
+    """The route between the ends (2, 2) in one call: located here when ``st`` < 0 (the
+    mesh's point locator and clipped weights, :meth:`divroute.mesh.Mesh.locate_checked`'s
+    rule for points in triangles), else in triangles st and gt with weights sw and gw;
+    then :func:`_route`, the points' length and the evaluated count.
+
+    Returns (status, points, sites, length, evaluated, s0, s1): status 0, or 1 where an end
+    lies in no triangle (the caller locates it: the boundary sliver), or :func:`_route`'s
+    -1 (the catchment misses an end) and -2 (greedy routing stuck between sites s0 and
+    s1)."""
+    V, F, x0, y0, inv_h, nx, ny, ptr, tri, tol = loc
+    csite, cparent, spoints, svert, indptr, indices, edge_index, edges, D, poly, off = G
+    if st < 0:
+        st = _find_one(V, F, x0, y0, inv_h, nx, ny, ptr, tri, ends[0, 0], ends[0, 1], tol)
+        gt = _find_one(V, F, x0, y0, inv_h, nx, ny, ptr, tri, ends[1, 0], ends[1, 1], tol)
+        if st < 0 or gt < 0:
+            return 1, np.zeros((0, 2)), np.zeros(0, np.int64), 0.0, 0, -1, -1
+        both = np.empty(2, np.int64)
+        both[0] = st
+        both[1] = gt
+        W = _clipped_weights(V, F, both, ends)
+        sw = W[0]
+        gw = W[1]
+    n, a, b = _route(V, F, ends[0], ends[1], st, sw, gt, gw, csite, cparent, spoints, svert,
+                     indptr, indices, edge_index, edges, D, poly, off, sites, out)
+    if n < 0:
+        return n, np.zeros((0, 2)), np.zeros(0, np.int64), 0.0, 0, a, b
+    # Plain loops, no slices: each kind of array operation adds to the time the compiled
+    # code takes to load from the cache.
+    P = np.empty((n, 2))
+    for i in range(n):
+        P[i, 0] = out[i, 0]
+        P[i, 1] = out[i, 1]
+    hops = np.empty(a, np.int64)
+    evaluated = 1  # every neighbour of every site left on the way, and the last site
+    for i in range(a):
+        hops[i] = sites[i]
+        if i < a - 1:
+            evaluated += indptr[sites[i] + 1] - indptr[sites[i]]
+    return 0, P, hops, _length(P), evaluated, hops[0], hops[a - 1]
+
+
 def capacity(graph, mesh) -> int:
     """An upper bound on a route's points: two catchment paths (each at most k vertices),
     every edge polyline once per hop (at most m hops), and the ends."""
@@ -253,31 +304,42 @@ def capacity(graph, mesh) -> int:
     return 2 * mesh.n_vertices + graph.m * longest + 8
 
 
+def _buffers(graph, mesh, ws):
+    """The kernel's output buffers (points, sites), the thread's own when ``ws`` is given."""
+    size = capacity(graph, mesh)
+
+    def make():
+        return np.empty((size, 2)), np.empty(graph.m + 1, np.int64)
+
+    # Keyed by the sizes too: the kernel writes without bounds checks, and a graph built
+    # later may reuse a freed one's id.
+    return make() if ws is None else ws.cached(("graph-route", id(graph), size, graph.m), make)
+
+
 def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
-    """(points, sites, entry site, exit site) of the graph route for query q, or None when
-    the catchment misses an end (see :func:`_route`).
+    """(points, sites, entry site, exit site, length, evaluated) of the graph route for query
+    q, or None when the catchment misses an end (see :func:`_route`), in one compiled call
+    (:func:`_route_ends`) that also locates the ends where q has not (where an end lies in
+    no triangle, q locates it, and a second call routes).
 
     Raises
     ------
     NoPathError
         If greedy routing is stuck (impossible in a verified graph: a corrupt one)."""
     poly, off = edge_polylines(graph)
-    size = capacity(graph, mesh)
-
-    def buffers():
-        return np.empty((size, 2)), np.empty(graph.m + 1, np.int64)
-
-    # Keyed by the sizes too: the kernel writes without bounds checks, and a graph built
-    # later may reuse a freed one's id.
-    out, sites = (buffers() if ws is None
-                  else ws.cached(("graph-route", id(graph), size, graph.m), buffers))
-    n, a, b = _route(mesh.vertices, mesh.triangles, q.start, q.goal, q.start_tri,
-                     q.start_weights, q.goal_tri, q.goal_weights, catch.site, catch.parent,
-                     graph.points, graph.vertices, graph.indptr, graph.indices,
-                     graph.edge_index, graph.edges, graph.D, poly, off, sites, out)
-    if n == -2:
+    out, sites = _buffers(graph, mesh, ws)
+    G = (catch.site, catch.parent, graph.points, graph.vertices, graph.indptr, graph.indices,
+         graph.edge_index, graph.edges, graph.D, poly, off)
+    loc = mesh.locator.kernel_args
+    st, gt, sw, gw = q.location or (-1, -1, _NO_WEIGHTS, _NO_WEIGHTS)
+    status, P, hops, length, evaluated, a, b = _route_ends(loc, G, q.ends, st, sw, gt, gw,
+                                                           out, sites)
+    if status == 1:  # an end in the boundary sliver: located by the mesh, which snaps it
+        status, P, hops, length, evaluated, a, b = _route_ends(
+            loc, G, q.ends, q.start_tri, q.start_weights, q.goal_tri, q.goal_weights, out,
+            sites)
+    if status == -2:
         raise NoPathError(f"greedy routing is stuck on the way from site {a} to site {b}")
-    if n < 0:
+    if status < 0:
         return None
-    s = sites[:a].copy()
-    return out[:n].copy(), s, int(s[0]), int(s[-1])
+    return P, hops, a, b, length, evaluated

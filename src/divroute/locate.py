@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -131,6 +132,13 @@ class Locator:
     def grid(self) -> tuple:
         """(x0, y0, inv_h, nx, ny, ptr, tri): the grid as the kernels take it."""
         return self.x0, self.y0, self.inv_h, self.nx, self.ny, self.ptr, self.tri
+
+    @cached_property
+    def kernel_args(self) -> tuple:
+        """(vertices, triangles, x0, y0, inv_h, nx, ny, ptr, tri, tolerance): what
+        :func:`_find_one` takes besides the point, in its order, for kernels that locate
+        points themselves (one tuple, made once)."""
+        return (self.vertices, self.triangles, *self.grid, self.tolerance)
 
     def find(self, points: ArrayLike) -> NDArray[np.int64]:
         """The triangle of each point (N, 2) by the rule above, -1 where there is none

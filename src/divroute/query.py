@@ -69,10 +69,22 @@ class Query:
         q._ends = self._ends
         return q
 
+    @property
+    def location(self) -> tuple | None:
+        """(start_tri, goal_tri, start_weights, goal_weights) once the points are located,
+        else None (a compiled route that locates them itself is then given the ends)."""
+        return self._located
+
+    @property
+    def ends(self) -> NDArray[np.float64]:
+        """The start and goal as one contiguous (2, 2) float64 array."""
+        if self._ends is None:
+            self._ends = np.ascontiguousarray(np.stack([self.start, self.goal]))
+        return self._ends
+
     def _where(self):
         if self._located is None:
-            ends = self._ends if self._ends is not None else np.stack([self.start, self.goal])
-            tri, W = self.mesh.locate_checked(ends)
+            tri, W = self.mesh.locate_checked(self.ends)
             self._located = (int(tri[0]), int(tri[1]), W[0], W[1])
         return self._located
 

@@ -641,6 +641,20 @@ def entry_site(points, p, segments_inside, *, candidates: int = CANDIDATES) -> i
     return -1
 
 
+def _graphroute():
+    """divroute.graphroute, imported on first use (it imports this module), then kept: an
+    import statement in the query costs a microsecond."""
+    global _GRAPHROUTE
+    if _GRAPHROUTE is None:
+        from . import graphroute
+
+        _GRAPHROUTE = graphroute
+    return _GRAPHROUTE
+
+
+_GRAPHROUTE = None
+
+
 def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
     """Start -> its site -> greedy route -> the goal's site -> goal, for query q
     (:class:`divroute.query.Query`).  A graph whose sites are mesh vertices enters and
@@ -650,14 +664,17 @@ def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
     that it sees (the mesh walk's :func:`divroute.walk.segments_inside`), or, seeing none,
     through the nearest site along the mesh's shortest path.  ``ws`` is the thread's
     workspace (output buffers); ``seconds`` is left to the caller's clock."""
-    from .graphroute import catchment_of, route_through_catchment
-
-    catch = catchment_of(graph, mesh)
-    found = None if catch is None else route_through_catchment(graph, mesh, catch, q, ws)
-    pts, sites, s0, s1 = found if found is not None else _route_by_sight(graph, mesh, q)
-    evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
-    return PathResult(pts, polyline_length(pts), len(sites) - 1, evaluated, 0, 0.0, True,
-                      "graph", sites, info={"entry_site": s0, "exit_site": s1})
+    gr = _graphroute()
+    catch = gr.catchment_of(graph, mesh)
+    found = None if catch is None else gr.route_through_catchment(graph, mesh, catch, q, ws)
+    if found is not None:  # in one compiled call, the length and count too
+        pts, sites, s0, s1, length, evaluated = found
+    else:
+        pts, sites, s0, s1 = _route_by_sight(graph, mesh, q)
+        length = polyline_length(pts)
+        evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
+    return PathResult(pts, length, len(sites) - 1, evaluated, 0, 0.0, True, "graph", sites,
+                      info={"entry_site": s0, "exit_site": s1})
 
 
 def _route_by_sight(graph: SiteGraph, mesh, q):

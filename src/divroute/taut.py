@@ -54,6 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._jit import njit
 from .errors import OutsideDomainError, ParameterError
+from .locate import _find_one
 from .navmesh import NavMesh
 from .walk import _interval, _link, _link_reference, _walk, walk_segment_reference
 
@@ -296,6 +297,30 @@ def _taut(V, F, G, nbr, vt_ptr, vt_idx, P, t0, tol, slack):
     return -1, ids, pts, length, crossings, cancelled, len(left), slacked
 
 
+@njit
+def _pull(K, P, t0, taut):
+    """Where P starts (when ``t0`` < 0: by the navmesh's point locator, as
+    :meth:`~divroute.navmesh.NavMesh.triangle_at` finds it), then :func:`_taut` (``taut``)
+    or the trace alone (its failed segment, or -1, as ``bad``), in one call: (t0, then
+    _taut's results).  t0 is -1, with nothing done, where the locator finds no triangle
+    (the caller then tries the boundary, :func:`start_triangle`).  K is
+    :func:`_kernel_arrays`."""
+    (V, F, G, nbr, vt_ptr, vt_idx), (x0, y0, inv_h, nx, ny, ptr, tri, loc_tol), \
+        (tol, slack) = K
+    if t0 < 0:
+        t0 = _find_one(V, F, x0, y0, inv_h, nx, ny, ptr, tri, P[0, 0], P[0, 1], loc_tol)
+        if t0 < 0:
+            return -1, -1, np.zeros(0, np.int64), np.zeros((0, 2)), 0.0, 0, 0, 0, 0
+    if taut:
+        bad, ids, pts, length, crossings, cancelled, sleeve, slacked = _taut(
+            V, F, G, nbr, vt_ptr, vt_idx, P, t0, tol, slack)
+        return t0, bad, ids, pts, length, crossings, cancelled, sleeve, slacked
+    bad, _, _, _, crossings, cancelled, slacked = _trace(V, F, G, nbr, vt_ptr, vt_idx, P, t0,
+                                                         tol, slack)
+    return t0, bad, np.zeros(0, np.int64), np.zeros((0, 2)), 0.0, crossings, cancelled, 0, \
+        slacked
+
+
 # --------------------------------------------------------------------------- public API
 
 def _polyline(points: ArrayLike, *, check: bool = True) -> NDArray[np.float64]:
@@ -333,6 +358,20 @@ def _check_nav(nav) -> None:
 
 def _slack(nav) -> float:
     return float(nav.info.get("departure", 0.0)) + nav.tolerance
+
+
+def _kernel_arrays(nav) -> tuple:
+    """The navmesh as :func:`_pull` takes it: (V, F, edge lines, nbr, vt_ptr, vt_idx), its
+    point locator's grid and tolerance, and (tol, slack); made once per navmesh (which is
+    read-only), left behind when it is pickled."""
+    hit = nav.__dict__.get("_pull_arrays")
+    if hit is None:
+        T, L = nav.topology, nav.locator
+        hit = ((nav.vertices, nav.triangles, nav.edge_lines, T.nbr, T.vt_ptr, T.vt_idx),
+               (L.x0, L.y0, L.inv_h, L.nx, L.ny, L.ptr, L.tri, L.tolerance),
+               (float(nav.tolerance), _slack(nav)))
+        nav.__dict__["_pull_arrays"] = hit
+    return hit
 
 
 def start_triangle(nav, p: ArrayLike) -> int:
@@ -411,11 +450,11 @@ def taut(nav, points: ArrayLike) -> tuple[NDArray[np.float64], dict]:
     if len(P) == 1:
         start_triangle(nav, P[0])
         return P.copy(), _info(np.array([START]), 0.0, 0, 0, 0, 0)
-    T = nav.topology
-    t0 = start_triangle(nav, P[0])
-    bad, ids, pts, length, crossings, cancelled, sleeve, slacked = _taut(
-        nav.vertices, nav.triangles, nav.edge_lines, T.nbr, T.vt_ptr, T.vt_idx, P, t0,
-        nav.tolerance, _slack(nav))
+    K = _kernel_arrays(nav)
+    t0, bad, ids, pts, length, crossings, cancelled, sleeve, slacked = _pull(K, P, -1, True)
+    if t0 < 0:  # not in a triangle: from the nearest boundary edge, or outside
+        t0, bad, ids, pts, length, crossings, cancelled, sleeve, slacked = _pull(
+            K, P, start_triangle(nav, P[0]), True)
     if bad != -1:
         raise _outside(P, bad) if bad >= 0 else _not_finite(P, -2 - bad)
     return pts, _info(ids, length, crossings, cancelled, sleeve, slacked)
@@ -437,15 +476,16 @@ def leaving_segment(nav, points: ArrayLike) -> int:
     """
     _check_nav(nav)
     P = _polyline(points)
-    try:
-        t0 = start_triangle(nav, P[0])
-    except OutsideDomainError:
-        return 0
-    if len(P) == 1:
-        return -1
-    T = nav.topology
-    bad = _trace(nav.vertices, nav.triangles, nav.edge_lines, T.nbr, T.vt_ptr, T.vt_idx, P,
-                 t0, nav.tolerance, _slack(nav))[0]
+    K = _kernel_arrays(nav)
+    t0, bad = _pull(K, P, -1, False)[:2] if len(P) > 1 else (-1, -1)
+    if t0 < 0:  # not in a triangle (or a single point): from the boundary, or outside
+        try:
+            t0 = start_triangle(nav, P[0])
+        except OutsideDomainError:
+            return 0
+        if len(P) == 1:
+            return -1
+        bad = _pull(K, P, t0, False)[1]
     return int(bad)
 
 
