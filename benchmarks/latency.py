@@ -69,6 +69,9 @@ print(json.dumps(out))
 def _env():
     env = dict(os.environ)
     env["PYTHONPATH"] = str(SRC) + os.pathsep + env.get("PYTHONPATH", "")
+    # As a user's Python: bytecode cached (a pip install writes it; the untimed first process
+    # per method writes it here), not recompiled from source in every process.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
@@ -161,7 +164,8 @@ def markdown(result):
            "load, the first route of the method right after the load (wall, and the "
            "`seconds` it reports), then warm routes between seeded pairs (wall and "
            f"`seconds`, {result['pairs']} per process, taut paths). CLI: `divroute route` "
-           "wall time from the shell, one route.", ""]
+           "wall time from the shell, one route. Bytecode cached, as after a pip install "
+           "(`PYTHONDONTWRITEBYTECODE` is cleared for the children).", ""]
     for d in result["models"]:
         out += [f"## {d['model']} (k = {d['k']:,}, m = {d['m']} sites, file "
                 f"{d['file_mb']:.1f} MiB)", "",
