@@ -17,10 +17,12 @@ Plateaus
     from the target in dense clutter, see README "Cluttered maps"), the Euclidean distance to
     the goal point breaks the tie: the walk and the escapes order vertices by ``(d_f,
     |v - goal|)``, so a plateau is crossed towards the goal instead of in vertex-number
-    order.  The order stays strict, so the walk still ends.  Measured on a 512 x 512 grid with
-    20 % of its cells blocked at random (k = 340k, 96 % of the interior coordinates at the
-    floor): taut length / optimal 3.25 -> 1.23 at the median, the walk 152 ms -> 1.5 ms; on
-    maps without plateaus the paths are unchanged.
+    order.  The order stays strict, so the walk still ends.  Measured
+    (``benchmarks/results/cluttered.md``, medians): on 512 x 512 grids with 20 / 30 % of the
+    cells blocked at random (96 % of the interior coordinates at the floor), taut length /
+    optimal 3.02 / 3.25 -> 1.25 / 1.16 and the mesh walk's query 133 / 274 ms -> 2.7 / 2.2 ms;
+    in mazes, whose far corridors are plateaus too, the raw walks change (taut paths are
+    optimal either way); on maps without ties nothing changes.
 
 Continuous descent (``method="descent"``)
     Coordinates are linear in each triangle, so ``grad phi_j`` is constant there and
