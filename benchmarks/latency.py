@@ -117,11 +117,18 @@ def model_rows(name, k, m, runs, pairs, folder):
     # which made the first row's load 0.5-1.2 s longer than the same load in the others).
     for method in METHODS:
         child(path, method, 2, pts)
+    # The processes of all methods take turns (mesh, graph, ..., mesh, graph, ...), so every
+    # row samples the same minutes of a shared machine whose speed drifts by 20-30 %.
+    runs_of = {method: [] for method in METHODS}
+    cli_of = {method: [] for method in METHODS}
+    for _ in range(runs):
+        for method in METHODS:
+            runs_of[method].append(child(path, method, pairs, pts))
+            cli_of[method].append(cli_wall(path, method, pts[0], pts[1]))
     for method in METHODS:
-        rows = [child(path, method, pairs, pts) for _ in range(runs)]
+        rows, cli = runs_of[method], cli_of[method]
         wall = np.concatenate([r["wall"] for r in rows])
         secs = np.concatenate([r["seconds"] for r in rows])
-        cli = [cli_wall(path, method, pts[0], pts[1]) for _ in range(runs)]
         out["methods"][method] = {
             "import_s": med([r["import"] for r in rows]),
             "load_s": med([r["load"] for r in rows]),
@@ -160,7 +167,8 @@ def markdown(result):
     mach = result["machine"]
     out = ["# Latency as a user meets it", "",
            f"Machine: {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}. "
-           f"Every figure from fresh processes ({result['runs']} per row, medians): import, "
+           f"Every figure from fresh processes ({result['runs']} per row, medians; the methods' "
+           "processes take turns): import, "
            "load, the first route of the method right after the load (wall, and the "
            "`seconds` it reports), then warm routes between seeded pairs (wall and "
            f"`seconds`, {result['pairs']} per process, taut paths). CLI: `divroute route` "
