@@ -37,7 +37,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 HERE = Path(__file__).resolve().parent
@@ -46,28 +45,12 @@ sys.path.insert(0, str(HERE))
 
 import _clutter  # noqa: E402
 
+from divroute.maps.movingai import octile_graph  # noqa: E402
+
 RESULTS = HERE / "results"
 FAMILIES = ("random10", "random20", "random30", "maze4", "maze8", "rooms")
 SIZES = (64, 128)
 ORDER = (1, 2, 2, 1)
-
-
-def octile_graph(free: np.ndarray):
-    """The Moving AI grid graph: 8-connected free cells, diagonals sqrt 2, no corner cut."""
-    H, W = free.shape
-    idx = np.arange(H * W).reshape(H, W)
-    rows, cols, cost = [], [], []
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = (slice(0, H - dy), slice(max(0, -dx), W - max(0, dx)))
-        b = (slice(dy, H), slice(max(0, dx), W + min(0, dx)))
-        ok = free[a] & free[b]
-        if dx and dy:
-            ok &= free[a[0], b[1]] & free[b[0], a[1]]
-        rows.append(idx[a][ok])
-        cols.append(idx[b][ok])
-        cost.append(np.full(int(ok.sum()), np.sqrt(2.0) if dx and dy else 1.0))
-    r, c, w = (np.concatenate(v) for v in (rows, cols, cost))
-    return coo_matrix((w, (r, c)), shape=(H * W, H * W)).tocsr()
 
 
 def write_suite(folder: Path, families, sizes, scenarios: int, seed: int) -> list[Path]:

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from divroute import batch
@@ -40,42 +39,13 @@ from divroute.errors import (
     ModelFileError,
     ParameterError,
 )
-from divroute.maps.movingai import read_scenarios
+from divroute.maps.movingai import octile_graph, read_scenarios
 
 #: Tiny builds, so six maps build and route in about a second.
 BUILD = {"vertices": 3000, "coords": 12, "sites": 60}
-SQRT2 = float(np.sqrt(2.0))
 
 
 # -- generated maps and their scenario files ---------------------------------------------------
-
-
-def octile_graph(free):
-    """The Moving AI grid graph: 8-connected free cells, diagonals sqrt 2, no corner cut."""
-    H, W = free.shape
-    idx = np.arange(H * W).reshape(H, W)
-    rows, cols, cost = [], [], []
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = (slice(0, H - dy), slice(max(0, -dx), W - max(0, dx)))
-        b = (slice(dy, H), slice(max(0, dx), W + min(0, dx)))
-        ok = free[a] & free[b]
-        if dx and dy:  # both cells beside a diagonal step must be free
-            ok &= free[a[0], b[1]] & free[b[0], a[1]]
-        rows.append(idx[a][ok])
-        cols.append(idx[b][ok])
-        cost.append(np.full(int(ok.sum()), SQRT2 if dx and dy else 1.0))
-    r, c, w = (np.concatenate(v) for v in (rows, cols, cost))
-    return coo_matrix((w, (r, c)), shape=(H * W, H * W)).tocsr()
-
-
-def test_octile_graph_by_hand():
-    free = np.ones((3, 3), dtype=bool)
-    free[1, 1] = False  # a pillar: diagonals past it cut its corner
-    D = dijkstra(octile_graph(free), directed=False, indices=[0])[0].reshape(3, 3)
-    assert D[0, 2] == 2 and D[2, 2] == 4 and D[2, 0] == 2
-    free[1, 1] = True
-    D = dijkstra(octile_graph(free), directed=False, indices=[0])[0].reshape(3, 3)
-    assert D[2, 2] == pytest.approx(2 * SQRT2) and D[1, 2] == pytest.approx(1 + SQRT2)
 
 
 def random_map(rng, size=24, fraction=0.18):

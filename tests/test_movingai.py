@@ -9,12 +9,14 @@ import math
 import numpy as np
 import pytest
 import shapely
+from scipy.sparse.csgraph import dijkstra
 
 import divroute
 from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
 from divroute.maps.movingai import (
     Scenario,
     check_scenarios_fit,
+    octile_graph,
     read_movingai_grid,
     read_movingai_map,
     read_scenarios,
@@ -531,3 +533,16 @@ def test_the_api_build_of_a_map_remembers_y_down(arena, tmp_path):
     assert p.params["y_down"] is True
     assert divroute.load(p.save(tmp_path / "m.npz")).params["y_down"] is True
     assert "y_down" not in divroute.build("disk", vertices=1000, coords=8).params
+
+
+def test_octile_graph_by_hand():
+    free = np.ones((3, 3), dtype=bool)
+    free[1, 1] = False  # a pillar: diagonals past it cut its corner
+    G = octile_graph(free)
+    assert (G != G.T).nnz == 0 and G.nnz == 2 * 8  # the ring of 8 cells, both ways
+    D = dijkstra(G, directed=False, indices=[0])[0].reshape(3, 3)
+    assert D[0, 2] == 2 and D[2, 2] == 4 and D[2, 0] == 2
+    free[1, 1] = True
+    D = dijkstra(octile_graph(free), directed=False, indices=[0])[0].reshape(3, 3)
+    assert D[2, 2] == pytest.approx(2 * np.sqrt(2.0))
+    assert D[1, 2] == pytest.approx(1 + np.sqrt(2.0))

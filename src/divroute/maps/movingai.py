@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..domain import Domain
 from ..errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
@@ -518,6 +518,31 @@ def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid) -> No
                     f"{grid.letter(x, y)!r}, blocked in {grid.path}")
 
 
+def octile_graph(free: ArrayLike):
+    """The grid graph of a ``.scen`` file's optimal lengths: 8-connected free cells of
+    ``free`` ((H, W) bool, row y / column x), straight steps cost 1, diagonal ones sqrt 2,
+    and no corner cutting (a diagonal step needs both cells beside it free).  A symmetric
+    (H W, H W) scipy CSR matrix on the flat cell indices ``y W + x``, for
+    :mod:`scipy.sparse.csgraph` (the octile optimum of a scenario is its Dijkstra distance)."""
+    from scipy.sparse import coo_matrix
+
+    free = np.asarray(free, dtype=bool)
+    H, W = free.shape
+    idx = np.arange(H * W).reshape(H, W)
+    rows, cols, cost = [], [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = (slice(0, H - dy), slice(max(0, -dx), W - max(0, dx)))
+        b = (slice(dy, H), slice(max(0, dx), W + min(0, dx)))
+        ok = free[a] & free[b]
+        if dx and dy:  # both cells beside a diagonal step must be free
+            ok &= free[a[0], b[1]] & free[b[0], a[1]]
+        rows.append(idx[a][ok])
+        cols.append(idx[b][ok])
+        cost.append(np.full(int(ok.sum()), math.sqrt(2.0) if dx and dy else 1.0))
+    r, c, w = (np.concatenate(v) for v in (rows, cols, cost))
+    return coo_matrix((np.r_[w, w], (np.r_[r, c], np.r_[c, r])), shape=(H * W, H * W)).tocsr()
+
+
 __all__ = [
     "MovingAIGrid",
     "Scenario",
@@ -525,4 +550,5 @@ __all__ = [
     "read_movingai_map",
     "read_scenarios",
     "check_scenarios_fit",
+    "octile_graph",
 ]
