@@ -387,6 +387,8 @@ BAD_POINTS = [
     ("on a hole vertex", (6.0, 6.0), OutsideDomainError, r"\(6, 6\) is on the boundary"),
     ("in the hole", (5.0, 5.0), OutsideDomainError, r"\(5, 5\) is outside .*in a hole"),
     ("NaN", (np.nan, 1.0), OutsideDomainError, r"\(nan, 1\.0\) is not a finite point"),
+    ("NaN in a list", [1.0, np.nan], OutsideDomainError, r"\(1\.0, nan\) is not a finite point"),
+    ("three numbers in a list", [1.0, 1.0, 1.0], ParameterError, r"got shape \(3,\)"),
     ("inf", (1.0, np.inf), OutsideDomainError, r"\(1\.0, inf\) is not a finite point"),
     ("three numbers", (1.0, 1.0, 1.0), ParameterError, r"got shape \(3,\)"),
     ("a scalar", 1.0, ParameterError, r"got shape \(\)"),

@@ -215,3 +215,68 @@ def test_negative_weight_report_matches_independent_count():
         assert p.mesh.info["negative_cotangent_weights"] == negative
         if p.mesh.info["conforming_delaunay"]:
             assert negative == 0
+
+
+@pytest.mark.parametrize("p", [
+    (1.5, -2.25), [1.5, -2.25], (np.float64(1.5), -2.25), [np.float64(1.5), np.float64(-2.25)],
+    np.array([1.5, -2.25]), (1, 2), [np.float32(1.5), 2.0], (True, 2.0), [1e308, -1e-308],
+])
+def test_as_point_fast_path_equals_the_plain_conversion(p):
+    """The fast path (tuples and lists of floats) gives what numpy's conversion gives: a
+    fresh (2,) float64 array, never a view of the caller's data."""
+    from divroute._validate import as_point
+
+    got = as_point(p, "start")
+    want = np.asarray(p, dtype=np.float64)
+    assert got.dtype == np.float64 and got.shape == (2,)
+    assert np.array_equal(got, want)
+    if isinstance(p, np.ndarray):
+        return
+    got[0] = 99.0  # an array of its own
+    assert np.asarray(p, dtype=np.float64)[0] != 99.0
+
+
+_BLAS_CHILD = r"""
+import sys
+import numpy as np
+import divroute
+from divroute import _jit
+
+if sys.argv[2] == "unfound":  # the extension module not found: numba imports scipy.linalg
+    _jit._load_alone = lambda name: None
+p = divroute.load(sys.argv[1])
+a, b = divroute.gallery.points_inside(p.domain, 2, seed=3)
+P = p.route(a, b, method="mesh").points
+during = "scipy.linalg" in sys.modules
+left = "scipy.linalg.cython_blas" in sys.modules
+import numba
+import scipy.linalg
+import scipy.linalg.cython_blas as cb
+
+
+@numba.njit(cache=False)
+def dot(x, y):
+    return np.dot(x, y)
+
+
+print(during, left, scipy.linalg.cython_blas is cb, dot(np.ones(3), np.arange(3.0)),
+      float(P.sum()))
+"""
+
+
+@pytest.mark.parametrize("how", ["alone", "unfound"])
+def test_load_checks_blas_without_scipy_linalg(graph_model, how):
+    """numba's first cache load checks for BLAS by importing scipy.linalg.cython_blas, and
+    load gives it that module alone (light_blas_check): scipy.linalg is not imported by
+    loading and routing, the entry is gone afterwards, a later import of scipy.linalg and
+    numba's own BLAS calls work, and the route is the same either way."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _BLAS_CHILD, str(graph_model), how],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert out[:4] == (["False", "False", "True", "3.0"] if how == "alone"
+                       else ["True", "True", "True", "3.0"])
+    p = divroute.load(graph_model)
+    a, b = divroute.gallery.points_inside(p.domain, 2, seed=3)
+    assert float(out[4]) == float(p.route(a, b, method="mesh").points.sum())

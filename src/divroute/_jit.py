@@ -3,6 +3,10 @@ Python fallback where numba is missing."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 try:
     import numba
 
@@ -19,3 +23,57 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return f
 
     njit_dot = njit
+
+
+_BLAS_MODULE = "scipy.linalg.cython_blas"
+
+
+@contextlib.contextmanager
+def light_blas_check():
+    """Around numba's first compilation or cache load of a process: let it check for scipy's
+    BLAS without importing all of :mod:`scipy.linalg`.
+
+    numba sets up its typing registries on first use, and one of them (its array maths)
+    checks that BLAS is there by importing ``scipy.linalg.cython_blas``.  That import runs
+    ``scipy/linalg/__init__.py`` first, which pulls in numpy.f2py, numpy.testing and
+    unittest: 80-120 ms of a model's load here, for a module no kernel of divroute uses.  In
+    this context the extension module alone is loaded and put in ``sys.modules``, which is
+    all the check needs; afterwards the entry is removed again, so a later ``import
+    scipy.linalg`` runs as usual (and finds the same, already loaded, extension module).
+    Where anything is unexpected (scipy.linalg or numba's array maths already imported, the
+    file not found, a failed load) it does nothing and numba imports scipy.linalg itself."""
+    module = None
+    if (HAVE_NUMBA and _BLAS_MODULE not in sys.modules and "scipy.linalg" not in sys.modules
+            and "numba.np.arraymath" not in sys.modules):
+        module = _load_alone(_BLAS_MODULE)
+    if module is not None:
+        sys.modules[_BLAS_MODULE] = module
+    try:
+        yield
+    finally:
+        if module is not None and sys.modules.get(_BLAS_MODULE) is module \
+                and "scipy.linalg" not in sys.modules:
+            del sys.modules[_BLAS_MODULE]
+
+
+def _load_alone(name: str):
+    """The extension module ``name`` (a submodule of a package's subpackage) loaded without
+    importing its subpackage, or None."""
+    import importlib.machinery
+    import importlib.util
+
+    top, *middle, leaf = name.split(".")
+    try:
+        package = importlib.import_module(top)
+        base = os.path.join(os.path.dirname(package.__file__), *middle)
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = os.path.join(base, leaf + suffix)
+            if os.path.isfile(path):
+                loader = importlib.machinery.ExtensionFileLoader(name, path)
+                spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+                module = importlib.util.module_from_spec(spec)
+                loader.exec_module(module)
+                return module
+    except Exception:  # noqa: BLE001 - numba then imports scipy.linalg, as without this
+        return None
+    return None

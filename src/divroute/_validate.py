@@ -74,11 +74,13 @@ def check_seed(seed) -> int:
 #: The element types of a point taken on the fast path: Python floats, and numpy's, as a
 #: tuple of an array's row gives them.
 _FLOATS = (float, np.float64)
+#: The containers taken on the fast path: tuples, and lists as JSON gives them.
+_PAIRS = (tuple, list)
 
 
 def as_point(p, what: str) -> np.ndarray:
     """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'."""
-    if type(p) is tuple and len(p) == 2 and type(p[0]) in _FLOATS and type(p[1]) in _FLOATS:
+    if type(p) in _PAIRS and len(p) == 2 and type(p[0]) in _FLOATS and type(p[1]) in _FLOATS:
         if math.isfinite(p[0]) and math.isfinite(p[1]):  # the common case, in 0.3 us
             return np.array(p, dtype=np.float64)
     try:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from . import __version__
+from ._jit import light_blas_check
 from .divergence import NAMES as DIVERGENCES
 from .errors import DivrouteError, ModelFileError, ParameterError
 from .maps.movingai import WATER_RULES
@@ -566,13 +567,14 @@ def cmd_route(args) -> int:
     planner = load(args.model, prepare=False)
     load_s = time.perf_counter() - t0
     paths, setup = [], []
-    for s, g in pairs:
-        t0 = time.perf_counter()
-        paths.append(planner.route(s, g, method=args.method, divergence=args.divergence,
-                                   taut=not args.raw))
-        # The route's own time is its seconds; the rest of the call is the set-up its
-        # first use needs (point locator, topology, the method's engines).
-        setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0))
+    with light_blas_check():  # the first route sets numba up
+        for s, g in pairs:
+            t0 = time.perf_counter()
+            paths.append(planner.route(s, g, method=args.method, divergence=args.divergence,
+                                       taut=not args.raw))
+            # The route's own time is its seconds; the rest of the call is the set-up its
+            # first use needs (point locator, topology, the method's engines).
+            setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0))
     ends = [{"start": list(s), "goal": list(g), "load_seconds": load_s,
              "setup_seconds": u} for (s, g), u in zip(pairs, setup)]
     if fmt == "json":

@@ -822,6 +822,7 @@ def load(path, *, prepare: bool = True) -> Planner:
     # 5 ms switch interval each time (measured: load 0.52 s, against 0.59 s with the
     # imports on the second thread).
     from . import descent, graphroute, schema  # noqa: F401
+    from ._jit import light_blas_check
     from .mesh import load_kernels
     from .methods.walks import prepare_walk
 
@@ -852,7 +853,8 @@ def load(path, *, prepare: bool = True) -> Planner:
     reader = threading.Thread(target=read, name="divroute-load", daemon=True)
     reader.start()
     try:
-        load_kernels()
+        with light_blas_check():
+            load_kernels()
         made.wait()
         if isinstance(out[0], BaseException):
             raise out[0]
