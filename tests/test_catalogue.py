@@ -594,7 +594,6 @@ BAD_PARAMETERS = [
     ({"sites": [(0.5, 0.5), (0.5, 0.5), (0.2, 0.2)]}, r"sites 0 and 1 are the same point \(0.5"),
     ({"sites": [(0.5, np.nan), (1, 1)]}, "sites must be finite numbers"),
     ({"sites": np.zeros((3, 3))}, r"sites must have shape \(m, 2\), got \(3, 3\)"),
-    ({"sites": [(0.5, 0.5), (0.5 + 1e-12, 0.5)]}, "have the same coordinates to float32 precision"),
 ]
 
 

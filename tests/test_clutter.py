@@ -245,27 +245,29 @@ def test_batched_geodesics_equal_one_search_per_pair(cluttered):
             assert v in mesh.topology.neighbours(int(u))
 
 
-def test_sites_float32_cannot_tell_apart_are_dropped_when_chosen_refused_when_given():
+def test_sites_float32_cannot_tell_apart_are_kept_and_routed_by_distance():
+    """Site 3 has site 1's float32 coordinates: d_f = 0 between them and equal values to
+    every other site.  Both stay; the order R tells them apart by distance, and greedy
+    routing reaches each of them from everywhere."""
     from divroute.divergence import get_divergence
+    from divroute.routing import check_greedy
     from divroute.sitegraph import build_site_graph
 
     P = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 0.5]])
     C = np.array([[0.5, 0.3, 0.2], [0.2, 0.5, 0.3], [0.3, 0.2, 0.5],
                   [0.2, 0.5, 0.3 + 1e-12], [0.4, 0.4, 0.2]])  # site 3 is site 1 in float32
     kw = dict(inside=lambda a, b: np.ones(len(a), bool), geodesics=lambda pairs: [])
-    with pytest.raises(ParameterError, match="sites 1 and 3 have the same coordinates"):
-        build_site_graph(P, C, get_divergence("kl"), **kw)
-    seen = []
-
-    def initial(keep):
-        seen.append(keep.tolist())
-
-    g = build_site_graph(P, C, get_divergence("kl"), drop_ties=True, initial=initial,
-                         vertices=np.arange(5), **kw)
-    assert seen == [[0, 1, 2, 4]] and g.stats["dropped_sites"] == 1 and g.m == 4
-    np.testing.assert_array_equal(g.points, P[[0, 1, 2, 4]])
-    np.testing.assert_array_equal(g.vertices, [0, 1, 2, 4])
-    assert not g.violations().size
+    g = build_site_graph(P, C, get_divergence("kl"), vertices=np.arange(5), **kw)
+    assert g.m == 5 and g.D[1, 3] == 0 and g.D[3, 1] == 0
+    np.testing.assert_array_equal(g.D[1, [0, 2, 4]], g.D[3, [0, 2, 4]])
+    assert g.stats["tied_rows"] >= 2 and not g.violations().size and check_greedy(g)["ok"]
+    for s in range(5):
+        for t in range(5):
+            assert g.greedy_route(s, t)[-1] == t
+    # Where a row has a tie it holds ranks; every other row is d_f itself.
+    tied = (np.sort(g.D, axis=1)[:, 1:] == np.sort(g.D, axis=1)[:, :-1]).any(axis=1)
+    np.testing.assert_array_equal(g.R[~tied], g.D[~tied])
+    assert tied[1] and tied[3]
 
 
 def test_default_vertices_grow_with_a_long_boundary(monkeypatch):

@@ -36,7 +36,7 @@ def _steps(p, q):
     n, a, _ = gr._route(mesh.vertices, mesh.triangles, q.start, q.goal, q.start_tri,
                         q.start_weights, q.goal_tri, q.goal_weights, catch.site,
                         catch.parent, g.points, g.vertices, g.indptr, g.indices,
-                        g.edge_index, g.edges, g.D, poly, off, sites, out)
+                        g.edge_index, g.edges, g.R, poly, off, sites, out)
     assert n > 0
     P, hops = out[:n].copy(), sites[:a].copy()
     evaluated = int(g.degree[hops[:-1]].sum()) + 1 if len(hops) > 1 else 1
@@ -127,7 +127,7 @@ def test_the_kernel_locates_or_hands_back():
     poly, off = gr.edge_polylines(g)
     out, sites = gr._buffers(g, mesh, Workspace(p.n_vertices))
     G = (g.catchment.site, g.catchment.parent, g.points, g.vertices, g.indptr, g.indices,
-         g.edge_index, g.edges, g.D, poly, off)
+         g.edge_index, g.edges, g.R, poly, off)
     loc = mesh.locator.kernel_args
     for a, b in zip(*np.split(gallery.points_inside(p.domain, 40, seed=4), 2)):
         ends = np.ascontiguousarray([a, b])

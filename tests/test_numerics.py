@@ -11,7 +11,7 @@ import divroute.divergence
 import divroute.routing  # used as divroute.routing below; not imported by `import divroute`
 from divroute import Domain
 from divroute.coordinates import COORD_FLOOR
-from divroute.errors import OutsideDomainError, ParameterError
+from divroute.errors import OutsideDomainError
 
 LENGTH = 300.0  # a corridor 300 widths long: harmonic measures fall to exp(-pi 300) ~ 1e-409
 
@@ -115,9 +115,17 @@ def test_sites_very_close_together(disk_planner):
     rep = divroute.routing.check_greedy(g)
     assert rep["ok"]
     twins = np.vstack([base, base[0] + [1e-12, 0.0]])  # equal to float32 precision
-    with pytest.raises(ParameterError, match="same coordinates to float32 precision"):
-        divroute.routing.make_site_graph(p.mesh, p.domain, p.coordinates, p._divergence,
+    g = divroute.routing.make_site_graph(p.mesh, p.domain, p.coordinates, p._divergence,
                                          twins, coordinates_at=p.coordinates_at)
+    assert g.D[0, 30] == 0 and g.D[30, 0] == 0  # d_f cannot tell them apart ...
+    assert g.R[0, 30] > 0 and g.R[30, 0] > 0  # ... the order can, by distance
+    assert divroute.routing.check_greedy(g)["ok"]
+    assert g.greedy_route(0, 30)[-1] == 30 and g.greedy_route(30, 0)[-1] == 0
+    # The routing table decides from one row at a time: the same order, bit for bit.
+    table = divroute.routing.table_from_graph(g)
+    for t in range(g.m):
+        np.testing.assert_array_equal(table.order(t), g.R[t])
+    assert table.route(0, 30).reached and table.route(30, 0).reached
 
 
 def test_points_in_the_sliver_between_domain_and_mesh(disk_planner):

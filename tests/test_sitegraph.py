@@ -16,13 +16,20 @@ def base(request):
     return {n: divroute.build(request.param, vertices=5000, coords=n) for n in (10, 30)}
 
 
+def plain_key(graph, t, s):
+    """Where site s stands in the order towards target t, the slow, obvious way: d_f, then
+    the distance to site t, then the index (``graph.R`` is this order)."""
+    (x, y), (u, v) = graph.points[s], graph.points[t]
+    return (float(graph.D[t, s]), float(np.hypot(x - u, y - v)), s)
+
+
 def plain_violations(graph):
-    """Property (7) checked the slow, obvious way."""
+    """Property (7) checked the slow, obvious way, in the order of :func:`plain_key`."""
     bad = []
     for s in range(graph.m):
         nb = graph.neighbours(s).tolist()
         for t in range(graph.m):
-            if t != s and not any(graph.D[t, r] < graph.D[t, s] for r in nb):
+            if t != s and not any(plain_key(graph, t, r) < plain_key(graph, t, s) for r in nb):
                 bad.append((s, t))
     return bad
 
@@ -216,3 +223,31 @@ def test_hellinger_graph_and_tree_figure(tmp_path):
     plot_local_voronoi(p, 5, ax)
     save_figure(fig, tmp_path / "tree.png")
     assert (tmp_path / "tree.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_routing_order_is_d_f_with_ties_broken_by_distance(rng):
+    """routing_order against sorting the plain keys (d_f, distance to site t, index): every
+    row orders the sites the same way, rows without a tie are d_f's own, only site t is 0,
+    and order_row gives each row alone, bit for bit."""
+    from divroute.sitegraph import order_row, routing_order
+
+    m = 40
+    P = rng.random((m, 2))
+    P[7], P[5], P[9] = (0.0, 0.0), (0.3, 0.4), (-0.4, 0.3)  # 5 and 9: both 0.5 from 7
+    D = rng.random((m, m))
+    D[:, 20:30] = 0.25  # ties in every row
+    D[1, :] = rng.random(m)  # some rows without one
+    D[2, :] = rng.random(m)
+    D[7, [5, 9]] = 0.5
+    np.fill_diagonal(D, 0.0)
+    D[3, 4] = 0.0  # d_f cannot tell site 4 from the target 3
+    R = routing_order(D, P)
+    for t in range(m):
+        keys = [(D[t, s], float(np.hypot(*(P[s] - P[t]))), s) for s in range(m)]
+        want = sorted(range(m), key=lambda s: keys[s])
+        assert np.argsort(R[t], kind="stable").tolist() == want
+        assert len(set(R[t].tolist())) == m and R[t, t] == 0 and (np.delete(R[t], t) > 0).all()
+        np.testing.assert_array_equal(order_row(D[t], P, t), R[t])
+    np.testing.assert_array_equal(R[[1, 2]], D[[1, 2]])
+    assert R[7, 5] < R[7, 9]  # equal d_f, equal distance: the index decides
+

@@ -329,7 +329,7 @@ def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
     poly, off = edge_polylines(graph)
     out, sites = _buffers(graph, mesh, ws)
     G = (catch.site, catch.parent, graph.points, graph.vertices, graph.indptr, graph.indices,
-         graph.edge_index, graph.edges, graph.D, poly, off)
+         graph.edge_index, graph.edges, graph.R, poly, off)
     loc = mesh.locator.kernel_args
     st, gt, sw, gw = q.location or (-1, -1, _NO_WEIGHTS, _NO_WEIGHTS)
     status, P, hops, length, evaluated, a, b = _route_ends(loc, G, q.ends, st, sw, gt, gw,

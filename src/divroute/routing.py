@@ -16,7 +16,7 @@ from .errors import ModelFileError, NoPathError, OutsideDomainError, ParameterEr
 from .path import PathResult, polyline_length
 from .query import PerThread
 from .schema import TABLE_KIND, TABLE_VERSION, read_table, save_table  # noqa: F401
-from .sitegraph import SiteDistances, SiteGraph, edge_csr, length_graph
+from .sitegraph import SiteDistances, SiteGraph, edge_csr, length_graph, order_row
 
 #: How many of the nearest sites a point tries to see, nearest first, on the way in and out.
 CANDIDATES = 16
@@ -88,7 +88,7 @@ def check_greedy(graph: SiteGraph, *, route_limit: int = 1000, samples: int = 20
         t = rng.integers(0, m, samples)
         keep = s != t
         s, t = s[keep], t[keep]
-    hops = _route_all(graph.indptr, graph.indices, graph.D, s.astype(np.int64),
+    hops = _route_all(graph.indptr, graph.indices, graph.R, s.astype(np.int64),
                       t.astype(np.int64), m)
     t_route = time.perf_counter() - t0
     failed = np.stack([s[hops < 0], t[hops < 0]], axis=1)
@@ -102,7 +102,7 @@ def check_greedy(graph: SiteGraph, *, route_limit: int = 1000, samples: int = 20
 def route_sites(graph: SiteGraph, s: int, t: int) -> NDArray[np.int64]:
     """Greedy route between two sites (numba kernel; no queue, no visited set)."""
     buf = np.empty(graph.m + 1, np.int64)
-    n = _route_one(graph.indptr, graph.indices, graph.D, int(s), int(t), buf)
+    n = _route_one(graph.indptr, graph.indices, graph.R, int(s), int(t), buf)
     if n < 0:
         raise NoPathError(f"greedy routing is stuck on the way from site {s} to site {t}")
     return buf[:n].copy()
@@ -186,8 +186,14 @@ class RoutingTable:
         return self.indices[self.indptr[s]:self.indptr[s + 1]]
 
     def row(self, t: int) -> NDArray[np.float64]:
-        """``d_f(t, s)`` for every site s: row t of the graph's verified matrix."""
+        """``d_f(t, s)`` for every site s: row t of the graph's matrix ``D``."""
         return self.distances.row(int(t))
+
+    def order(self, t: int) -> NDArray[np.float64]:
+        """Row t of the order greedy routing decides by
+        (:func:`divroute.sitegraph.order_row`: d_f, ties broken by distance), bit for bit
+        the row of the graph's verified ``R``."""
+        return order_row(self.row(t), self.points, t)
 
     def edge_polyline(self, a: int, b: int) -> NDArray[np.float64]:
         """The polyline of edge ab, oriented from a to b."""
@@ -317,7 +323,7 @@ class RoutingTable:
             else:
                 t = site
         buf = np.empty(self.m + 1, np.int64)
-        n, status = _greedy_row(self.indptr, self.indices, self.row(t), s, t, buf)
+        n, status = _greedy_row(self.indptr, self.indices, self.order(t), s, t, buf)
         sites = buf[:n].copy()
         parts = [ps[None]] if ps is not None else []
         parts.append(self.path_points(sites))
@@ -515,7 +521,7 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
     timing = {"voronoi_seconds": 0.0}
 
     def initial_graph(keep):
-        # The catchment of the sites that stay (ties dropped), and its Voronoi dual.
+        # The sites' catchment, and its Voronoi dual.
         t0 = time.perf_counter()
         kept["points"], kept["vert"] = points[keep], vert[keep]
         catch, dist = vertex_catchment(mesh, kept["vert"], distances=True)
@@ -530,7 +536,7 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
 
     g = build_site_graph(points, C, div, inside=sees, geodesics=geodesics,
                          initial=initial_graph, vertices=vert,
-                         segment_lengths=segment_lengths, drop_ties=chosen)
+                         segment_lengths=segment_lengths)
     g.catchment = kept["catch"]
     g.stats.update(timing)
     return g

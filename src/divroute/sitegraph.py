@@ -20,17 +20,26 @@ Rules, each deliberate:
   them, where the straight Delaunay edges that stay inside the domain (the paper's initial
   graph, ``initial="delaunay"``) leave most sites of a cluttered map with few neighbours
   (225 of them on a StarCraft map with 142 obstacles and m = 200).
+* **Ties** in ``d_f`` are broken by Euclidean distance (:func:`routing_order`): every
+  decision compares rows of the matrix ``R``, whose row t orders the sites by ``d_f(t, .)``,
+  then by their distance to site t, then by index.  Deep in a maze or a pocket of clutter
+  the harmonic measures of far boundaries fall below float32's range, and sites there share
+  the very same coordinates: ``d_f = 0`` between them and equal values to every other site.
+  Greedy routing on ``d_f`` alone cannot move between such sites; the tie-break lets it, as
+  the mesh walk's plateaus do (:mod:`divroute.descent`), and keeps every strict inequality of
+  ``d_f``, so a graph verified on ``d_f`` alone (older files) stays verified.
 * **Augmentation** (Definition 4): for every site s and every target t != s there must be a
-  neighbour r of s with ``d_f(t, r) < d_f(t, s)``.  For each s, candidate sites are tried in
-  order of increasing Euclidean distance, and a candidate is added when it mends at least one
-  violating target.  A candidate whose straight segment leaves the domain is skipped; when no
-  straight candidate mends the remaining violations, the violating target itself is joined
+  neighbour r of s with ``R[t, r] < R[t, s]`` (``d_f(t, r) < d_f(t, s)`` where they
+  differ).  For each s, candidate sites are tried in order of increasing Euclidean
+  distance, and a candidate is added when it mends at least one violating target.  A
+  candidate whose straight segment leaves the domain is skipped; when no straight
+  candidate mends the remaining violations, the violating target itself is joined
   by its **geodesic**: the shortest path between the two sites in the dense mesh graph, a
   polyline inside the domain, pulled taut.  The geodesics are found together, one search per
   site that needs them, never one per edge: on the Voronoi graph, the shortest path through
   it (its edges are mesh paths, so the joined polyline is inside), pulled taut; on the
   Delaunay graph, a bounded Dijkstra on the mesh.  Either way every edge the robot
-  follows lies in the domain, and since ``d_f(t, t) = 0 < d_f(t, s)`` the property holds
+  follows lies in the domain, and since ``R[t, t] = 0 < R[t, s]`` the property holds
   when the loop ends.
 * **Stats** (``graph.stats``): ``initial_graph`` ("voronoi" or "delaunay"),
   ``delaunay_edges`` (the initial graph's edges), ``augmented_edges``, ``geodesic_edges``,
@@ -117,6 +126,8 @@ class SiteGraph:
     points : (m, 2) site positions
     coords : (m, n) float32 coordinates (the values every decision uses)
     D : (m, m) float64, ``D[t, s] = d_f(t, s)`` (target first, eq. 7)
+    R : (m, m) float64, the order every routing decision compares (:func:`routing_order`:
+        ``D`` with its ties broken), made from ``D`` and ``points``
     indptr, indices : CSR adjacency (symmetric)
     edge_index : per CSR entry, the index of its undirected edge in ``edges``
     edges : (e, 2) site pairs, smaller first
@@ -141,9 +152,12 @@ class SiteGraph:
     stats: dict = field(default_factory=dict)
     segment_lengths: NDArray[np.float64] | None = None
     catchment: object | None = None
+    R: NDArray[np.float64] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self._build_csr()
+        if self.R is None:
+            self.R = routing_order(self.D, self.points)
 
     def _build_csr(self) -> None:
         self.indptr, self.indices, self.edge_index = edge_csr(self.edges, len(self.points))
@@ -184,9 +198,9 @@ class SiteGraph:
     # -- the property ---------------------------------------------------------------------
     def violations(self) -> NDArray[np.int64]:
         """All ordered pairs (s, t), t != s, where no neighbour of s is closer to t than s:
-        property (7) fails there.  Vectorised over t for each s."""
+        property (7) fails there (in the order ``R``).  Vectorised over t for each s."""
         bad = []
-        D = self.D
+        D = self.R
         for s in range(self.m):
             nb = self.neighbours(s)
             best = D[:, nb].min(axis=1) if len(nb) else np.full(self.m, np.inf)
@@ -198,7 +212,7 @@ class SiteGraph:
 
     def next_hops(self, t: int) -> NDArray[np.int64]:
         """The routing tree of target t (Fig. 9): every site's greedy next hop (-1 at t)."""
-        Dt = self.D[t]
+        Dt = self.R[t]
         vals = Dt[self.indices]
         # Strategy: segment-wise argmin over the CSR rows.
         m = self.m
@@ -214,10 +228,11 @@ class SiteGraph:
         return nxt
 
     def greedy_route(self, s: int, t: int) -> NDArray[np.int64]:
-        """Sites visited from s to t: always to the neighbour closest to t in d_f, with no
-        priority queue and no visited set.  Raises NoPathError if a site has no closer
-        neighbour (impossible once the graph is greedy)."""
-        return _route(self.indptr, self.indices, self.D, int(s), int(t))
+        """Sites visited from s to t: always to the neighbour closest to t in d_f (ties
+        broken as :func:`routing_order` breaks them), with no priority queue and no visited
+        set.  Raises NoPathError if a site has no closer neighbour (impossible once the
+        graph is greedy)."""
+        return _route(self.indptr, self.indices, self.R, int(s), int(t))
 
     def __repr__(self) -> str:
         return (f"SiteGraph(m={self.m}, edges={len(self.edges)}, augmented="
@@ -237,6 +252,43 @@ def edge_csr(edges, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArr
 
 
 #: Site distances below this are recomputed term by term (see :func:`site_distances`).
+def routing_order(D, points) -> NDArray[np.float64]:
+    """The matrix every greedy decision compares: row t orders the sites by ``d_f(t, .)``
+    (``D[t]``), equal values by their Euclidean distance to site t, and then by index.
+
+    A row whose values are all distinct (the diagonal's 0 included) is ``D[t]`` itself, bit
+    for bit; a row with a tie is replaced by the ranks 0 .. m-1 of that order
+    (:func:`order_row`).  Either way every strict inequality of the row holds in its order,
+    no two sites compare equal, and only site t has 0.  Ranks compare within a row only,
+    which is all greedy routing and the augmentation do.  Cost at m = 400: one sort per row
+    (about 2 ms in all), and a lexicographic sort for each row with a tie."""
+    D = np.asarray(D, dtype=np.float64)
+    P = np.asarray(points, dtype=np.float64)
+    S = np.sort(D, axis=1)
+    R = D.copy()
+    for t in np.flatnonzero((S[:, 1:] == S[:, :-1]).any(axis=1)).tolist():
+        R[t] = _ranks(D[t], P, t)
+    return R
+
+
+def order_row(d, points, t: int) -> NDArray[np.float64]:
+    """Row t of :func:`routing_order` from the row ``d = d_f(t, .)`` alone (how the routing
+    table decides without the m x m matrix): the same bits as the matrix's row."""
+    d = np.asarray(d, dtype=np.float64)
+    S = np.sort(d)
+    if not (S[1:] == S[:-1]).any():
+        return d
+    return _ranks(d, np.asarray(points, dtype=np.float64), int(t))
+
+
+def _ranks(d, P, t):
+    e = np.hypot(P[:, 0] - P[t, 0], P[:, 1] - P[t, 1])
+    order = np.lexsort((np.arange(len(d)), e, d))
+    r = np.empty(len(d))
+    r[order] = np.arange(len(d), dtype=np.float64)
+    return r
+
+
 REFINE_BELOW = 1e-9
 
 
@@ -474,7 +526,7 @@ def delaunay_edges(points: NDArray[np.float64], inside) -> NDArray[np.int64]:
 
 def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
                      initial=None, vertices=None, progress=None,
-                     segment_lengths=None, drop_ties: bool = False) -> SiteGraph:
+                     segment_lengths=None) -> SiteGraph:
     """Initial graph plus augmentation (module docstring rules).
 
     Parameters
@@ -489,12 +541,10 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
         edges of the sites whose straight segment lies inside (:func:`delaunay_edges`), or
         a callable(keep) giving them for the sites ``keep`` (indices into ``points``)
     segment_lengths : (n,) optional, the partition's segment lengths (weights of ``"l2"``)
-    drop_ties : bool
-        Drop a site whose float32 coordinates cannot be told from an earlier site's
-        (``d_f = 0`` between them: deep in a maze or a pocket of clutter the harmonic
-        measures of far boundaries fall below float32's range) instead of refusing; the
-        count is ``stats["dropped_sites"]``.  Sites chosen by divroute drop; sites a user
-        gave refuse.
+
+    Sites whose float32 coordinates are the same (``d_f = 0`` between them: deep in a maze
+    or a pocket of clutter the harmonic measures of far boundaries fall below float32's
+    range) are kept: the order :func:`routing_order` tells them apart by distance.
     """
     points = np.asarray(points, dtype=np.float64)
     m = len(points)
@@ -504,31 +554,12 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
     t0 = time.perf_counter()
     D = site_distances(div, C32, segment_lengths)
     t_dist = time.perf_counter() - t0
-    off = D + np.eye(m)
-    dropped = 0
-    if np.any(off <= 0) and drop_ties:
-        tie = np.triu(off <= 0, 1)
-        keep = np.ones(m, bool)
-        for a, b in np.argwhere(tie):  # row order: an earlier kept site drops later ties
-            if keep[a]:
-                keep[b] = False
-        dropped = int(m - keep.sum())
-        points, C32, D = points[keep], C32[keep], D[np.ix_(keep, keep)]
-        vertices = None if vertices is None else np.asarray(vertices)[keep]
-        m = len(points)
-        off = D + np.eye(m)
-        if callable(initial):
-            initial = initial(np.flatnonzero(keep))
-    elif callable(initial):
+    if callable(initial):
         initial = initial(np.arange(m))
     if m < 2:
-        raise ParameterError("fewer than 2 sites have coordinates float32 can tell apart; "
-                             "use more coordinates")
-    if np.any(off <= 0):
-        a, b = np.argwhere(off <= 0)[0]
-        raise ParameterError(
-            f"sites {a} and {b} have the same coordinates to float32 precision, so no graph "
-            "can route greedily between them; use more coordinates or fewer sites")
+        raise ParameterError("a routing graph needs at least 2 sites")
+    # Every decision below compares the order R (d_f, ties broken by distance).
+    D_f, D = D, routing_order(D, points)
     t0 = time.perf_counter()
     if initial is None:
         E0 = delaunay_edges(points, inside)
@@ -616,16 +647,16 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
             polylines.append(np.asarray(found[key], dtype=np.float64))
         else:
             polylines.append(np.stack([points[a], points[b]]))
-    g = SiteGraph(points, C32, D, edges, augmented, polylines, div,
+    g = SiteGraph(points, C32, D_f, edges, augmented, polylines, div,
                   None if vertices is None else np.asarray(vertices, dtype=np.int64),
-                  segment_lengths=segment_lengths)
+                  segment_lengths=segment_lengths, R=D)
     g.stats = {"distance_seconds": t_dist, "delaunay_seconds": t_delaunay,
                "augment_seconds": t_aug, "geodesic_seconds": t_geo,
                "initial_graph": "delaunay" if initial is None else "voronoi",
                "delaunay_edges": int(len(E0)),
                "augmented_edges": int(augmented.sum()), "geodesic_edges": int(geodesic_edges),
                "max_degree": int(g.degree.max(initial=0)), "m": m,
-               "dropped_sites": dropped}
+               "tied_rows": int(np.count_nonzero((g.R != D_f).any(axis=1)))}
     return g
 
 
