@@ -64,7 +64,7 @@ def measure(dom, rule, k, pairs, targets, sites, seed=0):
                             r.seconds))
     out = {"rule": rule, "n": p.n_coords, "k": p.n_vertices, "loops": len(dom.loops),
            "build_s": build, "coords_mib": p.coordinates.nbytes / 2**20,
-           "graph": {key: p.graph.stats[key] for key in ("m", "dropped_sites",
+           "graph": {key: p.graph.stats[key] for key in ("m", "tied_rows",
                                                          "augmented_edges", "max_degree")},
            "extra_minima_median": float(np.median(extra)),
            "extra_minima_max": int(max(extra)), "methods": {}}
@@ -87,7 +87,8 @@ def markdown(result):
            "minima. Ratios: length over the exact optimum (medians; taut p95 in brackets). "
            "ms: the route's `seconds`, warm, median.", "",
            "| map | loops | rule | n | build s | coords MiB | extra minima median (max) | "
-           "graph sites (dropped) | method | arrived | escapes / route | raw / opt | "
+           "graph sites (rows with a tie of d_f) | method | arrived | escapes / route | "
+           "raw / opt | "
            "taut / opt | ms |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, runs in result["maps"].items():
@@ -97,7 +98,7 @@ def markdown(result):
                     f"| {name} | {r['loops']} | {r['rule']} | {r['n']} | {r['build_s']:.1f} | "
                     f"{r['coords_mib']:.0f} | {r['extra_minima_median']:.0f} "
                     f"({r['extra_minima_max']}) | {r['graph']['m']} "
-                    f"({r['graph']['dropped_sites']}) | {m} | {q['arrived']:.0%} | "
+                    f"({r['graph']['tied_rows']}) | {m} | {q['arrived']:.0%} | "
                     f"{q['stuck_mean']:.1f} | {q['raw_median']:.3f} | {q['taut_median']:.3f} "
                     f"({q['taut_p95']:.3f}) | {q['ms_median']:.2f} |")
     return "\n".join(out) + "\n"

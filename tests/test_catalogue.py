@@ -93,7 +93,7 @@ def files(planner, bare, tmp_path_factory):
     f["npy"] = d / "array.npz"
     with open(f["npy"], "wb") as fh:  # an .npy file under an .npz name
         np.save(fh, np.arange(3))
-    f["v4"] = rewrite_header(f["model"], d / "v5.npz", version=5)
+    f["v_next"] = rewrite_header(f["model"], d / "v6.npz", version=6)
     f["vstr"] = rewrite_header(f["model"], d / "vstr.npz", version="1")
     f["table_v9"] = rewrite_header(f["table"], d / "table_v9.npz", version=9)
     f["shape"] = rewrite_member(f["model"], d / "shape.npz", "coordinates",
@@ -648,8 +648,8 @@ BAD_MODEL_FILES = [
      "half_model.npz: unreadable or truncated model file"),
     ("not a zip file", lambda f: f["text"], "text.npz: unreadable or truncated model file"),
     ("another program's .npz", lambda f: f["foreign"], r"not a divroute model file \(no header\)"),
-    ("version 5", lambda f: f["v4"], r"model file version 5 is not supported \(this divroute "
-                                    r"reads 1, 2, 3, 4\)"),
+    ("version 6", lambda f: f["v_next"], r"model file version 6 is not supported \(this "
+                                        r"divroute reads 1, 2, 3, 4, 5\)"),
     ("version as a string", lambda f: f["vstr"], "model file version '1' is not supported"),
     ("a routing table", lambda f: f["table"], "not a divroute model file .*'routing-table'"),
     ("object array", lambda f: f["object_model"], "Object arrays cannot be loaded"),
@@ -864,7 +864,7 @@ CLI_USAGE = [
 def _fill(argv, files, maps, tmp_path):
     where = {"model": files["model"], "nograph": files["nograph"], "tmp": tmp_path,
              "maps": maps["open.map"].parent, "dir": files["dir"], "text": files["text"],
-             "half": files["half_model"], "v4": files["v4"], "foreign": files["foreign"],
+             "half": files["half_model"], "v_next": files["v_next"], "foreign": files["foreign"],
              "object": files["object_model"], "table": files["table"]}
     return [a.format(**where) for a in argv]
 
@@ -919,7 +919,7 @@ CLI_FAILURES = [
     (["inspect", "{dir}"], "is a directory, not a model file"),
     (["inspect", "{text}"], "unreadable or truncated model file"),
     (["inspect", "{half}"], "unreadable or truncated model file"),
-    (["inspect", "{v4}"], "model file version 5 is not supported"),
+    (["inspect", "{v_next}"], "model file version 6 is not supported"),
     (["inspect", "{foreign}"], "not a divroute model file (no header)"),
     (["inspect", "{object}"], "Object arrays cannot be loaded"),
     (["inspect", "{table}"], "not a divroute model file (it holds 'routing-table')"),

@@ -260,14 +260,13 @@ def test_sites_float32_cannot_tell_apart_are_kept_and_routed_by_distance():
     g = build_site_graph(P, C, get_divergence("kl"), vertices=np.arange(5), **kw)
     assert g.m == 5 and g.D[1, 3] == 0 and g.D[3, 1] == 0
     np.testing.assert_array_equal(g.D[1, [0, 2, 4]], g.D[3, [0, 2, 4]])
-    assert g.stats["tied_rows"] >= 2 and not g.violations().size and check_greedy(g)["ok"]
+    assert not g.violations().size and check_greedy(g)["ok"]
     for s in range(5):
         for t in range(5):
             assert g.greedy_route(s, t)[-1] == t
-    # Where a row has a tie it holds ranks; every other row is d_f itself.
-    tied = (np.sort(g.D, axis=1)[:, 1:] == np.sort(g.D, axis=1)[:, :-1]).any(axis=1)
-    np.testing.assert_array_equal(g.R[~tied], g.D[~tied])
-    assert tied[1] and tied[3]
+    # Sites 1 and 3 tie in every row (equal columns), so every row holds ranks.
+    assert g.stats["tied_rows"] == 5
+    np.testing.assert_array_equal(np.sort(g.R, axis=1), np.tile(np.arange(5.0), (5, 1)))
 
 
 def test_default_vertices_grow_with_a_long_boundary(monkeypatch):

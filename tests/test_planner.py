@@ -230,10 +230,7 @@ def test_as_point_fast_path_equals_the_plain_conversion(p):
     want = np.asarray(p, dtype=np.float64)
     assert got.dtype == np.float64 and got.shape == (2,)
     assert np.array_equal(got, want)
-    if isinstance(p, np.ndarray):
-        return
-    got[0] = 99.0  # an array of its own
-    assert np.asarray(p, dtype=np.float64)[0] != 99.0
+    assert got.base is None and got.flags.owndata  # never a view of the caller's array
 
 
 _BLAS_CHILD = r"""
@@ -262,6 +259,22 @@ def dot(x, y):
 print(during, left, scipy.linalg.cython_blas is cb, dot(np.ones(3), np.arange(3.0)),
       float(P.sum()))
 """
+
+
+def test_scipy_linalg_imported_inside_the_blas_check_keeps_its_submodule():
+    """An import of scipy.linalg while light_blas_check holds the entry finds it in
+    sys.modules, which binds nothing to the package: the context binds it when it closes."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom divroute import _jit\nwith _jit.light_blas_check():\n"
+            "    seeded = 'scipy.linalg.cython_blas' in sys.modules\n"
+            "    import scipy.linalg\n"
+            "import scipy.linalg.cython_blas as cb\n"
+            "print(seeded, scipy.linalg.cython_blas is cb, hasattr(cb, '__pyx_capi__'))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["True", "True", "True"]
 
 
 @pytest.mark.parametrize("how", ["alone", "unfound"])

@@ -76,7 +76,7 @@ def _inside(domain):
 def test_model_file_members_dtypes_and_header(small, tmp_path):
     path = small.save(tmp_path / "m.npz")
     header, a = load_npz(path, "model", (schema.MODEL_VERSION,))
-    assert header["version"] == schema.MODEL_VERSION == 4
+    assert header["version"] == schema.MODEL_VERSION == 5
     assert header["divergence"] == "kl" and header["graph"]["divergence"] == "kl"
     members = {**schema._MODEL_MEMBERS, **schema._GRAPH_MEMBERS}
     assert set(a) == set(members)
@@ -88,7 +88,7 @@ def test_model_file_members_dtypes_and_header(small, tmp_path):
 def test_table_file_members_dtypes_and_domain(small, tmp_path):
     path = small.export_table(tmp_path / "t.npz")
     header, a = load_npz(path, "routing-table", (schema.TABLE_VERSION,))
-    assert header["version"] == 2 and header["divergence"] == "kl"
+    assert header["version"] == 3 and header["divergence"] == "kl"
     assert set(a) == set(schema._TABLE_MEMBERS)
     for name, dtype in schema._TABLE_MEMBERS.items():
         assert a[name].dtype == np.dtype(dtype), name
@@ -172,7 +172,7 @@ def test_the_fixtures_are_version_1_files():
         assert header["version"] == 1
 
 
-def test_version_1_model_with_a_graph_loads_and_resaves_as_version_4(tmp_path):
+def test_version_1_model_with_a_graph_loads_and_resaves_as_version_5(tmp_path):
     p = divroute.load(DATA / "model_v1.npz")
     assert p.divergence is get_divergence("hellinger") and p.n_coords == 6
     g = p.graph
@@ -181,9 +181,9 @@ def test_version_1_model_with_a_graph_loads_and_resaves_as_version_4(tmp_path):
     assert g.segment_lengths is None
     np.testing.assert_array_equal(g.D, site_distances(g.divergence, g.coords))
     assert p.check_greedy()["ok"]
-    out = p.save(tmp_path / "v4.npz")
-    header, _ = load_npz(out, "model", (4,))
-    assert header["version"] == 4 and header["divergence"] == "hellinger"
+    out = p.save(tmp_path / "v5.npz")
+    header, _ = load_npz(out, "model", (5,))
+    assert header["version"] == 5 and header["divergence"] == "hellinger"
     q = divroute.load(out)
     np.testing.assert_array_equal(q.coordinates, p.coordinates)
     np.testing.assert_array_equal(q.graph.D, g.D)
@@ -237,13 +237,13 @@ def test_version_1_table_routes_between_sites_and_says_it_has_no_domain(tmp_path
 
 def test_unsupported_versions_name_the_versions_read(small, tmp_path):
     model = small.save(tmp_path / "m.npz")
-    bad = rewrite_header(model, tmp_path / "v5.npz", lambda h: {**h, "version": 5})
-    with pytest.raises(ModelFileError, match=r"version 5 is not supported \(this divroute "
-                                             r"reads 1, 2, 3, 4\)"):
+    bad = rewrite_header(model, tmp_path / "v6.npz", lambda h: {**h, "version": 6})
+    with pytest.raises(ModelFileError, match=r"version 6 is not supported \(this divroute "
+                                             r"reads 1, 2, 3, 4, 5\)"):
         divroute.load(bad)
     table = small.export_table(tmp_path / "t.npz")
-    bad = rewrite_header(table, tmp_path / "t3.npz", lambda h: {**h, "version": 3})
-    with pytest.raises(ModelFileError, match=r"routing-table file version 3 .*reads 1, 2"):
+    bad = rewrite_header(table, tmp_path / "t4.npz", lambda h: {**h, "version": 4})
+    with pytest.raises(ModelFileError, match=r"routing-table file version 4 .*reads 1, 2, 3"):
         load_table(bad)
 
 

@@ -17,10 +17,14 @@ def base(request):
 
 
 def plain_key(graph, t, s):
-    """Where site s stands in the order towards target t, the slow, obvious way: d_f, then
-    the distance to site t, then the index (``graph.R`` is this order)."""
-    (x, y), (u, v) = graph.points[s], graph.points[t]
-    return (float(graph.D[t, s]), float(np.hypot(x - u, y - v)), s)
+    """Where site s stands in the order towards target t, the slow, obvious way: t first,
+    then d_f, then the distance to site t, then the index (``graph.R`` is this order)."""
+    return _key(graph.D, graph.points, t, s)
+
+
+def _key(D, P, t, s):
+    dx, dy = float(P[s, 0]) - float(P[t, 0]), float(P[s, 1]) - float(P[t, 1])
+    return (s != t, float(D[t, s]), dx * dx + dy * dy, s)
 
 
 def plain_violations(graph):
@@ -56,7 +60,7 @@ def test_greedy_property_routes_and_edges(base, n, m):
         path = g.greedy_route(int(s), int(t))
         assert path[0] == s and path[-1] == t
         assert len(set(path.tolist())) == len(path)
-        assert np.all(np.diff(g.D[t, path]) < 0)
+        assert all(plain_key(g, t, b) < plain_key(g, t, a) for a, b in zip(path, path[1:]))
     # Every edge lies inside the domain.
     poly = p.domain.to_shapely().buffer(1e-9 * p.domain.diameter)
     assert all(poly.covers(shapely.LineString(q)) for q in g.polylines)
@@ -132,9 +136,9 @@ def test_routing_tree_is_greedy_next_hop():
     assert nxt[7] == -1 and np.all(nxt[np.arange(g.m) != 7] >= 0)
     for s in range(g.m):
         if s != 7:
-            nb = g.neighbours(s)
-            assert nxt[s] == nb[np.argmin(g.D[7, nb])]
-            assert g.D[7, nxt[s]] < g.D[7, s]
+            nb = g.neighbours(s).tolist()
+            assert nxt[s] == min(nb, key=lambda r: plain_key(g, 7, r))
+            assert plain_key(g, 7, int(nxt[s])) < plain_key(g, 7, s)
 
 
 def test_fps_sites_cover_evenly_and_user_sites():
@@ -241,13 +245,16 @@ def test_routing_order_is_d_f_with_ties_broken_by_distance(rng):
     D[7, [5, 9]] = 0.5
     np.fill_diagonal(D, 0.0)
     D[3, 4] = 0.0  # d_f cannot tell site 4 from the target 3
+    D[11, 12:16] = np.inf  # KL where a site's coordinate is 0: equal infinities
+    P[31], D[31, 30] = P[30], 0.0  # site 30 at site 31's very point, d_f 0 too: 31 first
     R = routing_order(D, P)
     for t in range(m):
-        keys = [(D[t, s], float(np.hypot(*(P[s] - P[t]))), s) for s in range(m)]
-        want = sorted(range(m), key=lambda s: keys[s])
+        want = sorted(range(m), key=lambda s: _key(D, P, t, s))
         assert np.argsort(R[t], kind="stable").tolist() == want
         assert len(set(R[t].tolist())) == m and R[t, t] == 0 and (np.delete(R[t], t) > 0).all()
         np.testing.assert_array_equal(order_row(D[t], P, t), R[t])
     np.testing.assert_array_equal(R[[1, 2]], D[[1, 2]])
     assert R[7, 5] < R[7, 9]  # equal d_f, equal distance: the index decides
+    assert R[31, 31] == 0 < R[31, 30] and np.isfinite(R[11]).all()
+    assert (R[11, 12:16] > R[11, np.isfinite(D[11])].max()).all()
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import threading
 
 try:
     import numba
@@ -28,6 +29,11 @@ except ImportError:  # pragma: no cover - exercised only without numba
 _BLAS_MODULE = "scipy.linalg.cython_blas"
 
 
+#: Guards the entry light_blas_check puts in sys.modules: (the module, contexts open).
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE: dict = {"module": None, "open": 0}
+
+
 @contextlib.contextmanager
 def light_blas_check():
     """Around numba's first compilation or cache load of a process: let it check for scipy's
@@ -38,22 +44,36 @@ def light_blas_check():
     ``scipy/linalg/__init__.py`` first, which pulls in numpy.f2py, numpy.testing and
     unittest: 80-120 ms of a model's load here, for a module no kernel of divroute uses.  In
     this context the extension module alone is loaded and put in ``sys.modules``, which is
-    all the check needs; afterwards the entry is removed again, so a later ``import
-    scipy.linalg`` runs as usual (and finds the same, already loaded, extension module).
-    Where anything is unexpected (scipy.linalg or numba's array maths already imported, the
-    file not found, a failed load) it does nothing and numba imports scipy.linalg itself."""
-    module = None
-    if (HAVE_NUMBA and _BLAS_MODULE not in sys.modules and "scipy.linalg" not in sys.modules
-            and "numba.np.arraymath" not in sys.modules):
-        module = _load_alone(_BLAS_MODULE)
-    if module is not None:
-        sys.modules[_BLAS_MODULE] = module
+    all the check needs.  When the last context open in the process closes, the entry is
+    removed again, so a later ``import scipy.linalg`` runs as usual (and finds the same,
+    already loaded, extension module); if scipy.linalg was imported meanwhile (it found the
+    entry, so nothing bound it to the package), the module is bound to it as an import of
+    the submodule would have.  Where anything is unexpected (scipy.linalg or numba's array
+    maths already imported, the file not found, a failed load) it does nothing and numba
+    imports scipy.linalg itself."""
+    with _BLAS_LOCK:
+        if (_BLAS_STATE["open"] == 0 and HAVE_NUMBA and _BLAS_MODULE not in sys.modules
+                and "scipy.linalg" not in sys.modules
+                and "numba.np.arraymath" not in sys.modules):
+            module = _load_alone(_BLAS_MODULE)
+            if module is not None:
+                sys.modules[_BLAS_MODULE] = module
+                _BLAS_STATE["module"] = module
+        _BLAS_STATE["open"] += 1
     try:
         yield
     finally:
-        if module is not None and sys.modules.get(_BLAS_MODULE) is module \
-                and "scipy.linalg" not in sys.modules:
-            del sys.modules[_BLAS_MODULE]
+        with _BLAS_LOCK:
+            _BLAS_STATE["open"] -= 1
+            module = _BLAS_STATE["module"]
+            if _BLAS_STATE["open"] == 0 and module is not None:
+                _BLAS_STATE["module"] = None
+                linalg = sys.modules.get("scipy.linalg")
+                if linalg is None:
+                    if sys.modules.get(_BLAS_MODULE) is module:
+                        del sys.modules[_BLAS_MODULE]
+                elif not hasattr(linalg, "cython_blas"):
+                    linalg.cython_blas = module
 
 
 def _load_alone(name: str):

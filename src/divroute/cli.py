@@ -563,11 +563,11 @@ def cmd_route(args) -> int:
     if args.output is not None:
         _check_output_dir(args.output)
     pairs = _route_pairs(args)
-    t0 = time.perf_counter()
-    planner = load(args.model, prepare=False)
-    load_s = time.perf_counter() - t0
-    paths, setup = [], []
-    with light_blas_check():  # the first route sets numba up
+    with light_blas_check():  # the load (a large graph's distances) or first route sets numba up
+        t0 = time.perf_counter()
+        planner = load(args.model, prepare=False)
+        load_s = time.perf_counter() - t0
+        paths, setup = [], []
         for s, g in pairs:
             t0 = time.perf_counter()
             paths.append(planner.route(s, g, method=args.method, divergence=args.divergence,

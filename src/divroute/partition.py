@@ -290,7 +290,8 @@ def cluster_partition(loops: BoundaryLoops, n: int) -> Partition:
     against 1.076, graph 1.273 against 1.159, 3.6 against 2.7 escapes per route, a graph
     build 4x slower.  Far coordinates mixed into every neighbourhood blur the field's
     direction; grouped ones leave near points sharing a dominant coordinate, which the
-    walks' escapes handle (and the graph drops sites float32 cannot tell apart).
+    walks' escapes handle (and the graph tells apart sites float32 cannot, by distance:
+    :func:`divroute.sitegraph.routing_order`).
 
     Every boundary vertex still lies on exactly one coordinate's boundary, so the box
     coordinates sum to one, and n >= 3 keeps Theorem 1's setting; the theorem's

@@ -373,7 +373,8 @@ class RoutingTable:
 
 @njit
 def _greedy_row(indptr, indices, row, s, t, buf):
-    """Greedy route s -> t on the distances ``row = d_f(t, .)`` into buf: (sites written,
+    """Greedy route s -> t on the order ``row`` (:func:`divroute.sitegraph.order_row` of
+    ``d_f(t, .)``) into buf: (sites written,
     status) with status 0 arrived, 1 stuck (no strictly closer neighbour), 2 out of hops
     (len(buf) - 1; distances strictly decrease, so only a corrupt table gets there)."""
     cur = s

@@ -9,7 +9,7 @@ read uses the arrays where they lie in the bytes read (:func:`divroute.modelfile
 files written before deflated their integer members and aligned nothing, which changes no
 member and no version: they read as before.
 
-Model file (kind ``"model"``), version 4
+Model file (kind ``"model"``), version 5
 ----------------------------------------
 Header: ``params`` (the build parameters), ``domain_name``, ``partition_rule``,
 ``mesh_info``, ``divroute_version``, ``divergence`` (the planner's divergence, see below) and,
@@ -49,6 +49,12 @@ New in version 3: the graph's catchment (:mod:`divroute.graphroute`), how graph 
 enter and leave the graph; a version-2 graph gets it computed on its first route.
 New in version 4: ``partition_coordinate`` (partition rule "clusters", where groups of small
 holes share a coordinate); older files have a coordinate per segment.
+New in version 5, with no new member: the routing graph's decisions break ties of d_f by the
+distance to the target site (:func:`divroute.sitegraph.routing_order`), and its graph may
+hold sites whose float32 coordinates coincide, which only that rule routes between; so a
+divroute that reads at most version 4 refuses the file.  Older graphs, verified on d_f
+alone, read as they are: every strict inequality of d_f holds in the new order, so they
+stay verified (routes may differ where a neighbour ties another in d_f).
 
 A divergence is stored as :func:`divroute.divergence.describe` gives it: a built-in's name,
 or ``{"function": "module:qualname", "name", "f0", "fstar0"}`` for a custom f.  Saving
@@ -56,7 +62,7 @@ refuses (ParameterError) a custom f that has no importable name; loading imports
 accepts only a plain Python function of exactly that module and name (see
 :mod:`divroute.divergence`), so a file cannot make divroute call ``os.system``.
 
-Routing-table file (kind ``"routing-table"``), version 2
+Routing-table file (kind ``"routing-table"``), version 3
 --------------------------------------------------------
 Header: ``divergence``.  Members ``points`` (m, 2) float64, ``coords`` (m, n) float32,
 ``indptr`` (m + 1,) / ``indices`` int64 (the CSR adjacency, checked against the edges),
@@ -64,7 +70,9 @@ Header: ``divergence``.  Members ``points`` (m, 2) float64, ``coords`` (m, n) fl
 new in version 2: ``segment_lengths`` (n,) float64 (or (0,)), and the domain
 (``domain_outer``, ``domain_holes``, ``domain_hole_offsets``, as in the model), so that a
 route between points checks its straight legs and refuses points outside.  No m x m matrix:
-the table computes the row of distances of each route's target.
+the table computes the row of distances of each route's target.  New in version 3, with no
+new member: a route decides by that row with its ties broken by the distance to the target
+site (:func:`divroute.sitegraph.order_row`), the rule the model's graph was verified with.
 
 Migration of version 1 (read, never written)
 --------------------------------------------
@@ -95,12 +103,12 @@ from .partition import Partition
 from .sitegraph import SiteGraph, site_distances
 
 MODEL_KIND = "model"
-MODEL_VERSION = 4
+MODEL_VERSION = 5
 #: The model file versions this divroute reads (older ones are migrated on read).
-MODEL_VERSIONS = (1, 2, 3, 4)
+MODEL_VERSIONS = (1, 2, 3, 4, 5)
 TABLE_KIND = "routing-table"
-TABLE_VERSION = 2
-TABLE_VERSIONS = (1, 2)
+TABLE_VERSION = 3
+TABLE_VERSIONS = (1, 2, 3)
 
 _MODEL_MEMBERS = {
     "domain_outer": np.float64, "domain_holes": np.float64, "domain_hole_offsets": np.int64,

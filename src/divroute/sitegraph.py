@@ -43,7 +43,8 @@ Rules, each deliberate:
   when the loop ends.
 * **Stats** (``graph.stats``): ``initial_graph`` ("voronoi" or "delaunay"),
   ``delaunay_edges`` (the initial graph's edges), ``augmented_edges``, ``geodesic_edges``,
-  ``max_degree``, and the seconds of each stage.
+  ``max_degree``, ``tied_rows`` (the targets whose row of d_f has a tie), and the seconds
+  of each stage.
 """
 
 from __future__ import annotations
@@ -124,7 +125,7 @@ class SiteGraph:
     Attributes
     ----------
     points : (m, 2) site positions
-    coords : (m, n) float32 coordinates (the values every decision uses)
+    coords : (m, n) float32 coordinates (with ``points``, the values every decision uses)
     D : (m, m) float64, ``D[t, s] = d_f(t, s)`` (target first, eq. 7)
     R : (m, m) float64, the order every routing decision compares (:func:`routing_order`:
         ``D`` with its ties broken), made from ``D`` and ``points``
@@ -157,6 +158,17 @@ class SiteGraph:
     def __post_init__(self) -> None:
         self._build_csr()
         if self.R is None:
+            self.R = routing_order(self.D, self.points)
+
+    def __getstate__(self) -> dict:
+        # R is made from D and the points (milliseconds): not shipped to other processes.
+        state = dict(self.__dict__)
+        state["R"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.__dict__.get("R") is None:  # also a graph pickled before R existed
             self.R = routing_order(self.D, self.points)
 
     def _build_csr(self) -> None:
@@ -251,24 +263,33 @@ def edge_csr(edges, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArr
     return indptr, cols[order].astype(np.int64), eid[order].astype(np.int64)
 
 
-#: Site distances below this are recomputed term by term (see :func:`site_distances`).
 def routing_order(D, points) -> NDArray[np.float64]:
     """The matrix every greedy decision compares: row t orders the sites by ``d_f(t, .)``
-    (``D[t]``), equal values by their Euclidean distance to site t, and then by index.
+    (``D[t]``), equal values by their squared Euclidean distance to site t, and then by
+    index, with site t itself first.
 
     A row whose values are all distinct (the diagonal's 0 included) is ``D[t]`` itself, bit
     for bit; a row with a tie is replaced by the ranks 0 .. m-1 of that order
     (:func:`order_row`).  Either way every strict inequality of the row holds in its order,
     no two sites compare equal, and only site t has 0.  Ranks compare within a row only,
-    which is all greedy routing and the augmentation do.  Cost at m = 400: one sort per row
-    (about 2 ms in all), and a lexicographic sort for each row with a tie."""
+    which is all greedy routing and the augmentation do.  The distances are plain IEEE
+    products and sums (no ``hypot``, whose last bit depends on the maths library), so a
+    routing table decides the same way on any machine.  Cost at m = 400: one sort per row
+    (about 2 ms in all), and a lexicographic sort for each row with a tie (0.3-0.5 s in all
+    at m = 2000 when every row has one)."""
+    return _routing_order(D, points)[0]
+
+
+def _routing_order(D, points):
+    """(:func:`routing_order`, the number of rows with a tie)."""
     D = np.asarray(D, dtype=np.float64)
     P = np.asarray(points, dtype=np.float64)
     S = np.sort(D, axis=1)
     R = D.copy()
-    for t in np.flatnonzero((S[:, 1:] == S[:, :-1]).any(axis=1)).tolist():
+    tied = np.flatnonzero((S[:, 1:] == S[:, :-1]).any(axis=1))
+    for t in tied.tolist():
         R[t] = _ranks(D[t], P, t)
-    return R
+    return R, len(tied)
 
 
 def order_row(d, points, t: int) -> NDArray[np.float64]:
@@ -282,13 +303,18 @@ def order_row(d, points, t: int) -> NDArray[np.float64]:
 
 
 def _ranks(d, P, t):
-    e = np.hypot(P[:, 0] - P[t, 0], P[:, 1] - P[t, 1])
-    order = np.lexsort((np.arange(len(d)), e, d))
-    r = np.empty(len(d))
-    r[order] = np.arange(len(d), dtype=np.float64)
+    dx, dy = P[:, 0] - P[t, 0], P[:, 1] - P[t, 1]
+    e2 = dx * dx + dy * dy
+    m = len(d)
+    others = np.ones(m, np.int8)
+    others[t] = 0
+    order = np.lexsort((np.arange(m), e2, d, others))
+    r = np.empty(m)
+    r[order] = np.arange(m, dtype=np.float64)
     return r
 
 
+#: Site distances below this are recomputed term by term (see :func:`site_distances`).
 REFINE_BELOW = 1e-9
 
 
@@ -559,7 +585,7 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
     if m < 2:
         raise ParameterError("a routing graph needs at least 2 sites")
     # Every decision below compares the order R (d_f, ties broken by distance).
-    D_f, D = D, routing_order(D, points)
+    D_f, (D, tied_rows) = D, _routing_order(D, points)
     t0 = time.perf_counter()
     if initial is None:
         E0 = delaunay_edges(points, inside)
@@ -656,7 +682,7 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
                "delaunay_edges": int(len(E0)),
                "augmented_edges": int(augmented.sum()), "geodesic_edges": int(geodesic_edges),
                "max_degree": int(g.degree.max(initial=0)), "m": m,
-               "tied_rows": int(np.count_nonzero((g.R != D_f).any(axis=1)))}
+               "tied_rows": tied_rows}
     return g
 
 
