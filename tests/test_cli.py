@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -437,3 +438,58 @@ def test_build_forwards_water(tmp_path):
     assert blocked.n_holes == 1 and blocked.area == pytest.approx(60.0, abs=1e-12)
     assert passable.n_holes == 0 and passable.area == pytest.approx(64.0, abs=1e-12)
     assert passable.contains((4.0, 3.0)) and not blocked.contains((4.0, 3.0))
+
+
+def test_route_reports_load_set_up_and_route_times_apart(disk_model, tmp_path, capsys,
+                                                        monkeypatch):
+    """divroute route times the file's read, the method's set-up (Planner.prepare of that
+    method, here made 0.25 s slower) and each route apart; the set-up is the first route's,
+    and the parts add up to no more than the command's wall time."""
+    import time
+
+    from divroute.planner import Planner
+
+    real = Planner.prepare
+    seen = []
+
+    def slow(self, methods=("mesh", "descent", "graph")):
+        seen.append(tuple(methods))
+        time.sleep(0.25)
+        return real(self, methods)
+
+    monkeypatch.setattr(Planner, "prepare", slow)
+    pairs = tmp_path / "p.txt"
+    pairs.write_text("-0.5 0.1 0.4 -0.3\n0.1 0.1 -0.2 0.3\n")
+    t0 = time.perf_counter()
+    code, out, _ = run(["route", str(disk_model), "--pairs", str(pairs), "--method", "descent",
+                        "--json"], capsys)
+    wall = time.perf_counter() - t0
+    first, second = json.loads(out)
+    assert code == 0 and seen == [("descent",)]
+    assert first["load_seconds"] == second["load_seconds"] and first["load_seconds"] < 0.25
+    assert first["setup_seconds"] >= 0.25 > second["setup_seconds"]
+    assert first["load_seconds"] + sum(d["setup_seconds"] + d["seconds"]
+                                       for d in (first, second)) <= wall
+    code, out, _ = run(["route", str(disk_model), "--pairs", str(pairs)], capsys)
+    assert code == 0 and re.search(r"model loaded in \d+ ms; set-up on first use .* "
+                                   r"(2[5-9]\d|[3-9]\d\d|\d{4,}) ms", out)
+
+
+def test_route_of_a_model_that_fails_while_preparing(disk_model, capsys, monkeypatch):
+    """The route command's set-up (Planner.prepare of its method) failing on the file's
+    arrays is a corrupt model, named, with no traceback."""
+    from divroute.topology import Topology
+
+    real = Topology.from_triangles
+
+    def broken(cls, V, F):
+        if len(F) > 1:
+            raise ValueError("an edge in three triangles")
+        return real(V, F)
+
+    monkeypatch.setattr(Topology, "from_triangles", classmethod(broken))
+    code, out, err = run(["route", str(disk_model), "--from", "-0.5", "0.1", "--to", "0.4",
+                          "-0.3"], capsys)
+    assert code != 0 and "Traceback" not in err + out
+    assert re.search(r"disk\.npz: corrupt model \(ValueError while preparing it: an edge in "
+                     r"three triangles\)", err)

@@ -557,7 +557,7 @@ def _emit(text: str, output) -> None:
 
 def cmd_route(args) -> int:
     from .path import paths_to_csv, paths_to_geojson
-    from .planner import load
+    from .planner import load, prepare_read
 
     fmt = "json" if args.json else args.format
     if args.output is not None:
@@ -567,14 +567,22 @@ def cmd_route(args) -> int:
         t0 = time.perf_counter()
         planner = load(args.model, prepare=False)
         load_s = time.perf_counter() - t0
+        # The set-up of this method alone, on two threads (Planner.prepare): 0.7-0.9 s in
+        # all on the office at k = 200k where the first route making it on one thread took
+        # 0.8-2.0 s (fresh memory is slow to come on this machine).
+        t0 = time.perf_counter()
+        prepare_read(planner, args.model, (args.method,))
+        prepared = time.perf_counter() - t0
         paths, setup = [], []
         for s, g in pairs:
             t0 = time.perf_counter()
             paths.append(planner.route(s, g, method=args.method, divergence=args.divergence,
                                        taut=not args.raw))
             # The route's own time is its seconds; the rest of the call is the set-up its
-            # first use needs (point locator, topology, the method's engines).
-            setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0))
+            # first use needs (point locator, topology, the method's engines), counted with
+            # the preparation for the first route.
+            setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0)
+                         + (prepared if not setup else 0.0))
     ends = [{"start": list(s), "goal": list(g), "load_seconds": load_s,
              "setup_seconds": u} for (s, g), u in zip(pairs, setup)]
     if fmt == "json":

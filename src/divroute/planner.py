@@ -859,17 +859,22 @@ def load(path, *, prepare: bool = True) -> Planner:
         if isinstance(out[0], BaseException):
             raise out[0]
         planner = out[0]
-        # The file's arrays passed their checks; what fails while they are put to use
-        # (inconsistent shapes, loops no triangulation takes) is a corrupt file too.
-        try:
-            planner.prepare()
-        except (DivrouteError, ArithmeticError, IndexError, KeyError, TypeError,
-                ValueError) as exc:
-            raise ModelFileError(f"{path}: corrupt model ({type(exc).__name__} while "
-                                 f"preparing it: {exc})") from exc
+        prepare_read(planner, path)
     finally:
         reader.join()
     return planner
+
+
+def prepare_read(planner: Planner, path, methods=("mesh", "descent", "graph")) -> float:
+    """:meth:`Planner.prepare` of a planner just read from ``path``: its arrays passed the
+    file's checks, so what fails while they are put to use (inconsistent shapes, loops no
+    triangulation takes) is a corrupt file too, a ModelFileError that names it."""
+    try:
+        return planner.prepare(methods)
+    except (DivrouteError, ArithmeticError, IndexError, KeyError, TypeError,
+            ValueError) as exc:
+        raise ModelFileError(f"{path}: corrupt model ({type(exc).__name__} while "
+                             f"preparing it: {exc})") from exc
 
 
 __all__ = ["build", "load", "Planner", "OutsideDomainError"]
