@@ -509,37 +509,27 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         # between the sites that goes around the obstacles the same way.
         return taut(nav, path)[0]
 
-    kept = {"points": points, "vert": vert, "catch": None, "voronoi": None}
+    # The sites' catchment, and its Voronoi dual (the initial graph unless "delaunay").
+    t0 = time.perf_counter()
+    catch, dist = vertex_catchment(mesh, vert, distances=True)
+    voronoi = None
+    if initial == "voronoi":
+        E0, paths, _ = voronoi_edges(mesh, points, catch, dist)
+        voronoi = (E0, [pulled(q) for q in paths])
+    voronoi_seconds = time.perf_counter() - t0
 
     def geodesics(pairs):
-        if kept["voronoi"] is not None:
-            E0, polys = kept["voronoi"]
-            return [pulled(q) for q in graph_paths(len(kept["points"]), E0, polys, pairs)]
-        P, vv = kept["points"], kept["vert"]
-        return [pulled(np.concatenate([P[[a]], mesh.vertices[path], P[[b]]]))
-                for (a, b), path in zip(pairs, mesh_geodesics(mesh, vv, pairs))]
-
-    timing = {"voronoi_seconds": 0.0}
-
-    def initial_graph(keep):
-        # The sites' catchment, and its Voronoi dual.
-        t0 = time.perf_counter()
-        kept["points"], kept["vert"] = points[keep], vert[keep]
-        catch, dist = vertex_catchment(mesh, kept["vert"], distances=True)
-        kept["catch"] = catch
-        if initial != "voronoi":
-            timing["voronoi_seconds"] = time.perf_counter() - t0
-            return None
-        E0, paths, _ = voronoi_edges(mesh, kept["points"], catch, dist)
-        out = kept["voronoi"] = (E0, [pulled(q) for q in paths])
-        timing["voronoi_seconds"] = time.perf_counter() - t0
-        return out
+        if voronoi is not None:
+            E0, polys = voronoi
+            return [pulled(q) for q in graph_paths(len(points), E0, polys, pairs)]
+        return [pulled(np.concatenate([points[[a]], mesh.vertices[path], points[[b]]]))
+                for (a, b), path in zip(pairs, mesh_geodesics(mesh, vert, pairs))]
 
     g = build_site_graph(points, C, div, inside=sees, geodesics=geodesics,
-                         initial=initial_graph, vertices=vert,
+                         initial=voronoi, vertices=vert,
                          segment_lengths=segment_lengths)
-    g.catchment = kept["catch"]
-    g.stats.update(timing)
+    g.catchment = catch
+    g.stats["voronoi_seconds"] = voronoi_seconds
     return g
 
 

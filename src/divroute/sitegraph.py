@@ -285,8 +285,10 @@ def _routing_order(D, points):
     D = np.asarray(D, dtype=np.float64)
     P = np.asarray(points, dtype=np.float64)
     S = np.sort(D, axis=1)
-    R = D.copy()
     tied = np.flatnonzero((S[:, 1:] == S[:, :-1]).any(axis=1))
+    if not len(tied):  # the common case: D itself (read-only, like every graph array)
+        return D, 0
+    R = D.copy()
     for t in tied.tolist():
         R[t] = _ranks(D[t], P, t)
     return R, len(tied)
@@ -564,8 +566,7 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
     geodesics : callable(pairs) -> list of (p, 2) polylines inside the domain, one from site
         a to site b for each (a, b) in ``pairs`` (the geodesic augmenting edges, all at once)
     initial : (edges (e, 2), polylines) of the initial graph, or None for the Delaunay
-        edges of the sites whose straight segment lies inside (:func:`delaunay_edges`), or
-        a callable(keep) giving them for the sites ``keep`` (indices into ``points``)
+        edges of the sites whose straight segment lies inside (:func:`delaunay_edges`)
     segment_lengths : (n,) optional, the partition's segment lengths (weights of ``"l2"``)
 
     Sites whose float32 coordinates are the same (``d_f = 0`` between them: deep in a maze
@@ -580,8 +581,6 @@ def build_site_graph(points, coords, div: Divergence, *, inside, geodesics,
     t0 = time.perf_counter()
     D = site_distances(div, C32, segment_lengths)
     t_dist = time.perf_counter() - t0
-    if callable(initial):
-        initial = initial(np.arange(m))
     if m < 2:
         raise ParameterError("a routing graph needs at least 2 sites")
     # Every decision below compares the order R (d_f, ties broken by distance).

@@ -368,7 +368,7 @@ def _kernel_arrays(nav) -> tuple:
     if hit is None:
         T, L = nav.topology, nav.locator
         hit = ((nav.vertices, nav.triangles, nav.edge_lines, T.nbr, T.vt_ptr, T.vt_idx),
-               (L.x0, L.y0, L.inv_h, L.nx, L.ny, L.ptr, L.tri, L.tolerance),
+               (*L.grid, L.tolerance),
                (float(nav.tolerance), _slack(nav)))
         nav.__dict__["_pull_arrays"] = hit
     return hit
