@@ -17,11 +17,11 @@ from divroute import descent, gallery
 from divroute.coordinates import HarmonicSolver, full_poisson_kernel
 from divroute.descent import MeshDescent, _ordered_sum, _pairwise_sum
 from divroute.divergence import custom, get_divergence
+from divroute.maps.raster import grid_to_domain
 from divroute.query import Query, Workspace
 
 PAIRS = 50
-#: (domain, divergence) cases whose 50 plain-Python routes take more than ~5 s (the reference
-#: pays for every fallback after max_steps moves).
+#: (domain, divergence) cases whose 50 plain-Python routes take more than ~5 s.
 SLOW = {("spiral", "kl"), ("spiral", "hellinger"), ("office", "kl"), ("office", "hellinger"),
         ("holes5", "hellinger")}
 
@@ -169,3 +169,39 @@ def test_sums_repeat_numpy_bit_for_bit(n):
     assert _ordered_sum(x) == loop
     X = np.stack([x, x[::-1]])
     assert np.array_equal(_ordered_sum(X), [_ordered_sum(x), _ordered_sum(x[::-1])])
+
+
+@functools.cache
+def _cluttered(fraction):
+    """A 48 x 48 grid with a share of its cells blocked at random (the reachable part)."""
+    free = np.random.default_rng(1).random((48, 48)) >= fraction
+    return divroute.build(grid_to_domain(free, cell=1.0, name=f"random{fraction}"),
+                          vertices=15000)
+
+
+@pytest.mark.parametrize("divergence", ["kl", "hellinger"])
+def test_descent_ends_without_the_walk(divergence):
+    """The cycles rule and the escapes to the goal's corners (module docstring) end every
+    trace at the goal, or on a plateau: no route falls back to the mesh walk for another
+    reason, and none floods the mesh.  Before them, the 600 routes here on the gallery at
+    k = 5000 had 39 such fallbacks (37 after max_steps moves at one point, 2 escapes that
+    searched the whole mesh below a stall near the goal) and the 200 on the grids 30; a
+    fallback cost up to 40 k evaluations."""
+    cases = [(_planner(name), 21) for name in gallery.names()]
+    cases += [(_cluttered(f), 2) for f in (0.1, 0.3)]
+    for p, seed in cases:
+        starts, goals = _pairs(p, PAIRS, seed=seed)
+        for s, g in zip(starts, goals):
+            r = p.route(s, g, method="descent", divergence=divergence)
+            where = f"{p.domain.name}: {tuple(s)} -> {tuple(g)}"
+            assert r.reached and r.info["fallback"] in ("", "plateau"), where
+            assert r.evaluated < 4 * p.n_vertices, where
+
+
+def test_kernel_matches_reference_on_clutter():
+    """The compiled trace takes its twin's cycles and escapes on a cluttered grid, where
+    they are common."""
+    p = _cluttered(0.3)
+    starts, goals = _pairs(p, 10, seed=2)
+    assert _compare(_engine(p), p.mesh, p.coordinates, get_divergence("hellinger"), starts,
+                    goals) <= 1e-9

@@ -60,6 +60,13 @@ Continuous descent (``method="descent"``)
       ``(d_f, distance to the goal)`` of the walk's plateaus (above), is only a tie of
       ``d_f``, the field is flat there and the trace ends (``"plateau"``) as at the last
       resort;
+    * *cycles*: the moves can return to one point for ever (a triangle step onto an edge
+      whose line search enters the triangle again, at the same point or one a few ulps
+      away); after more than :data:`_STILL` moves in a row that stay within the mesh's
+      tolerance (1e-9 of its diagonal) of the point where they began, the trace is stalled
+      there (``"cycle"``) and escapes as above.  Before this rule such a trace ran
+      to ``max_steps`` (measured on a 256 x 256 grid with 10 % of the cells blocked, k =
+      200k: 6 of 60 routes, 0.3 s each, 13,600 moves and 600,000 evaluations at one point);
     * *last resort*: after ``max_steps`` moves (default ``20 sqrt(t) + 1000``), or at a stall
       with no lower vertex, it finishes with the greedy mesh walk from the current triangle
       (with legs through a triangle corner where a straight leg would leave); ``stuck``
@@ -580,7 +587,9 @@ class MeshDescent:
         state = ("tri", int(start_tri), np.asarray(q.start, dtype=np.float64))
         pts = [state[2]]
         reached, reason, last_tri = False, "max-steps", int(start_tri)
-        escapes = 0
+        # The cycles rule: moves in a row that stay within tol of anchor (module docstring).
+        escapes = still = 0
+        tol, anchor = m.tolerance, (state[2][0], state[2][1])
         for _ in range(max_steps):
             kind = state[0]
             if kind == "tri":
@@ -606,11 +615,20 @@ class MeshDescent:
                     reached = True
                     break
                 state = tracer.vertex_step(v)
+            if state[0] != "stuck":
+                z = state[-1] if state[0] != "vertex" else V[state[1]]
+                if abs(z[0] - anchor[0]) <= tol and abs(z[1] - anchor[1]) <= tol:
+                    still += 1
+                    if still > _STILL:
+                        state = ("stuck", "cycle")
+                else:
+                    still, anchor = 0, (z[0], z[1])
             if state[0] == "stuck":
                 # A discrete critical point (the continuous field has none but saddles):
                 # escape by best-first search to a strictly lower vertex, then go on.
+                still = 0
                 z = pts[-1]
-                chain = tracer.escape(z, last_tri)
+                chain = tracer.escape(z, last_tri, goal_corners)
                 if chain is None or isinstance(chain, str):
                     reason = state[1] if chain is None else chain
                     break
@@ -655,7 +673,8 @@ class _Tracer:
     is an exact convex line search: ``d_f`` never increases.  A trace can still stall in a
     two-state cycle at one point, a triangle step onto an edge whose line search enters the
     triangle again (measured at k = 5000 on 50 seeded pairs: 4 KL and 10 Hellinger routes on
-    the office, 11 Hellinger routes on the spiral, 4 on holes5); ``max_steps`` ends it.
+    the office, 11 Hellinger routes on the spiral, 4 on holes5); the *cycles* rule of the
+    module docstring ends it (the route's loop counts the moves that stay put).
 
     The products over corners and coordinates are written out elementwise and the dot
     products over the n coordinates summed in index order (:func:`_ordered_sum`): numpy's
@@ -823,11 +842,12 @@ class _Tracer:
         tb = self.vt_idx[self.vt_ptr[b]:self.vt_ptr[b + 1]]
         return np.intersect1d(ta, tb)
 
-    def escape(self, z, t):
+    def escape(self, z, t, goals=frozenset()):
         """Vertices from triangle t's corners to the nearest (by best-first order on d_f)
-        interior vertex strictly lower than d_f at z; None if there is none; ``"plateau"``
-        when the first vertex below (d_f, distance to the goal) at z is only a tie of d_f
-        (the trace then ends: the field is flat here, the mesh walk goes on)."""
+        interior vertex strictly lower than d_f at z, or in ``goals`` (the corners of the
+        goal's triangle); None if there is none; ``"plateau"`` when the first vertex below
+        (d_f, distance to the goal) at z is only a tie of d_f (the trace then ends: the field
+        is flat here, the mesh walk goes on)."""
         e, F, V = self.e, self.F, self.V
         is_b = e.mesh.is_boundary
         d0 = self.value(_mix_corners(_bary(self.V[F[t]], z), self.Phi[F[t]]))
@@ -852,7 +872,7 @@ class _Tracer:
             dv, ev, v = heapq.heappop(heap)
             if self.toward is not None and dv == d0 and ev < e0:
                 return "plateau"
-            if dv < d0:
+            if dv < d0 or v in goals:
                 chain = [v]
                 while parent[chain[-1]] >= 0:
                     chain.append(parent[chain[-1]])
@@ -935,8 +955,11 @@ _TRI, _EDGE, _VERTEX, _STUCK = 0, 1, 2, 3
 KERNEL_CODES = {"kl": 0, "rkl": 1, "hellinger": 2, "chi2": 3, "l2": 4}
 #: Why a trace ended before the goal, by its code in the kernel (0: it did not).
 _REASONS = ("", "max-steps", "zero-gradient", "triangle-minimum", "edge-minimum",
-            "vertex-minimum", "plateau")
-_PLATEAU = 6
+            "vertex-minimum", "plateau", "cycle")
+_PLATEAU, _CYCLE = 6, 7
+#: Moves in a row that leave the path's point exactly where it is before the trace counts as
+#: stalled in a cycle (module docstring, *cycles*).
+_STILL = 12
 # Rows of the kernel's (n,) scratch: the point's coordinates, the search direction, a trial
 # point, coefficients, the two rows of grad phi; the same four for a neighbour's test (written
 # by `enters` only, see `memo`); two work rows of the triangle minimum and the escape.
@@ -1409,10 +1432,10 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
             return _EDGE, v, u_best, V[v, 0], V[v, 1]
         return _STUCK, np.int64(5), np.int64(-1), V[v, 0], V[v, 1]
 
-    def escape(zx, zy, t, epoch):
+    def escape(zx, zy, t, epoch, corners):
         """:meth:`_Tracer.escape`: the vertices from triangle t's corners to the first
-        interior vertex, in best-first order on d_f, strictly lower than d_f at z (empty if
-        none); the search marks ``seen`` with ``epoch``."""
+        interior vertex, in best-first order on d_f, strictly lower than d_f at z or a corner
+        of the goal's triangle (empty if none); the search marks ``seen`` with ``epoch``."""
         tmp = S[_W2]
         l0, l1, l2 = _barycentric(V, F, t, zx, zy)
         mix(t, l0, l1, l2, S[_W1])
@@ -1433,7 +1456,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
             if dv == d0 and ev < e0:
                 flat[0] = True  # a plateau: the caller ends the trace
                 return np.zeros(0, np.int64)
-            if dv < d0:
+            if dv < d0 or _in(corners, v):
                 size = 1
                 u = v
                 while parent[u] >= 0:
@@ -1474,6 +1497,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
     xs, ys = [start[0]], [start[1]]
     kind, i1, i2, zx, zy = _TRI, np.int64(start_tri), np.int64(-1), start[0], start[1]
     reached, reason, last_tri, escapes = False, 1, np.int64(start_tri), 0
+    still, ax, ay = 0, start[0], start[1]  # the cycles rule (module docstring)
     for _ in range(max_steps):
         if kind == _TRI:
             last_tri = i1
@@ -1495,12 +1519,20 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
                 reached = True
                 break
             kind, i1, i2, zx, zy = vertex_step(i1)
+        if kind != _STUCK:
+            if abs(zx - ax) <= tol and abs(zy - ay) <= tol:
+                still += 1
+                if still > _STILL:
+                    kind, i1 = _STUCK, np.int64(_CYCLE)
+            else:
+                still, ax, ay = 0, zx, zy
         if kind == _STUCK:
             # A discrete critical point: escape by best-first search to a strictly lower
             # vertex, then go on.
+            still = 0
             epoch += 1
             flat[0] = False
-            chain = escape(xs[-1], ys[-1], last_tri, epoch)
+            chain = escape(xs[-1], ys[-1], last_tri, epoch, corners)
             if len(chain) == 0:
                 reason = _PLATEAU if flat[0] else i1
                 break
