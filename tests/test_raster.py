@@ -34,6 +34,31 @@ def test_free_space_equals_plain_union_of_cells(rng):
         pinches * CORNER_CUT**2, abs=1e-9)
 
 
+def test_free_space_keeps_only_corners(rng):
+    """The collinear vertices of the union are dropped, and only they: the same polygon,
+    vertex for vertex, as GEOS's topology-preserving simplification of the plain union."""
+    G = rng.random((40, 50)) > 0.3
+    fast = free_space(G)
+    r, c = np.nonzero(_pinch_mask(G))
+    ring = np.array([[CORNER_CUT, 0], [0, CORNER_CUT], [-CORNER_CUT, 0], [0, -CORNER_CUT]])
+    diamonds = shapely.polygons(np.column_stack([c, r])[:, None, :] + ring[None])
+    plain = shapely.simplify(shapely.difference(cells_union(G), shapely.union_all(diamonds)),
+                             1e-9, preserve_topology=True)
+    assert shapely.get_num_coordinates(fast) == shapely.get_num_coordinates(plain)
+    assert shapely.equals_exact(shapely.normalize(fast), shapely.normalize(plain), 1e-12)
+    for poly in getattr(fast, "geoms", [fast]):
+        for lr in [poly.exterior, *poly.interiors]:
+            P = np.asarray(lr.coords)[:-1]
+            a, b = P - np.roll(P, 1, axis=0), np.roll(P, -1, axis=0) - P
+            assert np.all(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) > 1e-6)
+
+
+def _pinch_mask(G):
+    P = np.pad(G, 1)
+    a, b, c, d = P[:-1, :-1], P[:-1, 1:], P[1:, :-1], P[1:, 1:]
+    return ((a & d) & ~(b | c)) | ((b & c) & ~(a | d))
+
+
 def _count_pinches(G):
     P = np.pad(G, 1)
     a, b, c, d = P[:-1, :-1], P[:-1, 1:], P[1:, :-1], P[1:, 1:]

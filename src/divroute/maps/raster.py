@@ -99,7 +99,11 @@ def free_space(free: ArrayLike, *, source: str = "map") -> shapely.Geometry:
         ring = np.array([[e, 0], [0, e], [-e, 0], [0, -e]])
         diamonds = shapely.polygons(corners[:, None, :] + ring[None])
         geom = shapely.difference(geom, shapely.union_all(diamonds))
-    return shapely.simplify(geom, 1e-9)  # drops the collinear vertices of the union
+    # Drops the collinear vertices of the union.  Plain Douglas-Peucker: at 1e-9 cells it
+    # removes only those (every feature of the free space is at least CORNER_CUT across),
+    # the same result as the topology-preserving variant, which took 15 s of a 512 x 512
+    # grid with 20 % of its cells blocked at random (18,718 holes) where this takes 0.4 s.
+    return shapely.simplify(geom, 1e-9, preserve_topology=False)
 
 
 def _polygons(geom: shapely.Geometry) -> list[shapely.Polygon]:
