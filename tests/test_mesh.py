@@ -5,7 +5,10 @@ from scipy.spatial import cKDTree
 from divroute import gallery
 from divroute.errors import OutsideDomainError, ParameterError
 from divroute.mesh import (
+    SIMPLIFY_FRACTION,
     Mesh,
+    _resample_loop,
+    _resample_loops,
     barycentric_gradients_plain,
     cached_per_mesh,
     load_kernels,
@@ -231,3 +234,78 @@ def test_cached_properties_of_one_mesh_do_not_wait_for_another_meshs():
         t.join()
     assert got == [id(fast), id(slow), id(slow)] and _Slow.calls == 2  # once each
     assert _Slow.value.__doc__ == "The value." and isinstance(Mesh.topology, cached_per_mesh)
+
+
+def _loops_to_resample(rng):
+    """Rings of the gallery and of a random grid, and awkward ones: a zero-length edge, a
+    repeated vertex, edges of many lengths, a ring far from the origin."""
+    from divroute.maps.raster import grid_to_domain
+
+    loops = [L for name in gallery.names() for L in gallery.get(name).loops]
+    loops += list(grid_to_domain(rng.random((30, 30)) > 0.2).loops)
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    loops += [np.insert(sq, 2, sq[1], axis=0), sq * 1e-7, sq * 37.3 + 1e6,
+              np.column_stack([np.cos(t := np.sort(rng.uniform(0, 6.2, 40))), np.sin(t)])]
+    return [np.ascontiguousarray(L, dtype=np.float64) for L in loops]
+
+
+def test_batched_resampling_is_the_plain_one_bit_for_bit(rng):
+    """The compiled resampling of the loops without marks equals :func:`_resample_loop`
+    exactly, so meshes do not change; loops with marks still take the plain one."""
+    loops = _loops_to_resample(rng)
+    for spacing in (0.013, 0.1, 0.77, 5.0):
+        marks = [np.zeros(0)] * len(loops)
+        marks[1] = np.array([0.05, 0.3])
+        Q, S = _resample_loops(loops, spacing, marks)
+        for P, m, q, a in zip(loops, marks, Q, S):
+            q0, a0 = _resample_loop(P, spacing, m)
+            np.testing.assert_array_equal(a, a0)
+            np.testing.assert_array_equal(q, q0)
+
+
+def _orient_like_one(ring, ref):
+    """The plain reference, one ring at a time (the former loop)."""
+    def area(P):
+        x, y = P[:, 0], P[:, 1]
+        return float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+    if np.sign(area(ring)) != np.sign(area(ref)):
+        ring = ring[::-1]
+    start = np.flatnonzero(np.all(ring == ref[0], axis=1))
+    if len(start):
+        return np.roll(ring, -int(start[0]), axis=0)
+    return np.roll(ring, -int(np.lexsort((ring[:, 1], ring[:, 0]))[0]), axis=0)
+
+
+def test_simplified_loops_orient_like_the_domain_ring_by_ring(rng):
+    """All rings at once, as the plain one-ring reference: orientation, start vertex (kept,
+    or the least when the simplification dropped it) and vertices."""
+    import shapely
+
+    from divroute.maps.raster import grid_to_domain
+
+    doms = [gallery.get(name) for name in gallery.names()]
+    doms.append(grid_to_domain(rng.random((40, 40)) > 0.25))
+    for dom in doms:
+        for spacing in (0.05 * dom.diameter, 1e-4 * dom.diameter):
+            got = simplified_loops(dom, spacing).loops
+            simple = shapely.simplify(dom.to_shapely(), SIMPLIFY_FRACTION * spacing)
+            rings = [np.asarray(simple.exterior.coords)[:-1]]
+            rings += [np.asarray(r.coords)[:-1] for r in simple.interiors]
+            assert len(got) == len(rings) == len(dom.loops)
+            for g, ring, ref in zip(got, rings, dom.loops):
+                np.testing.assert_array_equal(g, _orient_like_one(ring, np.asarray(ref)))
+    # Reversed rings, moved starts and dropped start vertices, in one call.
+    from divroute.mesh import _orient_like
+
+    refs = [np.asarray(L) for L in doms[-1].loops]
+    rings = []
+    for i, L in enumerate(refs):
+        R = np.roll(L, int(rng.integers(len(L))), axis=0)
+        R = R[::-1] if i % 2 else R
+        rings.append(np.delete(R, int(np.flatnonzero((R == L[0]).all(axis=1))[0]), axis=0)
+                     if i % 3 == 0 and len(R) > 3 else R)
+    got = _orient_like(np.concatenate(rings), np.repeat(np.arange(len(rings)),
+                                                        [len(r) for r in rings]), refs)
+    for g, ring, ref in zip(got, rings, refs):
+        np.testing.assert_array_equal(g, _orient_like_one(ring, ref))

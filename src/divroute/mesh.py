@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import weakref
 from dataclasses import dataclass, field, fields
@@ -11,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._jit import njit
+from ._jit import HAVE_NUMBA, njit
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
 from .locate import Locator
 from .topology import Topology, vertex_graph
@@ -88,37 +89,54 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     """
     import shapely
 
+    refs = [np.asarray(L, dtype=np.float64) for L in domain.loops]
     poly = domain.to_shapely()
     simple = shapely.simplify(poly, SIMPLIFY_FRACTION * spacing, preserve_topology=True)
     if simple.geom_type != "Polygon" or simple.is_empty or not simple.is_valid:
         simple = poly
-    rings = [np.asarray(simple.exterior.coords)[:-1]]
-    rings += [np.asarray(r.coords)[:-1] for r in simple.interiors]
-    if len(rings) != len(domain.loops):
-        rings = [np.asarray(L, dtype=np.float64) for L in domain.loops]
-    out = []
-    for ring, ref in zip(rings, domain.loops):
-        ring = _orient_like(ring, ref)
-        out.append(np.ascontiguousarray(ring, dtype=np.float64))
-    return BoundaryLoops(tuple(out))
+    rings = shapely.get_rings(simple)  # the exterior, then the interiors in order
+    if len(rings) != len(refs):
+        return BoundaryLoops(tuple(np.ascontiguousarray(L) for L in refs))
+    XY, ring_of = shapely.get_coordinates(rings, return_index=True)
+    closing = np.r_[ring_of[1:] != ring_of[:-1], True]  # each ring's repeated first vertex
+    return BoundaryLoops(_orient_like(XY[~closing], ring_of[~closing], refs))
 
 
-def _signed_area(P: NDArray[np.float64]) -> float:
-    x, y = P[:, 0], P[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+def _ring_sign(XY: NDArray[np.float64], starts, sizes) -> NDArray[np.float64]:
+    """The sign of each ring's signed area (shoelace), rings ``XY[starts[i]:][:sizes[i]]``."""
+    nxt = np.arange(len(XY)) + 1
+    nxt[starts + sizes - 1] = starts
+    terms = XY[:, 0] * XY[nxt, 1] - XY[nxt, 0] * XY[:, 1]
+    return np.sign(np.add.reduceat(terms, starts))
 
 
-def _orient_like(ring: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Same orientation as ``ref`` and starting at ref's start vertex when it survived."""
-    if np.sign(_signed_area(ring)) != np.sign(_signed_area(np.asarray(ref))):
-        ring = ring[::-1]
-    start = np.flatnonzero(np.all(ring == np.asarray(ref)[0], axis=1))
-    if len(start):
-        ring = np.roll(ring, -int(start[0]), axis=0)
-    else:
-        order = np.lexsort((ring[:, 1], ring[:, 0]))
-        ring = np.roll(ring, -int(order[0]), axis=0)
-    return ring
+def _orient_like(XY: NDArray[np.float64], ring_of: NDArray[np.int64], refs) -> tuple:
+    """The rings (``XY`` by ring index ``ring_of``, no closing repeats) each oriented like
+    its ``refs`` ring and starting at that ring's start vertex where it survived, else at
+    its least vertex in (x, y) order; one pass over all rings (a map with 18,719 holes
+    spent 2.8 s in a loop over them)."""
+    R = len(refs)
+    sizes = np.bincount(ring_of, minlength=R)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    ref_sizes = np.array([len(L) for L in refs])
+    ref_starts = np.concatenate([[0], np.cumsum(ref_sizes)[:-1]])
+    flip = _ring_sign(XY, starts, sizes) != _ring_sign(np.concatenate(refs), ref_starts,
+                                                       ref_sizes)
+    N = len(XY)
+    pos = np.arange(N) - starts[ring_of]
+    Y = XY[np.where(flip[ring_of], starts[ring_of] + sizes[ring_of] - 1 - pos, np.arange(N))]
+    first_ref = np.array([L[0] for L in refs]).reshape(R, 2)
+    hit = np.flatnonzero((Y[:, 0] == first_ref[ring_of, 0]) & (Y[:, 1] == first_ref[ring_of, 1]))
+    first = np.full(R, -1)
+    rings_hit, at = np.unique(ring_of[hit], return_index=True)
+    first[rings_hit] = pos[hit[at]]
+    missed = np.flatnonzero(first < 0)
+    if len(missed):
+        # np.lexsort is stable: the first of equal least vertices, as in one ring alone.
+        order = np.lexsort((Y[:, 1], Y[:, 0], ring_of))
+        first[missed] = pos[order[starts[missed]]]
+    Z = Y[starts[ring_of] + (pos + first[ring_of]) % sizes[ring_of]]
+    return tuple(np.split(Z, starts[1:]))
 
 
 class cached_per_mesh:  # noqa: N801 - a decorator, named like functools.cached_property
@@ -564,6 +582,104 @@ def _resample_loop(
     return point_at_arclength(P, s), s
 
 
+def _resample_loops(loops, spacing: float, marks) -> tuple[list, list]:
+    """:func:`_resample_loop` of every loop: (points, arclengths), each a list by loop.
+
+    Strategy: the loops without marks (in cluttered maps, nearly all: 18,719 small
+    obstacles of a 512 x 512 grid) go through :func:`_resample_rings` in one compiled
+    call, bit for bit the same arithmetic (tested); 0.3 ms of numpy calls a loop made that
+    grid's resampling take 6 s.  Loops with marks take the plain function."""
+    Q: list = [None] * len(loops)
+    S: list = [None] * len(loops)
+    plain = [i for i, m in enumerate(marks) if len(m) == 0] if HAVE_NUMBA else []
+    if plain:
+        sizes = np.array([len(loops[i]) for i in plain])
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        P = np.ascontiguousarray(np.concatenate([loops[i] for i in plain]), dtype=np.float64)
+        Qc, sc, counts = _resample_rings(P, starts, float(spacing))
+        cuts = np.cumsum(counts)[:-1]
+        for i, q, a in zip(plain, np.split(Qc, cuts), np.split(sc, cuts)):
+            Q[i], S[i] = q, a
+    for i, (P, m) in enumerate(zip(loops, marks)):
+        if Q[i] is None:
+            Q[i], S[i] = _resample_loop(P, spacing, m)
+    return Q, S
+
+
+@njit
+def _resample_rings(P, starts, spacing):
+    """:func:`_resample_loop` without marks of each ring ``P[starts[i]:starts[i + 1]]``:
+    (points, arclengths, count by ring), the same floating-point operations in the same
+    order (sequential sums as np.cumsum, ``sqrt(dx*dx + dy*dy)`` as the row norm, numpy's
+    float modulo)."""
+    m = len(starts) - 1
+    Qs = [np.empty((0, 2))]
+    Ss = [np.empty(0)]
+    Qs.pop()
+    Ss.pop()
+    counts = np.zeros(m, np.int64)
+    tiny = np.finfo(np.float64).tiny
+    for r in range(m):
+        a, n = starts[r], starts[r + 1] - starts[r]
+        cum = np.empty(n + 1)
+        cum[0] = 0.0
+        acc = 0.0
+        for i in range(n):
+            j = a + i + 1 if i + 1 < n else a
+            dx = P[j, 0] - P[a + i, 0]
+            dy = P[j, 1] - P[a + i, 1]
+            acc += math.sqrt(dx * dx + dy * dy)
+            cum[i + 1] = acc
+        total = cum[n]
+        nsub = np.empty(n, np.int64)
+        size = 0
+        for e in range(n):
+            nsub[e] = max(1, int(math.ceil((cum[e + 1] - cum[e]) / spacing - 1e-9)))
+            size += nsub[e]
+        s = np.empty(size)
+        k = 0
+        for e in range(n):
+            s[k] = cum[e]
+            k += 1
+        for e in range(n):
+            seglen = cum[e + 1] - cum[e]
+            for i in range(1, nsub[e]):
+                s[k] = cum[e] + seglen * i / nsub[e]
+                k += 1
+        s = np.sort(s)
+        # _dedupe_sorted
+        eps = 1e-9 * total
+        keep = np.ones(size, np.bool_)
+        for i in range(1, size):
+            keep[i] = s[i] - s[i - 1] > eps
+        s = s[keep]
+        if len(s) > 1 and total - s[-1] + s[0] <= eps:
+            s = s[:-1]
+        # point_at_arclength
+        u = np.mod(s, total)
+        e_at = np.searchsorted(cum, u, side="right") - 1
+        Q = np.empty((len(s), 2))
+        for i in range(len(s)):
+            e = min(max(e_at[i], 0), n - 1)
+            b = a + (e + 1) % n
+            t = (u[i] - cum[e]) / max(cum[e + 1] - cum[e], tiny)
+            for c in range(2):
+                Q[i, c] = P[a + e, c] + t * (P[b, c] - P[a + e, c])
+        Qs.append(Q)
+        Ss.append(s)
+        counts[r] = len(s)
+    N = int(counts.sum())
+    Qc = np.empty((N, 2))
+    Sc = np.empty(N)
+    k = 0
+    for r in range(m):
+        c = counts[r]
+        Qc[k:k + c] = Qs[r]
+        Sc[k:k + c] = Ss[r]
+        k += c
+    return Qc, Sc, counts
+
+
 def _cyclic_diff(a, b, period):
     d = np.mod(a - b, period)
     return np.where(d > period / 2, d - period, d)
@@ -645,22 +761,18 @@ def triangulate(
         raise InvalidDomainError("the domain has zero extent")
     centre = lo
 
-    pts, arcs, loop_of, seg = [], [], [], []
-    offset = 0
-    for li, (P, m) in enumerate(zip(loops.loops, marks)):
-        Q, s = _resample_loop(P, spacing, m)
-        n = len(Q)
-        pts.append((Q - centre) / scale)
-        arcs.append(s)
-        loop_of.append(np.full(n, li))
-        idx = offset + np.arange(n)
-        seg.append(np.stack([idx, np.roll(idx, -1)], axis=1))
-        offset += n
-    Vin = np.concatenate(pts)
-    Sin = np.concatenate(seg)
+    Qs, arcs = _resample_loops(loops.loops, spacing, marks)
+    sizes = np.array([len(Q) for Q in Qs])
+    Vin = (np.concatenate(Qs) - centre) / scale
     arc_in = np.concatenate(arcs)
-    loop_in = np.concatenate(loop_of)
+    loop_in = np.repeat(np.arange(len(Qs)), sizes)
     nin = len(Vin)
+    # Segments: each vertex to the next of its loop, the last back to the loop's first.
+    idx = np.arange(nin)
+    ends = np.cumsum(sizes)
+    nxt = idx + 1
+    nxt[ends - 1] = ends - sizes
+    Sin = np.stack([idx, nxt], axis=1)
     if nin > vertices:
         raise ParameterError(
             f"the boundary alone needs {nin:,} mesh vertices, more than vertices={vertices:,}; "
