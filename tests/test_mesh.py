@@ -296,7 +296,7 @@ def test_simplified_loops_orient_like_the_domain_ring_by_ring(rng):
             for g, ring, ref in zip(got, rings, dom.loops):
                 np.testing.assert_array_equal(g, _orient_like_one(ring, np.asarray(ref)))
     # Reversed rings, moved starts and dropped start vertices, in one call.
-    from divroute.mesh import _orient_like
+    from divroute.domain import oriented_rings
 
     refs = [np.asarray(L) for L in doms[-1].loops]
     rings = []
@@ -305,7 +305,6 @@ def test_simplified_loops_orient_like_the_domain_ring_by_ring(rng):
         R = R[::-1] if i % 2 else R
         rings.append(np.delete(R, int(np.flatnonzero((R == L[0]).all(axis=1))[0]), axis=0)
                      if i % 3 == 0 and len(R) > 3 else R)
-    got = _orient_like(np.concatenate(rings), np.repeat(np.arange(len(rings)),
-                                                        [len(r) for r in rings]), refs)
+    got = oriented_rings(np.concatenate(rings), np.array([len(r) for r in rings]))
     for g, ring, ref in zip(got, rings, refs):
         np.testing.assert_array_equal(g, _orient_like_one(ring, ref))

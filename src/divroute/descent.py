@@ -51,8 +51,10 @@ Continuous descent (``method="descent"``)
       the discrete critical points of the piecewise-linear field: a zero or non-finite
       gradient, or a stall above): a best-first search on ``d_f`` from the corners of the
       current triangle finds the interior vertex nearest in that order that is strictly lower
-      than ``d_f`` where the path stalled; the path follows the search's mesh edges there and
-      resumes from that vertex (``info["escapes"]``);
+      than ``d_f`` where the path stalled, or a corner of the goal's triangle (as the walk's
+      escapes stop at a goal vertex: a stall near the goal can lie below every vertex, the
+      piecewise-linear field dipping under its corners); the path follows the search's mesh
+      edges there and resumes from that vertex (``info["escapes"]``);
     * *finish*: in the goal's triangle, at one of its corners, or, when the straight segment
       to the goal stays inside, in a triangle around one of its corners, on an edge ending at
       one of its corners or at a corner of those triangles, the path ends with that segment;
@@ -636,7 +638,7 @@ class MeshDescent:
                 pts.extend(V[chain])
                 state = ("vertex", int(chain[-1]))
                 continue
-            pts.append(state[-1] if state[0] != "vertex" else V[state[1]])
+            pts.append(z)
         stuck = escapes
         evaluated = tracer.evaluated
         if reached:
@@ -957,8 +959,8 @@ KERNEL_CODES = {"kl": 0, "rkl": 1, "hellinger": 2, "chi2": 3, "l2": 4}
 _REASONS = ("", "max-steps", "zero-gradient", "triangle-minimum", "edge-minimum",
             "vertex-minimum", "plateau", "cycle")
 _PLATEAU, _CYCLE = 6, 7
-#: Moves in a row that leave the path's point exactly where it is before the trace counts as
-#: stalled in a cycle (module docstring, *cycles*).
+#: Moves in a row that stay within the mesh's tolerance of one point before the trace counts
+#: as stalled in a cycle (module docstring, *cycles*).
 _STILL = 12
 # Rows of the kernel's (n,) scratch: the point's coordinates, the search direction, a trial
 # point, coefficients, the two rows of grad phi; the same four for a neighbour's test (written

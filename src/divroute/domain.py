@@ -182,6 +182,26 @@ def _cross_terms(P: NDArray[np.float64], ring: NDArray[np.intp], nxt: NDArray[np
     return Q[:, 0] * Q[nxt, 1] - Q[nxt, 0] * Q[:, 1]
 
 
+def _oriented(P0: NDArray[np.float64], area: NDArray[np.float64], start: NDArray[np.intp],
+              ring: NDArray[np.intp], sizes: NDArray[np.intp]) -> NDArray[np.float64]:
+    """The rings laid end to end in P0 (signed areas ``area``), oriented as a domain's loops:
+    the first counter-clockwise, the others clockwise, each starting at its smallest vertex
+    (x, then y; the first of equal ones)."""
+    flip = np.where(np.arange(len(sizes)) == 0, ~(area > 0), ~(area < 0))
+    order = np.lexsort((P0[:, 1], P0[:, 0], ring))
+    m = (order[start] - start)[ring]
+    local = np.arange(len(P0)) - start[ring]
+    return P0[start[ring] + np.where(flip[ring], m - local, m + local) % sizes[ring]]
+
+
+def oriented_rings(P0: NDArray[np.float64], sizes: NDArray[np.intp]) -> list[NDArray[np.float64]]:
+    """Rings of these sizes laid end to end in P0, outer first, as loops oriented and started
+    as a `Domain`'s (:func:`_oriented`), one array each."""
+    start, ring, nxt, _ = _layout(sizes)
+    area = _ring_sums(_cross_terms(P0, ring, nxt, np.minimum.reduceat(P0, start)), start, sizes)
+    return np.split(_oriented(P0, area, start, ring, sizes), start[1:])
+
+
 def _point_segment_distance(X: NDArray[np.float64], A: NDArray[np.float64],
                             B: NDArray[np.float64]) -> NDArray[np.float64]:
     AB, AX = B - A, X - A
@@ -429,12 +449,7 @@ def _screened(rings: list[NDArray[np.float64]], origin: list[int] | None = None)
     theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
     off = np.abs(C[:, 1] * np.cos(theta)[ring] - C[:, 0] * np.sin(theta)[ring])
     flag |= np.maximum.reduceat(off, start) * scale <= 2 * tol
-    # Orient (outer counter-clockwise, holes clockwise) and start at the smallest vertex.
-    flip = np.where(np.arange(R) == 0, ~(area > 0), ~(area < 0))
-    order = np.lexsort((P0[:, 1], P0[:, 0], ring))
-    m = (order[start] - start)[ring]
-    local = np.arange(len(P0)) - start[ring]
-    P = P0[start[ring] + np.where(flip[ring], m - local, m + local) % sizes[ring]]
+    P = _oriented(P0, area, start, ring, sizes)
     pad = float(tol.max())
     A, B = P, P[nxt]
     index = _EdgeIndex(P, sizes, start, ring, nxt, lo, hi, pad)

@@ -89,6 +89,8 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     """
     import shapely
 
+    from .domain import oriented_rings
+
     refs = [np.asarray(L, dtype=np.float64) for L in domain.loops]
     poly = domain.to_shapely()
     simple = shapely.simplify(poly, SIMPLIFY_FRACTION * spacing, preserve_topology=True)
@@ -98,45 +100,12 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     if len(rings) != len(refs):
         return BoundaryLoops(tuple(np.ascontiguousarray(L) for L in refs))
     XY, ring_of = shapely.get_coordinates(rings, return_index=True)
-    closing = np.r_[ring_of[1:] != ring_of[:-1], True]  # each ring's repeated first vertex
-    return BoundaryLoops(_orient_like(XY[~closing], ring_of[~closing], refs))
-
-
-def _ring_sign(XY: NDArray[np.float64], starts, sizes) -> NDArray[np.float64]:
-    """The sign of each ring's signed area (shoelace), rings ``XY[starts[i]:][:sizes[i]]``."""
-    nxt = np.arange(len(XY)) + 1
-    nxt[starts + sizes - 1] = starts
-    terms = XY[:, 0] * XY[nxt, 1] - XY[nxt, 0] * XY[:, 1]
-    return np.sign(np.add.reduceat(terms, starts))
-
-
-def _orient_like(XY: NDArray[np.float64], ring_of: NDArray[np.int64], refs) -> tuple:
-    """The rings (``XY`` by ring index ``ring_of``, no closing repeats) each oriented like
-    its ``refs`` ring and starting at that ring's start vertex where it survived, else at
-    its least vertex in (x, y) order; one pass over all rings (a map with 18,719 holes
-    spent 2.8 s in a loop over them)."""
-    R = len(refs)
-    sizes = np.bincount(ring_of, minlength=R)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    ref_sizes = np.array([len(L) for L in refs])
-    ref_starts = np.concatenate([[0], np.cumsum(ref_sizes)[:-1]])
-    flip = _ring_sign(XY, starts, sizes) != _ring_sign(np.concatenate(refs), ref_starts,
-                                                       ref_sizes)
-    N = len(XY)
-    pos = np.arange(N) - starts[ring_of]
-    Y = XY[np.where(flip[ring_of], starts[ring_of] + sizes[ring_of] - 1 - pos, np.arange(N))]
-    first_ref = np.array([L[0] for L in refs]).reshape(R, 2)
-    hit = np.flatnonzero((Y[:, 0] == first_ref[ring_of, 0]) & (Y[:, 1] == first_ref[ring_of, 1]))
-    first = np.full(R, -1)
-    rings_hit, at = np.unique(ring_of[hit], return_index=True)
-    first[rings_hit] = pos[hit[at]]
-    missed = np.flatnonzero(first < 0)
-    if len(missed):
-        # np.lexsort is stable: the first of equal least vertices, as in one ring alone.
-        order = np.lexsort((Y[:, 1], Y[:, 0], ring_of))
-        first[missed] = pos[order[starts[missed]]]
-    Z = Y[starts[ring_of] + (pos + first[ring_of]) % sizes[ring_of]]
-    return tuple(np.split(Z, starts[1:]))
+    keep = np.r_[ring_of[1:] == ring_of[:-1], False]  # not each ring's repeated first vertex
+    # The simplification keeps a subset of each ring's vertices, so oriented as the domain's
+    # loops (outer counter-clockwise, holes clockwise, each from its smallest vertex) a ring
+    # starts at its loop's start vertex where that survived.
+    sizes = np.bincount(ring_of[keep], minlength=len(rings))
+    return BoundaryLoops(tuple(oriented_rings(XY[keep], sizes)))
 
 
 class cached_per_mesh:  # noqa: N801 - a decorator, named like functools.cached_property
