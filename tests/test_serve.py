@@ -366,6 +366,9 @@ def test_a_bug_is_a_500_without_traceback_and_the_server_lives_on(client, app, m
     resp = client.post("/models/office/route", json=GOOD)
     detail = check_error(resp, 500, ["internal error (RuntimeError)"])
     assert "secret" not in detail
+    # The server drops the connection after a 500: the answer says so, so the client opens
+    # a new one for the next request (without it, a reset under load, seen in CI).
+    assert resp.headers["connection"] == "close"
     monkeypatch.undo()
     assert client.post("/models/office/route", json=GOOD).status_code == 200
 

@@ -477,7 +477,11 @@ def create_app(models, *, workers: int | None = None, max_body_bytes: int = MAX_
             exc = validation_error(exc.errors())
         # (A 500 is raised again after this answer, so the server's log shows its traceback.)
         status, payload = error_body(exc)
-        return Response(payload, status_code=status, media_type="application/json")
+        # After a 500 uvicorn closes the connection (the exception reaches it): say so, or a
+        # client reusing the connection can meet a reset instead of its next answer.
+        headers = {"connection": "close"} if status == 500 else None
+        return Response(payload, status_code=status, media_type="application/json",
+                        headers=headers)
 
     for cls in (RequestValidationError, HTTPException, DivrouteError, MemoryError, Exception):
         app.add_exception_handler(cls, on_error)
