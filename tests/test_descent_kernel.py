@@ -198,6 +198,34 @@ def test_descent_ends_without_the_walk(divergence):
             assert r.evaluated < 4 * p.n_vertices, where
 
 
+def test_an_escape_gives_up_at_its_budget_and_the_walk_arrives(monkeypatch):
+    """With a budget of 40 evaluations, escapes give up (``"escape-limit"``) in both twins
+    alike and the mesh walk finishes the route; each escape that gives up has spent its
+    budget, and less than one vertex's neighbours more."""
+    p = _cluttered(0.3)
+    starts, goals = _pairs(p, 30, seed=2)
+    eng, div = _engine(p), get_divergence("hellinger")
+    budget, spent, real = 40, [], descent._Tracer.escape
+
+    def escape(self, z, t, goals=frozenset()):
+        e0 = self.evaluated
+        out = real(self, z, t, goals)
+        spent.append((self.evaluated - e0, out))
+        return out
+
+    monkeypatch.setattr(descent, "escape_budget", lambda k: budget)
+    monkeypatch.setattr(descent._Tracer, "escape", escape)
+    assert _compare(eng, p.mesh, p.coordinates, div, starts, goals) <= 1e-9
+    limited = [n for n, out in spent if isinstance(out, str) and out == "escape-limit"]
+    assert len(limited) >= 3
+    degree = int(np.diff(p.mesh.topology.vt_ptr).max()) + 2
+    assert all(budget <= n < budget + degree for n in limited)
+    routes = [p.route(s, g, method="descent", divergence="hellinger")
+              for s, g in zip(starts, goals)]
+    assert all(r.reached for r in routes)
+    assert sum(r.info["fallback"] == "escape-limit" for r in routes) >= 3
+
+
 def test_kernel_matches_reference_on_clutter():
     """The compiled trace takes its twin's cycles and escapes on a cluttered grid, where
     they are common."""

@@ -54,7 +54,10 @@ Continuous descent (``method="descent"``)
       than ``d_f`` where the path stalled, or a corner of the goal's triangle (as the walk's
       escapes stop at a goal vertex: a stall near the goal can lie below every vertex, the
       piecewise-linear field dipping under its corners); the path follows the search's mesh
-      edges there and resumes from that vertex (``info["escapes"]``);
+      edges there and resumes from that vertex (``info["escapes"]``); a search that has
+      spent :func:`escape_budget` evaluations (``20 sqrt(k)``) without one gives up
+      (``"escape-limit"``) and the last resort below finishes the route: a basin cut off by
+      the boundary (1-cell passages of a grid map) would otherwise be searched whole;
     * *finish*: in the goal's triangle, at one of its corners, or, when the straight segment
       to the goal stays inside, in a triangle around one of its corners, on an edge ending at
       one of its corners or at a corner of those triangles, the path ends with that segment;
@@ -548,7 +551,7 @@ class MeshDescent:
         goal_tri, tol = int(q.goal_tri), float(m.tolerance)
         P, c, last_tri, reason, ws.epoch = _trace_kernel(
             mesh, fld, np.asarray(q.start, dtype=np.float64), goal, int(q.start_tri), goal_tri,
-            tol, int(max_steps), ws.seen, ws.parent, ws.epoch)
+            tol, int(max_steps), escape_budget(m.n_vertices), ws.seen, ws.parent, ws.epoch)
         evaluated, escapes, reached = int(c[0]), int(c[3]), bool(c[4])
         stuck = escapes
         if not reached:
@@ -700,6 +703,7 @@ class _Tracer:
         self.edge_steps = 0
         self.line_searches = 0
         self.in_triangle = 0
+        self.budget = escape_budget(len(self.V))
 
     def coef(self, phi):
         self.evaluated += 1
@@ -849,8 +853,10 @@ class _Tracer:
         interior vertex strictly lower than d_f at z, or in ``goals`` (the corners of the
         goal's triangle); None if there is none; ``"plateau"`` when the first vertex below
         (d_f, distance to the goal) at z is only a tie of d_f (the trace then ends: the field
-        is flat here, the mesh walk goes on)."""
+        is flat here, the mesh walk goes on); ``"escape-limit"`` once it has spent
+        ``self.budget`` evaluations."""
         e, F, V = self.e, self.F, self.V
+        spent = self.evaluated
         is_b = e.mesh.is_boundary
         d0 = self.value(_mix_corners(_bary(self.V[F[t]], z), self.Phi[F[t]]))
         if self.toward is None:
@@ -879,6 +885,8 @@ class _Tracer:
                 while parent[chain[-1]] >= 0:
                     chain.append(parent[chain[-1]])
                 return np.asarray(chain[::-1], dtype=np.int64)
+            if self.evaluated - spent >= self.budget:
+                return "escape-limit"
             nb = [int(u) for u in e.neighbours(v) if int(u) not in parent]
             if nb:
                 dn = e.vertex_distance(self.div, self.y, nb)
@@ -957,8 +965,21 @@ _TRI, _EDGE, _VERTEX, _STUCK = 0, 1, 2, 3
 KERNEL_CODES = {"kl": 0, "rkl": 1, "hellinger": 2, "chi2": 3, "l2": 4}
 #: Why a trace ended before the goal, by its code in the kernel (0: it did not).
 _REASONS = ("", "max-steps", "zero-gradient", "triangle-minimum", "edge-minimum",
-            "vertex-minimum", "plateau", "cycle")
-_PLATEAU, _CYCLE = 6, 7
+            "vertex-minimum", "plateau", "cycle", "escape-limit")
+_PLATEAU, _CYCLE, _LIMIT = 6, 7, 8
+
+
+def escape_budget(n_vertices: int) -> int:
+    """Evaluations an escape's search may spend before it gives up (module docstring,
+    *stalls*): ``20 sqrt(k)``, 8,944 at k = 200,000.
+
+    Measured with the plain twin, 30 routes on a 256 x 256 grid with 30 % of its cells
+    blocked (k = 194k): 166 escapes that found a lower vertex took 8.5 evaluations at the
+    median, 319 at the 90th percentile, 6,956 at the 99th and 13,510 at most; the two that
+    found none searched 161,554 (the whole basin, 0.3 s; 1-cell passages cut the interior
+    vertices into 770 components).  On the office at k = 204k: 42 escapes, 1,281 at most.
+    """
+    return int(20 * math.sqrt(n_vertices))
 #: Moves in a row that stay within the mesh's tolerance of one point before the trace counts
 #: as stalled in a cycle (module docstring, *cycles*).
 _STILL = 12
@@ -1106,8 +1127,8 @@ def _in(values, x):
 
 
 @njit
-def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, seen, parent,
-                  epoch):
+def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, budget, seen,
+                  parent, epoch):
     """The continuous descent of :meth:`MeshDescent.route_descent_reference` up to its
     fallback: (points, counters, last triangle, reason code, epoch).  Counters: evaluated,
     edge steps, line searches, escapes, reached.
@@ -1129,7 +1150,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
     # its coordinates and gradient from there (the same values, still counted).
     memo = np.full(5, -1.0)
     cnt = np.zeros(4, np.int64)
-    flat = np.zeros(1, np.bool_)  # set by an escape that meets a plateau
+    halt = np.zeros(1, np.int64)  # why an escape found nothing: 0, _PLATEAU or _LIMIT
 
     def dot(a, b):
         """:func:`_ordered_sum` of ``a * b``, the reference's form of ``a @ b``."""
@@ -1437,8 +1458,10 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
     def escape(zx, zy, t, epoch, corners):
         """:meth:`_Tracer.escape`: the vertices from triangle t's corners to the first
         interior vertex, in best-first order on d_f, strictly lower than d_f at z or a corner
-        of the goal's triangle (empty if none); the search marks ``seen`` with ``epoch``."""
+        of the goal's triangle (empty if none, or after ``budget`` evaluations: ``halt``
+        says which); the search marks ``seen`` with ``epoch``."""
         tmp = S[_W2]
+        spent = cnt[_EVAL]
         l0, l1, l2 = _barycentric(V, F, t, zx, zy)
         mix(t, l0, l1, l2, S[_W1])
         d0 = value(S[_W1], tmp)
@@ -1456,7 +1479,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
         while len(heap) > 0:
             dv, ev, v = heapq.heappop(heap)
             if dv == d0 and ev < e0:
-                flat[0] = True  # a plateau: the caller ends the trace
+                halt[0] = _PLATEAU  # the caller ends the trace
                 return np.zeros(0, np.int64)
             if dv < d0 or _in(corners, v):
                 size = 1
@@ -1470,6 +1493,9 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
                     chain[i] = u
                     u = parent[u]
                 return chain
+            if cnt[_EVAL] - spent >= budget:
+                halt[0] = _LIMIT
+                return np.zeros(0, np.int64)
             for p in range(indptr[v], indptr[v + 1]):
                 u = indices[p]
                 if seen[u] != epoch:
@@ -1533,10 +1559,10 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, s
             # vertex, then go on.
             still = 0
             epoch += 1
-            flat[0] = False
+            halt[0] = 0
             chain = escape(xs[-1], ys[-1], last_tri, epoch, corners)
             if len(chain) == 0:
-                reason = _PLATEAU if flat[0] else i1
+                reason = halt[0] if halt[0] else i1
                 break
             escapes += 1
             for v in chain:
