@@ -233,6 +233,7 @@ def child(name: str, cfg: dict, state_path: Path) -> None:
         out["k"] = int(p.n_vertices)
         out["n"] = int(p.n_coords)
         out["mesh_boundary_vertices"] = int(len(p.mesh.boundary))
+        out["passage_vertices"] = int(p.mesh.info.get("passage_vertices", 0))
         out["peak_build_gb"] = peak_gb()
 
         state.phase("graph")
@@ -518,15 +519,18 @@ def markdown(result) -> str:
            "union of the free cells, free cells meeting only at a corner kept apart "
            "(`divroute.maps.raster`).", "",
            "## Maps and builds", "",
-           "| map | made as | free cells | holes | boundary vertices | k | n | domain | mesh "
-           "| factor | solve | rest of build | graph | build in all | peak GB | status |",
+           "k includes the passage vertices (added in gaps about one mesh spacing wide, "
+           "`divroute.mesh.triangulate`), given after it.", "",
+           "| map | made as | free cells | holes | boundary vertices | k (passage) | n | domain "
+           "| mesh | factor | solve | rest of build | graph | build in all | peak GB | status |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for d in result["maps"]:
         st = d.get("stages", {})
         peak = d.get("peak_graph_gb") or d.get("peak_build_gb")
         out.append(
             f"| {d['map']} | {describe(d['map'])} | {f_n(d.get('free_cells'))} | "
-            f"{f_n(d.get('holes'))} | {f_n(d.get('boundary_vertices'))} | {f_n(d.get('k'))} | "
+            f"{f_n(d.get('holes'))} | {f_n(d.get('boundary_vertices'))} | {f_n(d.get('k'))} "
+            f"({f_n(d.get('passage_vertices'))}) | "
             f"{f_n(d.get('n'))} | {f_s(d.get('domain_s'))} | {f_s(st.get('mesh'))} | "
             f"{f_s(st.get('factor'))} | {f_s(st.get('solve'))} | {f_s(st.get('other'))} | "
             f"{f_s(d.get('graph_s'))} | {f_s(build_total(d))} | "

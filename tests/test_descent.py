@@ -158,11 +158,16 @@ def test_compiled_interior_corners_are_the_meshs():
     assert widened > 0
 
 
-def test_mesh_route_legs_through_a_corner_in_one_call_and_plain():
+def test_mesh_route_legs_through_a_corner_in_one_call_and_plain(monkeypatch):
     """Ends in a corridor one triangle wide, next to where it opens into a room: the walk
     starts (ends) on a vertex around the room's reflex corner, and the straight leg would
     leave the mesh, so the leg runs through the corner; the compiled call and the plain twin
-    agree, and both kinds of leg occur."""
+    agree, and both kinds of leg occur.  (The mesher now puts vertices in such a corridor,
+    see divroute.mesh.triangulate's Passages; they are turned off here to keep the corridor
+    bare, as the triangles around a corner of an ear or a leftover chord still are.)"""
+    import divroute.mesh as mesh_mod
+
+    monkeypatch.setattr(mesh_mod, "_PASSAGE_ROUNDS", 0)
     outer = [(0, 0), (4, 0), (4, 1.98), (6, 1.98), (6, 0), (10, 0), (10, 4), (6, 4),
              (6, 2.02), (4, 2.02), (4, 4), (0, 4)]
     p = divroute.build(divroute.Domain(outer), vertices=3000, coords=8)

@@ -308,3 +308,55 @@ def test_simplified_loops_orient_like_the_domain_ring_by_ring(rng):
     got = oriented_rings(np.concatenate(rings), np.array([len(r) for r in rings]))
     for g, ring, ref in zip(got, rings, refs):
         np.testing.assert_array_equal(g, _orient_like_one(ring, ref))
+
+
+def _grid_with_passages():
+    """48 x 48 cells, 20 % blocked at random: at k = 4000 the mesh spacing is about a cell,
+    so Triangle spans the 1-cell gaps from wall to wall."""
+    from divroute.maps.raster import grid_to_domain
+
+    free = np.random.default_rng(1).random((48, 48)) >= 0.2
+    return grid_to_domain(free, cell=1.0)
+
+
+def _interior_components(m):
+    from scipy.sparse.csgraph import connected_components
+
+    inter = np.flatnonzero(~m.is_boundary)
+    return connected_components(m.adjacency.tocsr()[inter][:, inter], directed=False)[0]
+
+
+def _chords_reference(F, boundary, segments):
+    seg = {tuple(sorted(map(int, e))) for e in segments}
+    ears, edges = set(), set()
+    for tri in F.tolist():
+        sides = [tuple(sorted((tri[i], tri[(i + 1) % 3]))) for i in range(3)]
+        on = [e in seg for e in sides]
+        if all(boundary[v] for v in tri) and sum(on) == 2:
+            ears.add(sides[on.index(False)])
+        edges.update(e for e, s in zip(sides, on)
+                     if not s and boundary[e[0]] and boundary[e[1]])
+    return sorted(edges - ears)
+
+
+def test_passage_chords_are_the_plain_rule(monkeypatch):
+    import divroute.mesh as mesh_mod
+
+    monkeypatch.setattr(mesh_mod, "_PASSAGE_ROUNDS", 0)
+    m = triangulate(_grid_with_passages(), 4000)
+    assert m.info["passage_vertices"] == 0 and _interior_components(m) > 20
+    segments = np.concatenate([np.stack([lv, np.roll(lv, -1)], axis=1)
+                               for lv in m.loop_vertices])
+    got = mesh_mod.passage_chords(m.triangles, m.is_boundary, segments)
+    want = _chords_reference(m.triangles, m.is_boundary, segments)
+    assert len(want) > 100 and got.tolist() == [list(e) for e in want]
+
+
+def test_passage_vertices_join_the_interior():
+    """Every 1-cell gap gets interior vertices: the interior vertices form one component,
+    so the walk and the descent can cross every passage; the mesh keeps its angle bound."""
+    from divroute.mesh import _min_angle
+
+    m = triangulate(_grid_with_passages(), 4000)
+    assert m.info["passage_vertices"] > 100 and _interior_components(m) == 1
+    assert _min_angle(m.vertices, m.triangles, m.info["sharp_corners"]) >= 25 - 1e-6

@@ -24,6 +24,10 @@ MIN_VERTICES = 100
 MAX_VERTICES = 5_000_000
 # Triangle's quality meshes hold about this many vertices per unit of area / max_area.
 _VERTICES_PER_AREA_UNIT = 0.78
+# Rounds of passage vertices (see `triangulate`, Notes): on a 256 x 256 grid with 20 % of its
+# cells blocked (k = 200k) the chords left after each round were 2,958, 447, then 142, and
+# the interior vertices formed one component from the first round on.
+_PASSAGE_ROUNDS = 3
 # Input vertices closer than this fraction of the mesh spacing to a straight line are dropped.
 SIMPLIFY_FRACTION = 0.01
 # A guard vertex sits this fraction of the mesh spacing before each partition point (box
@@ -701,6 +705,18 @@ def triangulate(
     -----
     Uses Shewchuk's Triangle (switches ``p q a D``: a conforming Delaunay quality mesh, so
     every cotangent weight is non-negative and the discrete maximum principle holds).
+
+    **Passages.**  Where a passage is about one mesh spacing wide (the 1-cell gaps of a grid
+    map at k comparable to its cell count), Triangle spans it with edges from wall to wall
+    (:func:`passage_chords`) and puts no vertex inside.  The harmonic coordinates of a
+    boundary vertex are its segment's indicator, so the distances are infinite there: the
+    greedy walk and the descent, which move through interior vertices, could not cross such
+    a passage, and the interior vertices fell apart into many components (770 on a 256 x 256
+    grid with 30 % of its cells blocked, k = 194k).  Each such chord's midpoint is added as
+    an input vertex and the domain meshed again (up to three rounds, counted in
+    ``info["passage_vertices"]``).  Measured on that grid, 100 seeded pairs: taut mesh-walk
+    length / exact optimum 1.357 -> 1.087 at the median, the walk's p95 time 84 -> 2.1 ms and
+    the descent's 93 -> 12 ms (30 -> 2 fallbacks to the walk), for k = 206k.
     Coordinates are shifted and scaled to the unit box before meshing, so domains of any
     size and offset mesh alike.
     """
@@ -769,7 +785,8 @@ def triangulate(
         if conforming and _min_angle(result["vertices"], result["triangles"],
                                      sharp_in) < min_angle - 1e-6:
             conforming = False
-            result = tr.triangulate(A, flags.replace("D", ""))
+            flags = flags.replace("D", "")
+            result = tr.triangulate(A, flags)
         got = len(result["vertices"])
         if abs(got - vertices) <= 0.5 * tolerance * vertices:
             break
@@ -779,6 +796,11 @@ def triangulate(
         if progress is not None:
             progress(f"re-meshing: {got:,} vertices for a target of {vertices:,}")
 
+    result, passage = _with_passages(tr, A, flags, result)
+    if conforming and len(passage) and _min_angle(result["vertices"], result["triangles"],
+                                                  sharp_in) < min_angle - 1e-6:
+        conforming = False
+        result, passage = _with_passages(tr, A, flags.replace("D", ""), result)
     V = np.asarray(result["vertices"], dtype=np.float64) * scale + centre
     F = np.asarray(result["triangles"], dtype=np.int64)
     vm = np.asarray(result["vertex_markers"]).ravel().astype(np.int64)
@@ -820,9 +842,57 @@ def triangulate(
         "spacing": spacing,
         "max_area": max_area * scale**2,
         "input_boundary_vertices": nin,
+        "passage_vertices": len(passage),
         "sharp_corners": sharp,
     }
     return Mesh(V, F, tuple(loop_vertices), tuple(loop_arcs), loops, info)
+
+
+def passage_chords(F, boundary, segments) -> NDArray[np.int64]:
+    """Edges (a, b), a < b, between two boundary vertices that are not boundary segments and
+    do not close an ear (a triangle with two segment edges): each cuts the interior vertices
+    of a passage from wall to wall."""
+    F = np.asarray(F, dtype=np.int64)
+    S = np.sort(np.asarray(segments, dtype=np.int64), axis=1)
+    n = int(max(F.max(), S.max())) + 1
+    seg = np.sort(S[:, 0] * n + S[:, 1])
+    E = np.stack([F, np.roll(F, -1, axis=1)], axis=2)          # (t, 3, 2)
+    key = np.minimum(E[..., 0], E[..., 1]) * n + np.maximum(E[..., 0], E[..., 1])
+    j = np.minimum(np.searchsorted(seg, key), len(seg) - 1)
+    is_seg = seg[j] == key
+    both = boundary[E[..., 0]] & boundary[E[..., 1]]
+    ear = boundary[F].all(axis=1) & (is_seg.sum(axis=1) == 2)
+    chord = both & ~is_seg & ~ear[:, None]
+    ear_keys = key[ear[:, None] & ~is_seg]
+    keys = np.setdiff1d(np.unique(key[chord]), ear_keys)
+    return np.stack([keys // n, keys % n], axis=1)
+
+
+def _with_points(A, extra):
+    """Triangle's input A with the points ``extra`` added (no segments, marker 0)."""
+    if not len(extra):
+        return A
+    B = dict(A)
+    B["vertices"] = np.concatenate([A["vertices"], extra])
+    B["vertex_markers"] = np.concatenate([A["vertex_markers"],
+                                          np.zeros(len(extra), dtype=np.int64)])
+    return B
+
+
+def _with_passages(tr, A, flags, result, rounds=None):
+    """Triangle's ``result`` for input A, meshed again with a vertex added at the midpoint
+    of each passage chord (:func:`passage_chords`), up to ``rounds`` times: (result, the
+    points added)."""
+    extra = np.zeros((0, 2))
+    for _ in range(_PASSAGE_ROUNDS if rounds is None else rounds):
+        V, F = result["vertices"], result["triangles"]
+        boundary = np.asarray(result["vertex_markers"]).ravel() >= 2
+        C = passage_chords(F, boundary, result["segments"])
+        if not len(C):
+            break
+        extra = np.concatenate([extra, V[C].mean(axis=1)])
+        result = tr.triangulate(_with_points(A, extra), flags)
+    return result, extra
 
 
 def _locality_order(k: int, F: NDArray[np.int64]) -> NDArray[np.int64]:
