@@ -25,8 +25,9 @@ MAX_VERTICES = 5_000_000
 # Triangle's quality meshes hold about this many vertices per unit of area / max_area.
 _VERTICES_PER_AREA_UNIT = 0.78
 # Rounds of passage vertices (see `triangulate`, Notes): on a 256 x 256 grid with 20 % of its
-# cells blocked (k = 200k) the chords left after each round were 2,958, 447, then 142, and
-# the interior vertices formed one component from the first round on.
+# cells blocked (k = 200k) the chords left after each round were 2,958, 447, then 142; on
+# the 512 x 512 one the interior vertices formed 151 components after one round, 1 after
+# three (each round one run of Triangle: 1.4 s at k = 445k, of 14.6 s of meshing).
 _PASSAGE_ROUNDS = 3
 # Input vertices closer than this fraction of the mesh spacing to a straight line are dropped.
 SIMPLIFY_FRACTION = 0.01
