@@ -226,6 +226,23 @@ def test_an_escape_gives_up_at_its_budget_and_the_walk_arrives(monkeypatch):
     assert sum(r.info["fallback"] == "escape-limit" for r in routes) >= 3
 
 
+def test_wide_cycles_stall_and_too_many_end_the_trace(monkeypatch):
+    """The wide cycles rule and the cap on cycle stalls (module docstring, *cycles*), made to
+    bite with 3 moves and 1 stall: both twins stall, escape and end alike, and the mesh walk
+    finishes every route."""
+    p = _cluttered(0.3)
+    starts, goals = _pairs(p, 20, seed=3)
+    eng, div = _engine(p), get_divergence("hellinger")
+    monkeypatch.setattr(descent, "_CRAWL", 3)
+    monkeypatch.setattr(descent, "_CYCLES", 1)
+    assert _compare(eng, p.mesh, p.coordinates, div, starts, goals) <= 1e-9
+    routes = [p.route(s, g, method="descent", divergence="hellinger")
+              for s, g in zip(starts, goals)]
+    assert all(r.reached for r in routes)
+    assert sum(r.info["fallback"] == "cycle" for r in routes) >= 3
+    assert sum(r.info["escapes"] for r in routes) >= 3
+
+
 def test_kernel_matches_reference_on_clutter():
     """The compiled trace takes its twin's cycles and escapes on a cluttered grid, where
     they are common."""

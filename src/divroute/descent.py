@@ -71,7 +71,14 @@ Continuous descent (``method="descent"``)
       tolerance (1e-9 of its diagonal) of the point where they began, the trace is stalled
       there (``"cycle"``) and escapes as above.  Before this rule such a trace ran
       to ``max_steps`` (measured on a 256 x 256 grid with 10 % of the cells blocked, k =
-      200k: 6 of 60 routes, 0.3 s each, 13,600 moves and 600,000 evaluations at one point);
+      200k: 6 of 60 routes, 0.3 s each, 13,600 moves and 600,000 evaluations at one point).
+      A trace can also go round among a few points up to a few tenths of a spacing apart
+      (measured on a 512 x 512 grid with 30 % blocked, k = 725k: 14 of 200 routes, 0.55-0.75
+      s each, up to 1.1 million evaluations): after more than :data:`_CRAWL` moves in a row
+      within half the mesh spacing of the point where they began (:func:`crawl_reach`) the
+      trace is stalled there as well; such traces tend to cycle again after the escape (up to
+      112 escapes seen), so after more than :data:`_CYCLES` cycle stalls the trace ends
+      (``"cycle"``) and the last resort finishes the route;
     * *last resort*: after ``max_steps`` moves (default ``20 sqrt(t) + 1000``), or at a stall
       with no lower vertex, it finishes with the greedy mesh walk from the current triangle
       (with legs through a triangle corner where a straight leg would leave); ``stuck``
@@ -551,7 +558,8 @@ class MeshDescent:
         goal_tri, tol = int(q.goal_tri), float(m.tolerance)
         P, c, last_tri, reason, ws.epoch = _trace_kernel(
             mesh, fld, np.asarray(q.start, dtype=np.float64), goal, int(q.start_tri), goal_tri,
-            tol, int(max_steps), escape_budget(m.n_vertices), ws.seen, ws.parent, ws.epoch)
+            tol, (int(max_steps), escape_budget(m.n_vertices), crawl_reach(m), int(_CRAWL),
+                  int(_CYCLES)), ws.seen, ws.parent, ws.epoch)
         evaluated, escapes, reached = int(c[0]), int(c[3]), bool(c[4])
         stuck = escapes
         if not reached:
@@ -593,8 +601,9 @@ class MeshDescent:
         pts = [state[2]]
         reached, reason, last_tri = False, "max-steps", int(start_tri)
         # The cycles rule: moves in a row that stay within tol of anchor (module docstring).
-        escapes = still = 0
+        escapes = still = crawl = cycles = 0
         tol, anchor = m.tolerance, (state[2][0], state[2][1])
+        reach, wide = crawl_reach(m), anchor
         for _ in range(max_steps):
             kind = state[0]
             if kind == "tri":
@@ -628,10 +637,21 @@ class MeshDescent:
                         state = ("stuck", "cycle")
                 else:
                     still, anchor = 0, (z[0], z[1])
+                if abs(z[0] - wide[0]) <= reach and abs(z[1] - wide[1]) <= reach:
+                    crawl += 1
+                    if crawl > _CRAWL:
+                        state = ("stuck", "cycle")
+                else:
+                    crawl, wide = 0, (z[0], z[1])
             if state[0] == "stuck":
                 # A discrete critical point (the continuous field has none but saddles):
                 # escape by best-first search to a strictly lower vertex, then go on.
-                still = 0
+                still = crawl = 0
+                if state[1] == "cycle":
+                    cycles += 1
+                    if cycles > _CYCLES:
+                        reason = "cycle"
+                        break
                 z = pts[-1]
                 chain = tracer.escape(z, last_tri, goal_corners)
                 if chain is None or isinstance(chain, str):
@@ -983,6 +1003,17 @@ def escape_budget(n_vertices: int) -> int:
 #: Moves in a row that stay within the mesh's tolerance of one point before the trace counts
 #: as stalled in a cycle (module docstring, *cycles*).
 _STILL = 12
+#: Moves in a row that stay within :func:`crawl_reach` of one point before the trace counts
+#: as stalled in a cycle among several points (module docstring, *cycles*).
+_CRAWL = 200
+#: Cycle stalls a trace may escape from before the mesh walk finishes the route.
+_CYCLES = 8
+
+
+def crawl_reach(mesh) -> float:
+    """Half the mesh's spacing (its tolerance if that is larger): the reach of the wide
+    cycles rule (module docstring, *cycles*)."""
+    return max(float(mesh.tolerance), 0.5 * float(mesh.info.get("spacing") or 0.0))
 # Rows of the kernel's (n,) scratch: the point's coordinates, the search direction, a trial
 # point, coefficients, the two rows of grad phi; the same four for a neighbour's test (written
 # by `enters` only, see `memo`); two work rows of the triangle minimum and the escape.
@@ -1127,15 +1158,18 @@ def _in(values, x):
 
 
 @njit
-def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, budget, seen,
-                  parent, epoch):
+def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, limits, seen, parent,
+                  epoch):
     """The continuous descent of :meth:`MeshDescent.route_descent_reference` up to its
     fallback: (points, counters, last triangle, reason code, epoch).  Counters: evaluated,
     edge steps, line searches, escapes, reached.
 
     ``mesh`` is (V, F, barycentric gradients, nbr, vt_ptr, vt_idx, indptr, indices,
-    is_boundary), ``fld`` (Phi, divergence code, target y, l2 weights, f(0), f*(0)); the
-    escapes' best-first searches mark ``seen`` / ``parent`` with epochs after ``epoch``.
+    is_boundary), ``fld`` (Phi, divergence code, target y, l2 weights, f(0), f*(0)),
+    ``limits`` (max_steps, an escape's budget, the wide cycles rule's reach and moves, the
+    cycle stalls allowed: arguments rather than module constants, which numba would freeze
+    at compilation); the escapes' best-first searches mark ``seen`` / ``parent`` with epochs
+    after ``epoch``.
 
     Strategy: every move is an inner function, which numba inlines.  A call to a separate
     jitted function increments and decrements the reference count of each array it is given
@@ -1144,6 +1178,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, b
     """
     V, F, G, nbr, vt_ptr, vt_idx, indptr, indices, is_b = mesh
     Phi, code, y, wl2, f0, fstar0 = fld
+    max_steps, budget, reach, crawl_moves, max_cycles = limits
     n = Phi.shape[1]
     S = np.empty((_ROWS, n))
     # The latest `enters` (triangle, z, gradient): a triangle step from that very point takes
@@ -1526,6 +1561,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, b
     kind, i1, i2, zx, zy = _TRI, np.int64(start_tri), np.int64(-1), start[0], start[1]
     reached, reason, last_tri, escapes = False, 1, np.int64(start_tri), 0
     still, ax, ay = 0, start[0], start[1]  # the cycles rule (module docstring)
+    crawl, bx, by, cycles = 0, start[0], start[1], 0
     for _ in range(max_steps):
         if kind == _TRI:
             last_tri = i1
@@ -1554,10 +1590,22 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, max_steps, b
                     kind, i1 = _STUCK, np.int64(_CYCLE)
             else:
                 still, ax, ay = 0, zx, zy
+            if abs(zx - bx) <= reach and abs(zy - by) <= reach:
+                crawl += 1
+                if crawl > crawl_moves:
+                    kind, i1 = _STUCK, np.int64(_CYCLE)
+            else:
+                crawl, bx, by = 0, zx, zy
         if kind == _STUCK:
             # A discrete critical point: escape by best-first search to a strictly lower
             # vertex, then go on.
             still = 0
+            crawl = 0
+            if i1 == _CYCLE:
+                cycles += 1
+                if cycles > max_cycles:
+                    reason = i1
+                    break
             epoch += 1
             halt[0] = 0
             chain = escape(xs[-1], ys[-1], last_tri, epoch, corners)
