@@ -360,3 +360,24 @@ def test_passage_vertices_join_the_interior():
     m = triangulate(_grid_with_passages(), 4000)
     assert m.info["passage_vertices"] > 100 and _interior_components(m) == 1
     assert _min_angle(m.vertices, m.triangles, m.info["sharp_corners"]) >= 25 - 1e-6
+
+
+def test_passage_vertices_survive_the_fallback_without_d(monkeypatch):
+    """Where the passage mesh breaks the angle bound with Triangle's D switch, it is meshed
+    again without D with every passage vertex found so far (forced here: the angle checks
+    pass until the passages are added, then fail)."""
+    import divroute.mesh as mesh_mod
+
+    found, real = [], mesh_mod._with_passages
+
+    def with_passages(tr, A, flags, result, extra):
+        out = real(tr, A, flags, result, extra)
+        found.append(len(out[1]))
+        return out
+
+    monkeypatch.setattr(mesh_mod, "_with_passages", with_passages)
+    monkeypatch.setattr(mesh_mod, "_min_angle", lambda V, F, sharp=None: 0.0 if found else 90.0)
+    m = triangulate(_grid_with_passages(), 4000)
+    assert len(found) == 2 and found[0] > 100 and m.info["conforming_delaunay"] is False
+    assert m.info["passage_vertices"] == found[1] >= found[0]
+    assert _interior_components(m) == 1

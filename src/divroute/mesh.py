@@ -797,11 +797,14 @@ def triangulate(
         if progress is not None:
             progress(f"re-meshing: {got:,} vertices for a target of {vertices:,}")
 
-    result, passage = _with_passages(tr, A, flags, result)
+    result, passage = _with_passages(tr, A, flags, result, np.zeros((0, 2)))
     if conforming and len(passage) and _min_angle(result["vertices"], result["triangles"],
                                                   sharp_in) < min_angle - 1e-6:
+        # As in the loop above: without D, keeping the passage vertices found so far.
         conforming = False
-        result, passage = _with_passages(tr, A, flags.replace("D", ""), result)
+        flags = flags.replace("D", "")
+        result = tr.triangulate(_with_points(A, passage), flags)
+        result, passage = _with_passages(tr, A, flags, result, passage)
     V = np.asarray(result["vertices"], dtype=np.float64) * scale + centre
     F = np.asarray(result["triangles"], dtype=np.int64)
     vm = np.asarray(result["vertex_markers"]).ravel().astype(np.int64)
@@ -880,12 +883,11 @@ def _with_points(A, extra):
     return B
 
 
-def _with_passages(tr, A, flags, result, rounds=None):
-    """Triangle's ``result`` for input A, meshed again with a vertex added at the midpoint
-    of each passage chord (:func:`passage_chords`), up to ``rounds`` times: (result, the
-    points added)."""
-    extra = np.zeros((0, 2))
-    for _ in range(_PASSAGE_ROUNDS if rounds is None else rounds):
+def _with_passages(tr, A, flags, result, extra):
+    """Triangle's ``result`` for input A with the points ``extra``, meshed again with a
+    vertex added at the midpoint of each passage chord (:func:`passage_chords`), up to
+    :data:`_PASSAGE_ROUNDS` times: (result, all the points added)."""
+    for _ in range(_PASSAGE_ROUNDS):
         V, F = result["vertices"], result["triangles"]
         boundary = np.asarray(result["vertex_markers"]).ravel() >= 2
         C = passage_chords(F, boundary, result["segments"])
