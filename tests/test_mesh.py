@@ -249,13 +249,34 @@ def _loops_to_resample(rng):
     return [np.ascontiguousarray(L, dtype=np.float64) for L in loops]
 
 
+def _marks_for(loops, rng):
+    """Partition points as the partitions make them: none, a loop's start (arclength 0, a
+    corner), corners and points between them, a guard just before each, and positions
+    given outside [0, length) or twice."""
+    from divroute.mesh import _ring_cumlength
+
+    out = []
+    for i, P in enumerate(loops):
+        cum = _ring_cumlength(P)
+        kind = i % 4
+        if kind == 0:
+            out.append(np.zeros(0))
+        elif kind == 1:
+            out.append(np.zeros(1))
+        elif kind == 2:
+            t = np.sort(np.concatenate([rng.choice(cum[:-1], 3), rng.uniform(0, cum[-1], 3)]))
+            out.append(np.sort(np.concatenate([t, t - 0.01 * cum[-1]])))
+        else:
+            out.append(np.array([-0.25, 0.5, 0.5, 1.25]) * cum[-1])
+    return out
+
+
 def test_batched_resampling_is_the_plain_one_bit_for_bit(rng):
-    """The compiled resampling of the loops without marks equals :func:`_resample_loop`
-    exactly, so meshes do not change; loops with marks still take the plain one."""
+    """The compiled resampling of the loops, with and without marks, equals
+    :func:`_resample_loop` exactly, so meshes do not change."""
     loops = _loops_to_resample(rng)
     for spacing in (0.013, 0.1, 0.77, 5.0):
-        marks = [np.zeros(0)] * len(loops)
-        marks[1] = np.array([0.05, 0.3])
+        marks = _marks_for(loops, rng)
         Q, S = _resample_loops(loops, spacing, marks)
         for P, m, q, a in zip(loops, marks, Q, S):
             q0, a0 = _resample_loop(P, spacing, m)
@@ -381,3 +402,20 @@ def test_passage_vertices_survive_the_fallback_without_d(monkeypatch):
     assert len(found) == 2 and found[0] > 100 and m.info["conforming_delaunay"] is False
     assert m.info["passage_vertices"] == found[1] >= found[0]
     assert _interior_components(m) == 1
+
+
+def test_loop_lengths_and_hole_points_equal_the_plain_loops(rng):
+    """The compiled loop lengths and the vectorised points inside the holes (Triangle's
+    hole switch) are exactly the former per-loop values."""
+    from shapely.geometry import Polygon
+
+    from divroute.mesh import BoundaryLoops, _hole_points, _ring_cumlength
+
+    loops = _loops_to_resample(rng)
+    bl = BoundaryLoops(tuple(loops))
+    np.testing.assert_array_equal(bl.lengths, [_ring_cumlength(L)[-1] for L in loops])
+    centre, scale = np.array([0.3, -2.0]), 7.5
+    want = [[(p.x - centre[0]) / scale, (p.y - centre[1]) / scale]
+            for p in (Polygon(H).representative_point() for H in loops[1:])]
+    np.testing.assert_array_equal(_hole_points(None, bl, centre, scale), want)
+    assert _hole_points(None, BoundaryLoops((loops[0],)), centre, scale).shape == (0, 2)

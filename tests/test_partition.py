@@ -201,3 +201,47 @@ def test_tent_on_unequal_segments_peaks_at_midpoints():
         hat[jj] = 1.0
         ref = np.interp(s, np.r_[ms[-1] - L, ms, ms[0] + L], np.r_[hat[-1], hat, hat[0]])
         np.testing.assert_allclose(G[:, j], ref, atol=1e-12)
+
+
+def _plain_next_index(p):
+    """The plain reference: one loop at a time (the former loop)."""
+    nxt = np.arange(p.n_segments) + 1
+    for li in np.unique(p.loop):
+        idx = np.flatnonzero(p.loop == li)
+        nxt[idx[-1]] = idx[0]
+    return nxt
+
+
+def _plain_marks(p, n_loops, guard):
+    prv = np.empty(p.n_segments, dtype=np.int64)
+    prv[_plain_next_index(p)] = np.arange(p.n_segments)
+    prev_len = p.arc_lengths[prv]
+    out = []
+    for li in range(n_loops):
+        sel = np.flatnonzero(p.loop == li)
+        s = p.arclength[sel]
+        if guard > 0 and len(sel) > 1:
+            g = np.minimum(guard, prev_len[sel] / 4)
+            s = np.concatenate([s, np.mod(s - g, p.loop_lengths[li])])
+        out.append(np.sort(s))
+    return out
+
+
+@pytest.mark.parametrize("rule, n", [("uniform", 150), ("clusters", 12), ("edges", 5)])
+def test_marks_and_next_index_equal_the_plain_loops(rule, n, rng):
+    """Vectorised over the loops (a loop at a time was quadratic in the obstacle count: 5 s
+    of a 512 x 512 grid's build); exactly the former values, guards included, on a grid
+    with many holes where the clusters give most loops one segment and some several."""
+    from divroute.maps.raster import grid_to_domain
+
+    dom = grid_to_domain(rng.random((40, 40)) > 0.15)
+    loops = BoundaryLoops(tuple(np.asarray(L, float) for L in dom.loops))
+    p = make_partition(loops, n, rule)
+    assert len(loops.loops) > 50 and np.bincount(p.loop).max() > 1
+    np.testing.assert_array_equal(p.next_index(), _plain_next_index(p))
+    for guard in (0.0, 0.05, 10.0):
+        got, want = p.marks(len(loops.loops), guard=guard), _plain_marks(p, len(loops.loops),
+                                                                          guard)
+        assert len(got) == len(want)
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b)

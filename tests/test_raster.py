@@ -34,10 +34,14 @@ def test_free_space_equals_plain_union_of_cells(rng):
         pinches * CORNER_CUT**2, abs=1e-9)
 
 
-def test_free_space_keeps_only_corners(rng):
+@pytest.mark.parametrize("blocked, shape", [(0.3, (40, 50)), (0.1, (60, 45)),
+                                            (0.5, (50, 50)), (0.7, (30, 70))])
+def test_free_space_keeps_only_corners(rng, blocked, shape):
     """The collinear vertices of the union are dropped, and only they: the same polygon,
-    vertex for vertex, as GEOS's topology-preserving simplification of the plain union."""
-    G = rng.random((40, 50)) > 0.3
+    vertex for vertex, as GEOS's topology-preserving simplification of the plain union of
+    the cells minus the corner diamonds. Dense clutter makes many components (at 50 % and
+    70 % blocked) and holes that meet other holes or the border at corners."""
+    G = rng.random(shape) > blocked
     fast = free_space(G)
     r, c = np.nonzero(_pinch_mask(G))
     ring = np.array([[CORNER_CUT, 0], [0, CORNER_CUT], [-CORNER_CUT, 0], [0, -CORNER_CUT]])

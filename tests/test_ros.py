@@ -249,8 +249,10 @@ def test_exact_outline_without_simplification(tmp_path):
     simple = read_ros_map(path)
     count = lambda d: sum(len(L) for L in d.loops)  # noqa: E731
     assert count(simple) < count(exact) / 4
-    # Douglas-Peucker within one cell moves the staircase: measured 4.83 against 4.84 m^2
-    # (4 of the 1936 cells, 2.1e-3); every other area in this file is exact, a sum of cells.
+    # Douglas-Peucker within one cell moves the staircase; its area depends on where the
+    # rings start: 4.82-4.84 against 4.84 m^2 (up to 7.5 of the 1936 cells, 3.9e-3) for the
+    # starts and orientations tried, 4.84 for the normal form that free_space returns.
+    # Every other area in this file is exact, a sum of cells.
     assert simple.area == pytest.approx(exact.area, rel=3e-3)
 
 

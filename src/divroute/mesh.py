@@ -56,7 +56,11 @@ class BoundaryLoops:
 
     @cached_property
     def lengths(self) -> NDArray[np.float64]:
-        return np.array([_ring_cumlength(L)[-1] for L in self.loops])
+        if not HAVE_NUMBA or not self.loops:
+            return np.array([_ring_cumlength(L)[-1] for L in self.loops])
+        sizes = np.array([len(L) for L in self.loops])
+        P = np.ascontiguousarray(np.concatenate(self.loops), dtype=np.float64)
+        return _ring_totals(P, np.concatenate([[0], np.cumsum(sizes)]))
 
     def cumlength(self, i: int) -> NDArray[np.float64]:
         """Arclength at each vertex of loop i, and the total as a last entry."""
@@ -66,6 +70,32 @@ class BoundaryLoops:
 def _ring_cumlength(P: NDArray[np.float64]) -> NDArray[np.float64]:
     seg = np.linalg.norm(np.roll(P, -1, axis=0) - P, axis=1)
     return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+@njit
+def _ring_cum(P, a, n):
+    """``_ring_cumlength(P[a:a + n])``, the same operations in the same order (sequential
+    sums as np.cumsum, ``sqrt(dx*dx + dy*dy)`` as the row norm)."""
+    cum = np.empty(n + 1)
+    cum[0] = 0.0
+    acc = 0.0
+    for i in range(n):
+        j = a + i + 1 if i + 1 < n else a
+        dx = P[j, 0] - P[a + i, 0]
+        dy = P[j, 1] - P[a + i, 1]
+        acc += math.sqrt(dx * dx + dy * dy)
+        cum[i + 1] = acc
+    return cum
+
+
+@njit
+def _ring_totals(P, starts):
+    """``_ring_cumlength(P[starts[i]:starts[i + 1]])[-1]`` of every ring (18,719 rings of a
+    cluttered grid took 2.3 s a loop at a time)."""
+    out = np.empty(len(starts) - 1)
+    for r in range(len(starts) - 1):
+        out[r] = _ring_cum(P, starts[r], starts[r + 1] - starts[r])[-1]
+    return out
 
 
 def point_at_arclength(P: NDArray[np.float64], s: ArrayLike) -> NDArray[np.float64]:
@@ -559,33 +589,30 @@ def _resample_loop(
 def _resample_loops(loops, spacing: float, marks) -> tuple[list, list]:
     """:func:`_resample_loop` of every loop: (points, arclengths), each a list by loop.
 
-    Strategy: the loops without marks (in cluttered maps, nearly all: 18,719 small
-    obstacles of a 512 x 512 grid) go through :func:`_resample_rings` in one compiled
-    call, bit for bit the same arithmetic (tested); 0.3 ms of numpy calls a loop made that
-    grid's resampling take 6 s.  Loops with marks take the plain function."""
-    Q: list = [None] * len(loops)
-    S: list = [None] * len(loops)
-    plain = [i for i, m in enumerate(marks) if len(m) == 0] if HAVE_NUMBA else []
-    if plain:
-        sizes = np.array([len(loops[i]) for i in plain])
-        starts = np.concatenate([[0], np.cumsum(sizes)])
-        P = np.ascontiguousarray(np.concatenate([loops[i] for i in plain]), dtype=np.float64)
-        Qc, sc, counts = _resample_rings(P, starts, float(spacing))
-        cuts = np.cumsum(counts)[:-1]
-        for i, q, a in zip(plain, np.split(Qc, cuts), np.split(sc, cuts)):
-            Q[i], S[i] = q, a
-    for i, (P, m) in enumerate(zip(loops, marks)):
-        if Q[i] is None:
-            Q[i], S[i] = _resample_loop(P, spacing, m)
-    return Q, S
+    Strategy: all loops go through :func:`_resample_rings` in one compiled call, bit for
+    bit the same arithmetic (tested): 0.3-1 ms of numpy calls a loop made the resampling of
+    a 512 x 512 grid with 20 % of its cells blocked (18,719 loops, each with a partition
+    point) take 10-19 s.  Without numba, the plain function loop by loop."""
+    if not HAVE_NUMBA:
+        out = [_resample_loop(P, spacing, m) for P, m in zip(loops, marks)]
+        return [q for q, _ in out], [a for _, a in out]
+    sizes = np.array([len(L) for L in loops])
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    P = np.ascontiguousarray(np.concatenate(loops), dtype=np.float64)
+    M = [np.asarray(m, dtype=np.float64).ravel() for m in marks]
+    mstarts = np.concatenate([[0], np.cumsum([len(m) for m in M])])
+    Mc = np.ascontiguousarray(np.concatenate(M) if len(M) else np.zeros(0))
+    Qc, sc, counts = _resample_rings(P, starts, float(spacing), Mc, mstarts)
+    cuts = np.cumsum(counts)[:-1]
+    return list(np.split(Qc, cuts)), list(np.split(sc, cuts))
 
 
 @njit
-def _resample_rings(P, starts, spacing):
-    """:func:`_resample_loop` without marks of each ring ``P[starts[i]:starts[i + 1]]``:
-    (points, arclengths, count by ring), the same floating-point operations in the same
-    order (sequential sums as np.cumsum, ``sqrt(dx*dx + dy*dy)`` as the row norm, numpy's
-    float modulo)."""
+def _resample_rings(P, starts, spacing, M, mstarts):
+    """:func:`_resample_loop` of each ring ``P[starts[i]:starts[i + 1]]`` with the marks
+    ``M[mstarts[i]:mstarts[i + 1]]``: (points, arclengths, count by ring), the same
+    floating-point operations in the same order (:func:`_ring_cum`, numpy's float
+    modulo)."""
     m = len(starts) - 1
     Qs = [np.empty((0, 2))]
     Ss = [np.empty(0)]
@@ -595,15 +622,7 @@ def _resample_rings(P, starts, spacing):
     tiny = np.finfo(np.float64).tiny
     for r in range(m):
         a, n = starts[r], starts[r + 1] - starts[r]
-        cum = np.empty(n + 1)
-        cum[0] = 0.0
-        acc = 0.0
-        for i in range(n):
-            j = a + i + 1 if i + 1 < n else a
-            dx = P[j, 0] - P[a + i, 0]
-            dy = P[j, 1] - P[a + i, 1]
-            acc += math.sqrt(dx * dx + dy * dy)
-            cum[i + 1] = acc
+        cum = _ring_cum(P, a, n)
         total = cum[n]
         nsub = np.empty(n, np.int64)
         size = 0
@@ -621,6 +640,19 @@ def _resample_rings(P, starts, spacing):
                 s[k] = cum[e] + seglen * i / nsub[e]
                 k += 1
         s = np.sort(s)
+        if mstarts[r + 1] > mstarts[r]:
+            marks = np.mod(M[mstarts[r]:mstarts[r + 1]], total)
+            # the resampled points farther than 0.3 spacing from every mark, and corners
+            near = np.full(len(s), np.inf)
+            for j in range(len(marks)):
+                d = np.mod(s - marks[j], total)
+                d = np.abs(np.where(d > total / 2, d - total, d))
+                near = np.minimum(near, d)
+            corners = cum[:-1]
+            at = np.minimum(np.searchsorted(corners, s), n - 1)
+            keep = (near > 0.3 * spacing) | (corners[at] == s)
+            s = np.unique(np.concatenate((s[keep], marks)))
+            size = len(s)
         # _dedupe_sorted
         eps = 1e-9 * total
         keep = np.ones(size, np.bool_)
@@ -938,10 +970,13 @@ def _sharp_corners(Vin, Sin, min_angle):
 
 def _hole_points(domain, loops: BoundaryLoops, centre, scale) -> NDArray[np.float64]:
     """One point strictly inside each hole (for Triangle's hole switch)."""
-    from shapely.geometry import Polygon
+    import shapely
 
-    out = []
-    for H in loops.loops[1:]:
-        p = Polygon(H).representative_point()
-        out.append([(p.x - centre[0]) / scale, (p.y - centre[1]) / scale])
-    return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+    holes = loops.loops[1:]
+    if not holes:
+        return np.zeros((0, 2))
+    rings = shapely.linearrings(np.concatenate(holes),
+                                indices=np.repeat(np.arange(len(holes)),
+                                                  [len(H) for H in holes]))
+    p = shapely.get_coordinates(shapely.point_on_surface(shapely.polygons(rings)))
+    return (p - np.asarray(centre)) / scale

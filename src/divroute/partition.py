@@ -110,9 +110,9 @@ class Partition:
     def next_index(self) -> NDArray[np.int64]:
         """Index of ``t_{j+1}``, the next point on the same loop (cyclically)."""
         nxt = np.arange(self.n_segments) + 1
-        for li in np.unique(self.loop):
-            idx = np.flatnonzero(self.loop == li)
-            nxt[idx[-1]] = idx[0]
+        _, first = np.unique(self.loop, return_index=True)
+        _, last = np.unique(self.loop[::-1], return_index=True)
+        nxt[self.n_segments - 1 - last] = first
         return nxt
 
     def marks(self, n_loops: int, *, guard: float = 0.0) -> list[NDArray[np.float64]]:
@@ -122,18 +122,17 @@ class Partition:
         partition point, so that the piecewise-linear boundary data of the box basis jumps
         within that distance of ``t_j`` rather than across a whole mesh edge.
         """
-        out = []
-        prv = np.empty(self.n_segments, dtype=np.int64)
-        prv[self.next_index()] = np.arange(self.n_segments)
-        prev_len = self.arc_lengths[prv]
-        for li in range(n_loops):
-            sel = np.flatnonzero(self.loop == li)
-            s = self.arclength[sel]
-            if guard > 0 and len(sel) > 1:
-                g = np.minimum(guard, prev_len[sel] / 4)
-                s = np.concatenate([s, np.mod(s - g, self.loop_lengths[li])])
-            out.append(np.sort(s))
-        return out
+        loop, s = self.loop, self.arclength
+        if guard > 0:
+            prv = np.empty(self.n_segments, dtype=np.int64)
+            prv[self.next_index()] = np.arange(self.n_segments)
+            several = np.bincount(loop, minlength=n_loops)[loop] > 1
+            g = np.minimum(guard, self.arc_lengths[prv][several] / 4)
+            guards = np.mod(s[several] - g, self.loop_lengths[loop[several]])
+            loop, s = np.concatenate([loop, loop[several]]), np.concatenate([s, guards])
+        order = np.lexsort((s, loop))  # by loop, then by position
+        cuts = np.searchsorted(loop[order], np.arange(1, n_loops))
+        return np.split(s[order], cuts)
 
     def segment_of(self, loop_index: int, arclength: NDArray[np.float64]) -> NDArray[np.int64]:
         """Segment index of boundary positions on one loop (half-open arcs)."""
@@ -323,28 +322,25 @@ def cluster_partition(loops: BoundaryLoops, n: int) -> Partition:
         big = big[:-1]  # more large holes than coordinates: the smallest of them join groups
     counts = _allocate(n_own, L[own])
     group = proximity_groups(_centroids(loops, small), c)
-    per_loop: dict[int, tuple] = {}
-    for li, cnt in zip(own.tolist(), counts.tolist()):
-        per_loop[li] = ("own", L[li] * np.arange(cnt) / cnt)
-    for li, g in zip(small.tolist(), group.tolist()):
-        per_loop[li] = ("group", g)
-    loop, arc, pts, coord = [], [], [], []
+    # Each own loop its arcs from its start vertex, numbered in loop order; each small hole
+    # one segment from its start vertex, its group's coordinate numbered after them.
+    per_loop = np.ones(nl, dtype=np.int64)
+    per_loop[own] = counts
+    loop = np.repeat(np.arange(nl), per_loop)
+    first = np.cumsum(per_loop) - per_loop
+    arc = np.zeros(len(loop))
+    pts = np.array([P[0] for P in loops.loops], dtype=np.float64)[loop]
+    coord = np.empty(len(loop), dtype=np.int64)
+    coord[first[small]] = n_own + group
     next_own = 0
-    for li in range(nl):
-        kind, val = per_loop[li]
-        s = val if kind == "own" else np.zeros(1)
-        loop.append(np.full(len(s), li))
-        arc.append(s)
-        pts.append(point_at_arclength(loops.loops[li], s))
-        if kind == "own":
-            coord.append(np.arange(next_own, next_own + len(s)))
-            next_own += len(s)
-        else:
-            coord.append(np.array([-1 - val]))  # groups numbered after every own arc
-    coord = np.concatenate(coord).astype(np.int64)
-    coord = np.where(coord < 0, n_own + (-1 - coord), coord)
-    return Partition(np.concatenate(loop), np.concatenate(arc), np.concatenate(pts), L,
-                     "clusters", coord)
+    for li in np.sort(own).tolist():
+        cnt = int(per_loop[li])
+        at = first[li] + np.arange(cnt)
+        arc[at] = L[li] * np.arange(cnt) / cnt
+        pts[at] = point_at_arclength(loops.loops[li], arc[at])
+        coord[at] = next_own + np.arange(cnt)
+        next_own += cnt
+    return Partition(loop, arc, pts, L, "clusters", coord)
 
 
 def make_partition(

@@ -3,8 +3,8 @@
 Rules (deterministic, shared by the ROS and Moving AI readers):
 
 1. *Exact union.* Free space is the union of the free cells, computed in cell units (integer
-   coordinates, so the union is exact): each row's runs of free cells become rectangles,
-   runs repeated in the next rows grow them, and GEOS unites the rectangles.
+   coordinates, so it is exact) by tracing the edges between free and blocked cells into
+   rings; a ring keeps only the vertices where it turns.
 2. *Corners are not passages.* Where two free cells meet only at a corner (a 2 x 2 block
    ``[[free, blocked], [blocked, free]]`` or its mirror), a diamond of half-diagonal
    `CORNER_CUT` cells around that corner is removed, so the two cells do not join there and
@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
 
 from .._validate import is_real
 from ..domain import Domain
@@ -51,59 +52,121 @@ def _as_grid(free: ArrayLike, source: str) -> NDArray[np.bool_]:
     return G
 
 
-def _rectangles(G: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Free cells as ``(x0, r0, x1, r1)`` rectangles in cell units (rows as y, down)."""
-    # Strategy: per row, the runs of free cells from the sign changes of a padded row; a run
-    # with the same columns as an open one in the row above extends it instead of starting
-    # a new rectangle, which cuts the count GEOS must unite by the map's typical wall length.
-    H, W = G.shape
-    pad = np.zeros((H, W + 2), dtype=np.int8)
-    pad[:, 1:-1] = G
-    d = np.diff(pad, axis=1)
-    rows_s, cols_s = np.nonzero(d == 1)
-    _, cols_e = np.nonzero(d == -1)
-    out: list[tuple[int, int, int, int]] = []
-    open_runs: dict[tuple[int, int], int] = {}
-    bounds = np.searchsorted(rows_s, np.arange(H + 1))
-    for r in range(H):
-        lo, hi = bounds[r], bounds[r + 1]
-        runs = set(zip(cols_s[lo:hi].tolist(), cols_e[lo:hi].tolist()))
-        for run in [k for k in open_runs if k not in runs]:
-            out.append((run[0], open_runs.pop(run), run[1], r))
-        for run in runs:
-            open_runs.setdefault(run, r)
-    out.extend((c0, r0, c1, H) for (c0, c1), r0 in open_runs.items())
-    return np.array(sorted(out), dtype=np.float64).reshape(-1, 4)
+#: Unit steps of the four edge directions: +x, +y, -x, -y (a left turn adds 1, modulo 4).
+_STEP = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
 
 
-def _pinch_corners(G: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Grid corners (column, row) where free cells meet only diagonally."""
+def _pinch_mask(G: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``(H + 1, W + 1)``: True at the grid corners (row y, column x) where free cells meet
+    only diagonally."""
     P = np.zeros((G.shape[0] + 2, G.shape[1] + 2), dtype=bool)
     P[1:-1, 1:-1] = G
     a, b, c, d = P[:-1, :-1], P[:-1, 1:], P[1:, :-1], P[1:, 1:]  # around corner (i, j)
-    pinch = ((a & d) & ~(b | c)) | ((b & c) & ~(a | d))
-    r, c_ = np.nonzero(pinch)
-    return np.column_stack([c_, r]).astype(np.float64)
+    return ((a & d) & ~(b | c)) | ((b & c) & ~(a | d))
+
+
+def _boundary_edges(G: NDArray[np.bool_]) -> tuple[NDArray[np.int64], ...]:
+    """The unit edges between a free cell and a blocked one (or the outside), directed with
+    the free cell on the left: start x, start y, direction (index into `_STEP`), and the
+    free cell's row and column."""
+    H, W = G.shape
+    P = np.zeros((H + 2, W + 2), dtype=bool)
+    P[1:-1, 1:-1] = G
+    above, below = P[:-1, 1:-1], P[1:, 1:-1]  # (H + 1, W): edge on y = r, x from c to c + 1
+    left, right = P[1:-1, :-1], P[1:-1, 1:]  # (H, W + 1): edge on x = c, y from r to r + 1
+    parts = []
+    r, c = np.nonzero(below & ~above)
+    parts.append((c, r, 0, r, c))  # free cell below (larger y): towards +x
+    r, c = np.nonzero(above & ~below)
+    parts.append((c + 1, r, 2, r - 1, c))
+    r, c = np.nonzero(right & ~left)
+    parts.append((c, r + 1, 3, r, c))
+    r, c = np.nonzero(left & ~right)
+    parts.append((c, r, 1, r, c - 1))
+    x, y, fr, fc = (np.concatenate([np.asarray(p[i], dtype=np.int64) for p in parts])
+                    for i in (0, 1, 3, 4))
+    d = np.concatenate([np.full(len(p[0]), p[2], dtype=np.int64) for p in parts])
+    return x, y, d, fr, fc
+
+
+def _rings(succ: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The cycles of the permutation ``succ``: edge indices in ring order, and where each
+    ring starts in that order."""
+    nxt = succ.tolist()
+    seen = bytearray(len(nxt))
+    order: list[int] = []
+    starts: list[int] = []
+    for i in range(len(nxt)):
+        if seen[i]:
+            continue
+        starts.append(len(order))
+        j = i
+        while not seen[j]:
+            seen[j] = 1
+            order.append(j)
+            j = nxt[j]
+    return np.asarray(order, dtype=np.int64), np.asarray(starts, dtype=np.int64)
+
+
+def _traced(G: NDArray[np.bool_]) -> shapely.Geometry:
+    """Rules 1 and 2 by tracing the cell edges: polygons in cell units, y down."""
+    # Strategy: every unit edge between a free and a blocked cell, directed with free space
+    # on its left, is followed by the edge leaving its end vertex; only at a pinch corner do
+    # two leave, and the left turn keeps the two diagonal cells apart.  The successors form
+    # a permutation whose cycles are the rings (outer rings counter-clockwise in these
+    # coordinates, holes clockwise).  A ring keeps the vertices where it turns; at a pinch
+    # corner it cuts across the corner from CORNER_CUT before it to CORNER_CUT after it,
+    # which is the edge of the diamond removed there.  A ring belongs to the 4-connected
+    # component of its free cells.  The result equals GEOS's union of the cells minus the
+    # diamonds, collinear vertices dropped, vertex for vertex (tests/test_raster.py), and
+    # takes 0.2 s where the union took 16 s (512 x 512, 20 % of the cells blocked).
+    H, W = G.shape
+    x, y, d, fr, fc = _boundary_edges(G)
+    table = np.full((H + 1) * (W + 1) * 4, -1, dtype=np.int64)
+    table[(y * (W + 1) + x) * 4 + d] = np.arange(len(x))
+    end = ((y + _STEP[d, 1]) * (W + 1) + x + _STEP[d, 0]) * 4
+    succ = table[end + (d + 1) % 4]  # left first
+    for turn in (0, 3):  # straight on, then right
+        miss = succ < 0
+        succ[miss] = table[end[miss] + (d[miss] + turn) % 4]
+    order, starts = _rings(succ)
+    n = len(order)
+    ring_of = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, n)))
+    prev = np.arange(n) - 1
+    prev[starts] = np.append(starts[1:], n) - 1
+    d_in, d_out = d[order[prev]], d[order]
+    vx, vy = x[order], y[order]
+    pinch = _pinch_mask(G)[vy, vx]
+    count = np.where(pinch, 2, (d_in != d_out).astype(np.int64))
+    at = np.repeat(np.arange(n), count)
+    after = np.zeros(len(at), dtype=bool)  # the second point of a pinch: past the corner
+    after[(np.cumsum(count) - 1)[count == 2]] = True
+    step = _STEP[np.where(after, d_out[at], d_in[at])] * np.where(after, CORNER_CUT,
+                                                                   -CORNER_CUT)[:, None]
+    XY = np.column_stack([vx[at], vy[at]]).astype(np.float64)
+    XY[pinch[at]] += step[pinch[at]]
+    rid = ring_of[at]
+    first = np.searchsorted(rid, np.arange(len(starts)))
+    nxt = np.arange(len(XY)) + 1
+    nxt[np.append(first[1:], len(XY)) - 1] = first
+    twice_area = np.add.reduceat(XY[:, 0] * XY[nxt, 1] - XY[nxt, 0] * XY[:, 1], first)
+    labels, _ = ndimage.label(G)  # 4-connected
+    comp = labels[fr[order[starts]], fc[order[starts]]]
+    key = np.lexsort((twice_area < 0, comp))  # by component, its outer ring first
+    rings = shapely.linearrings(XY, indices=rid)[key]
+    polys = shapely.polygons(rings, indices=np.unique(comp[key], return_inverse=True)[1])
+    # Normal form (GEOS's order of rings and vertices): simplifying a ring depends on where
+    # it starts, and this makes the result independent of the tracing order.
+    return shapely.normalize(polys[0] if len(polys) == 1 else shapely.MultiPolygon(list(polys)))
 
 
 def free_space(free: ArrayLike, *, source: str = "map") -> shapely.Geometry:
-    """The exact free space of a grid in cell units (rules 1 and 2), y pointing down."""
+    """The exact free space of a grid in cell units (rules 1 and 2), y pointing down: a
+    Polygon, or a MultiPolygon when the free cells make several components."""
     G = _as_grid(free, source)
     if not G.any():
         raise InvalidDomainError(f"{source}: no free space (every cell is blocked)")
-    R = _rectangles(G)
-    geom = shapely.union_all(shapely.box(R[:, 0], R[:, 1], R[:, 2], R[:, 3]))
-    corners = _pinch_corners(G)
-    if len(corners):
-        e = CORNER_CUT
-        ring = np.array([[e, 0], [0, e], [-e, 0], [0, -e]])
-        diamonds = shapely.polygons(corners[:, None, :] + ring[None])
-        geom = shapely.difference(geom, shapely.union_all(diamonds))
-    # Drops the collinear vertices of the union.  Plain Douglas-Peucker: at 1e-9 cells it
-    # removes only those (every feature of the free space is at least CORNER_CUT across),
-    # the same result as the topology-preserving variant, which took 15 s of a 512 x 512
-    # grid with 20 % of its cells blocked at random (18,718 holes) where this takes 0.4 s.
-    return shapely.simplify(geom, 1e-9, preserve_topology=False)
+    return _traced(G)
 
 
 def _polygons(geom: shapely.Geometry) -> list[shapely.Polygon]:
@@ -118,9 +181,13 @@ def _polygons(geom: shapely.Geometry) -> list[shapely.Polygon]:
 def _fill_small_holes(poly: shapely.Polygon, min_cells: float) -> shapely.Polygon:
     """Fill the holes below ``min_cells`` (in cell units, where cell areas are exact; the
     relative slack keeps a hole of exactly the threshold whatever its position)."""
-    keep = [r for r in poly.interiors
-            if shapely.Polygon(r).area >= min_cells * (1 - 1e-9)]
-    return shapely.Polygon(poly.exterior, keep)
+    if min_cells <= 0:
+        return poly
+    holes = np.asarray(poly.interiors, dtype=object)
+    if not len(holes):
+        return poly
+    keep = shapely.area(shapely.polygons(holes)) >= min_cells * (1 - 1e-9)
+    return shapely.Polygon(poly.exterior, list(holes[keep]))
 
 
 def _to_world(geom: shapely.Geometry, H: int, cell: float, origin: tuple[float, float],
