@@ -122,13 +122,21 @@ def _traced(G: NDArray[np.bool_]) -> shapely.Geometry:
     # takes 0.2 s where the union took 16 s (512 x 512, 20 % of the cells blocked).
     H, W = G.shape
     x, y, d, fr, fc = _boundary_edges(G)
-    table = np.full((H + 1) * (W + 1) * 4, -1, dtype=np.int64)
-    table[(y * (W + 1) + x) * 4 + d] = np.arange(len(x))
+    # The edge leaving a vertex in a direction, by binary search in the sorted (vertex,
+    # direction) keys: memory in proportion to the edges, not to the grid's corners.
+    key = (y * (W + 1) + x) * 4 + d
+    by_key = np.argsort(key)
+    keys = key[by_key]
     end = ((y + _STEP[d, 1]) * (W + 1) + x + _STEP[d, 0]) * 4
-    succ = table[end + (d + 1) % 4]  # left first
+
+    def leaving(want: NDArray[np.int64]) -> NDArray[np.int64]:
+        at = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+        return np.where(keys[at] == want, by_key[at], -1)
+
+    succ = leaving(end + (d + 1) % 4)  # left first
     for turn in (0, 3):  # straight on, then right
         miss = succ < 0
-        succ[miss] = table[end[miss] + (d[miss] + turn) % 4]
+        succ[miss] = leaving(end[miss] + (d[miss] + turn) % 4)
     order, starts = _rings(succ)
     n = len(order)
     ring_of = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, n)))
