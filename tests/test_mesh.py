@@ -419,3 +419,29 @@ def test_loop_lengths_and_hole_points_equal_the_plain_loops(rng):
             for p in (Polygon(H).representative_point() for H in loops[1:])]
     np.testing.assert_array_equal(_hole_points(None, bl, centre, scale), want)
     assert _hole_points(None, BoundaryLoops((loops[0],)), centre, scale).shape == (0, 2)
+
+
+def test_loops_kept_whole_stay_whole_at_finer_spacings(rng):
+    """The build reuses the loops when simplification dropped nothing (planner.build's
+    vertex-count rounds): then it drops nothing at any finer spacing either. Checked on
+    grid maps (right angles only) and on rings with nearly collinear vertices, where a
+    coarse spacing drops some and a fine one none."""
+    from divroute import Domain
+    from divroute.maps.raster import grid_to_domain
+    from divroute.mesh import simplified_loops
+
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    wobbly = Domain(np.column_stack([np.cos(t), np.sin(t)]) * 10)
+    seen_whole = 0
+    for dom in (grid_to_domain(rng.random((40, 40)) > 0.2), gallery.get("office"), wobbly):
+        total = sum(len(L) for L in dom.loops)
+        whole = None
+        for h in (5.0, 1.0, 0.3, 0.1, 0.03, 0.01):
+            loops = simplified_loops(dom, h)
+            if whole is not None:
+                assert len(loops.loops) == len(whole.loops)
+                for a, b in zip(loops.loops, whole.loops):
+                    np.testing.assert_array_equal(a, b)
+            elif sum(len(L) for L in loops.loops) == total:
+                whole, seen_whole = loops, seen_whole + 1
+    assert seen_whole == 3

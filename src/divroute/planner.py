@@ -169,6 +169,11 @@ def build(
     t_start = time.perf_counter()
     spacing = mesh_spacing(dom.area, int(vertices))
     loops = simplified_loops(dom, spacing)
+    # Nothing simplified away at this spacing: nothing at a finer one either (Douglas-Peucker
+    # keeps a vertex farther than its tolerance from the chord, and the tolerance shrinks
+    # with the spacing), so the loops stay; on a grid map, whose corners are all right
+    # angles, that saves a simplification and validity check (about 1 s) a round below.
+    whole = sum(len(L) for L in loops.loops) == sum(len(L) for L in dom.loops)
     for _ in range(8 if auto else 0):
         # The boundary's vertices once its edges are split to the spacing: in a maze of
         # narrow corridors nearly every vertex, leaving no interior (sites, descent).
@@ -177,7 +182,8 @@ def build(
             break
         vertices = min(MAX_VERTICES, 2 * boundary)
         spacing = mesh_spacing(dom.area, int(vertices))
-        loops = simplified_loops(dom, spacing)
+        if not whole:
+            loops = simplified_loops(dom, spacing)
     part = make_partition(loops, int(coords), partition, max_segment_length=max_segment_length)
     if part.n >= 0.5 * vertices:
         raise ParameterError(
