@@ -34,6 +34,26 @@ def test_free_space_equals_plain_union_of_cells(rng):
         pinches * CORNER_CUT**2, abs=1e-9)
 
 
+def _plain_free_space(G):
+    """The plain reference of free_space: GEOS's union of the cells minus the corner
+    diamonds, collinear vertices dropped by the topology-preserving simplification."""
+    r, c = np.nonzero(_pinch_mask(G))
+    ring = np.array([[CORNER_CUT, 0], [0, CORNER_CUT], [-CORNER_CUT, 0], [0, -CORNER_CUT]])
+    diamonds = shapely.polygons(np.column_stack([c, r])[:, None, :] + ring[None])
+    return shapely.simplify(shapely.difference(cells_union(G), shapely.union_all(diamonds)),
+                            1e-9, preserve_topology=True)
+
+
+def _assert_same_polygon(fast, plain):
+    assert shapely.get_num_coordinates(fast) == shapely.get_num_coordinates(plain)
+    assert shapely.equals_exact(shapely.normalize(fast), shapely.normalize(plain), 1e-12)
+    for poly in getattr(fast, "geoms", [fast]):
+        for lr in [poly.exterior, *poly.interiors]:
+            P = np.asarray(lr.coords)[:-1]
+            a, b = P - np.roll(P, 1, axis=0), np.roll(P, -1, axis=0) - P
+            assert np.all(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) > 1e-6)
+
+
 @pytest.mark.parametrize("blocked, shape", [(0.3, (40, 50)), (0.1, (60, 45)),
                                             (0.5, (50, 50)), (0.7, (30, 70))])
 def test_free_space_keeps_only_corners(rng, blocked, shape):
@@ -42,19 +62,33 @@ def test_free_space_keeps_only_corners(rng, blocked, shape):
     the cells minus the corner diamonds. Dense clutter makes many components (at 50 % and
     70 % blocked) and holes that meet other holes or the border at corners."""
     G = rng.random(shape) > blocked
-    fast = free_space(G)
-    r, c = np.nonzero(_pinch_mask(G))
-    ring = np.array([[CORNER_CUT, 0], [0, CORNER_CUT], [-CORNER_CUT, 0], [0, -CORNER_CUT]])
-    diamonds = shapely.polygons(np.column_stack([c, r])[:, None, :] + ring[None])
-    plain = shapely.simplify(shapely.difference(cells_union(G), shapely.union_all(diamonds)),
-                             1e-9, preserve_topology=True)
-    assert shapely.get_num_coordinates(fast) == shapely.get_num_coordinates(plain)
-    assert shapely.equals_exact(shapely.normalize(fast), shapely.normalize(plain), 1e-12)
-    for poly in getattr(fast, "geoms", [fast]):
-        for lr in [poly.exterior, *poly.interiors]:
-            P = np.asarray(lr.coords)[:-1]
-            a, b = P - np.roll(P, 1, axis=0), np.roll(P, -1, axis=0) - P
-            assert np.all(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) > 1e-6)
+    _assert_same_polygon(free_space(G), _plain_free_space(G))
+
+
+@pytest.mark.parametrize("name", ["checkerboard", "checkerboard-odd", "row", "column", "cell",
+                                  "full", "frame", "diagonal", "maze", "rooms"])
+def test_free_space_of_structured_grids(name):
+    """Grids at the extremes: every corner a pinch (checkerboards), one cell wide, one cell,
+    no blocked cell, a frame around one hole, cells touching only diagonally, a maze with
+    corridors 1 wide (one long ring), rooms behind 1-cell walls."""
+    i, j = np.indices((9, 9))
+    G = {"checkerboard": (i + j) % 2 == 0, "checkerboard-odd": (i[:8] + j[:8]) % 2 == 1,
+         "row": np.ones((1, 7), bool), "column": np.ones((5, 1), bool),
+         "cell": np.ones((1, 1), bool), "full": np.ones((6, 4), bool),
+         "frame": np.pad(np.zeros((3, 3), bool), 1, constant_values=True),
+         "diagonal": np.eye(6, dtype=bool),
+         "maze": None, "rooms": None}[name]
+    if name == "maze":
+        G = np.zeros((21, 21), bool)
+        G[1::2, 1:-1] = True  # a serpentine: rows joined alternately at the right and left
+        G[2::4, -2] = G[4::4, 1] = True
+        G[-1] = False
+    elif name == "rooms":
+        G = np.ones((25, 25), bool)
+        G[::8], G[:, ::8] = False, False
+        G[4::8, ::8] = G[::8, 4::8] = True  # a door in the middle of every wall
+        G[0], G[-1], G[:, 0], G[:, -1] = False, False, False, False
+    _assert_same_polygon(free_space(G), _plain_free_space(G))
 
 
 def _pinch_mask(G):
