@@ -243,6 +243,31 @@ def test_wide_cycles_stall_and_too_many_end_the_trace(monkeypatch):
     assert sum(r.info["escapes"] for r in routes) >= 3
 
 
+def test_traces_that_stop_lowering_d_f_stall(monkeypatch):
+    """The progress rule (module docstring, *progress*), made to bite with a check after
+    every move: a move that leaves d_f as it was (a line search never raises it) stalls
+    the trace, in both twins alike; many more escapes than without the rule, traces that
+    end by the cap on cycle stalls, and every route arrives. With checks every 2 moves or
+    more this map's traces stall 0-2 times more than without (measured): normal moves
+    lower d_f."""
+    p = _cluttered(0.3)
+    starts, goals = _pairs(p, 20, seed=4)
+    eng, div = _engine(p), get_divergence("kl")
+
+    def routes():
+        out = [p.route(s, g, method="descent") for s, g in zip(starts, goals)]
+        assert all(r.reached for r in out)
+        return out
+
+    monkeypatch.setattr(descent, "_PROGRESS", 10**9)
+    without = sum(r.info["escapes"] for r in routes())
+    monkeypatch.setattr(descent, "_PROGRESS", 1)
+    assert _compare(eng, p.mesh, p.coordinates, div, starts, goals) <= 1e-9
+    checked = routes()
+    assert sum(r.info["escapes"] for r in checked) >= without + 30
+    assert sum(r.info["fallback"] == "cycle" for r in checked) >= 3
+
+
 def test_kernel_matches_reference_on_clutter():
     """The compiled trace takes its twin's cycles and escapes on a cluttered grid, where
     they are common."""

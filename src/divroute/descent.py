@@ -79,6 +79,13 @@ Continuous descent (``method="descent"``)
       trace is stalled there as well; such traces tend to cycle again after the escape (up to
       112 escapes seen), so after more than :data:`_CYCLES` cycle stalls the trace ends
       (``"cycle"``) and the last resort finishes the route;
+    * *progress*: every :data:`_PROGRESS` moves d_f at the trace's point must be below its
+      value at the last such check, else the trace is stalled there (``"cycle"``, as
+      above).  Each move's line search never raises d_f, but a trace can keep moving without
+      lowering it: on a 512 x 512 grid with 30 % of the cells blocked (k = 725k), 48 of 200
+      traces ran to ``max_steps`` (25,000 moves, about 0.1 s each) where d_f stayed at
+      690.776, the value of a target coordinate near 1 against the floor of 1e-300, or went
+      round near the goal at d_f ~ 1e-20 with rounding noise;
     * *last resort*: after ``max_steps`` moves (default ``20 sqrt(t) + 1000``), or at a stall
       with no lower vertex, it finishes with the greedy mesh walk from the current triangle
       (with legs through a triangle corner where a straight leg would leave); ``stuck``
@@ -559,7 +566,7 @@ class MeshDescent:
         P, c, last_tri, reason, ws.epoch = _trace_kernel(
             mesh, fld, np.asarray(q.start, dtype=np.float64), goal, int(q.start_tri), goal_tri,
             tol, (int(max_steps), escape_budget(m.n_vertices), crawl_reach(m), int(_CRAWL),
-                  int(_CYCLES)), ws.seen, ws.parent, ws.epoch)
+                  int(_CYCLES), int(_PROGRESS)), ws.seen, ws.parent, ws.epoch)
         evaluated, escapes, reached = int(c[0]), int(c[3]), bool(c[4])
         stuck = escapes
         if not reached:
@@ -601,9 +608,10 @@ class MeshDescent:
         pts = [state[2]]
         reached, reason, last_tri = False, "max-steps", int(start_tri)
         # The cycles rule: moves in a row that stay within tol of anchor (module docstring).
-        escapes = still = crawl = cycles = 0
+        escapes = still = crawl = cycles = moved = 0
         tol, anchor = m.tolerance, (state[2][0], state[2][1])
         reach, wide = crawl_reach(m), anchor
+        checked = np.inf  # d_f at the last progress check
         for _ in range(max_steps):
             kind = state[0]
             if kind == "tri":
@@ -643,10 +651,25 @@ class MeshDescent:
                         state = ("stuck", "cycle")
                 else:
                     crawl, wide = 0, (z[0], z[1])
+                moved += 1
+                if moved >= _PROGRESS and state[0] != "stuck":
+                    moved = 0
+                    if state[0] == "tri":
+                        t = state[1]
+                    elif state[0] == "vertex":
+                        t = int(vt_idx[vt_ptr[state[1]]])
+                    else:
+                        t = int(tracer._edge_triangles(state[1], state[2])[0])
+                    d = tracer.value(_mix_corners(_bary(V[F[t]], z), tracer.Phi[F[t]]))
+                    if d < checked:
+                        checked = d
+                    else:
+                        state = ("stuck", "cycle")
             if state[0] == "stuck":
                 # A discrete critical point (the continuous field has none but saddles):
                 # escape by best-first search to a strictly lower vertex, then go on.
-                still = crawl = 0
+                still = crawl = moved = 0
+                checked = np.inf
                 if state[1] == "cycle":
                     cycles += 1
                     if cycles > _CYCLES:
@@ -1008,6 +1031,9 @@ _STILL = 12
 _CRAWL = 200
 #: Cycle stalls a trace may escape from before the mesh walk finishes the route.
 _CYCLES = 8
+#: Moves between the checks that d_f has gone down since the last one (module docstring,
+#: *progress*).
+_PROGRESS = 500
 
 
 def crawl_reach(mesh) -> float:
@@ -1167,9 +1193,9 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, limits, seen
     ``mesh`` is (V, F, barycentric gradients, nbr, vt_ptr, vt_idx, indptr, indices,
     is_boundary), ``fld`` (Phi, divergence code, target y, l2 weights, f(0), f*(0)),
     ``limits`` (max_steps, an escape's budget, the wide cycles rule's reach and moves, the
-    cycle stalls allowed: arguments rather than module constants, which numba would freeze
-    at compilation); the escapes' best-first searches mark ``seen`` / ``parent`` with epochs
-    after ``epoch``.
+    cycle stalls allowed, the progress rule's moves: arguments rather than module constants,
+    which numba would freeze at compilation); the escapes' best-first searches mark
+    ``seen`` / ``parent`` with epochs after ``epoch``.
 
     Strategy: every move is an inner function, which numba inlines.  A call to a separate
     jitted function increments and decrements the reference count of each array it is given
@@ -1178,7 +1204,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, limits, seen
     """
     V, F, G, nbr, vt_ptr, vt_idx, indptr, indices, is_b = mesh
     Phi, code, y, wl2, f0, fstar0 = fld
-    max_steps, budget, reach, crawl_moves, max_cycles = limits
+    max_steps, budget, reach, crawl_moves, max_cycles, progress_moves = limits
     n = Phi.shape[1]
     S = np.empty((_ROWS, n))
     # The latest `enters` (triangle, z, gradient): a triangle step from that very point takes
@@ -1562,6 +1588,7 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, limits, seen
     reached, reason, last_tri, escapes = False, 1, np.int64(start_tri), 0
     still, ax, ay = 0, start[0], start[1]  # the cycles rule (module docstring)
     crawl, bx, by, cycles = 0, start[0], start[1], 0
+    moved, checked = 0, np.inf  # the progress rule
     for _ in range(max_steps):
         if kind == _TRI:
             last_tri = i1
@@ -1596,11 +1623,29 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, limits, seen
                     kind, i1 = _STUCK, np.int64(_CYCLE)
             else:
                 crawl, bx, by = 0, zx, zy
+            moved += 1
+            if moved >= progress_moves and kind != _STUCK:
+                moved = 0
+                if kind == _TRI:
+                    tn = i1
+                elif kind == _VERTEX:
+                    tn = vt_idx[vt_ptr[i1]]
+                else:
+                    tn = edge_triangle(i1, i2, 0)
+                l0, l1, l2 = _barycentric(V, F, tn, zx, zy)
+                mix(tn, l0, l1, l2, S[_W1])
+                d = value(S[_W1], S[_W2])
+                if d < checked:
+                    checked = d
+                else:
+                    kind, i1 = _STUCK, np.int64(_CYCLE)
         if kind == _STUCK:
             # A discrete critical point: escape by best-first search to a strictly lower
             # vertex, then go on.
             still = 0
             crawl = 0
+            moved = 0
+            checked = np.inf
             if i1 == _CYCLE:
                 cycles += 1
                 if cycles > max_cycles:
