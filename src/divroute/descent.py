@@ -607,10 +607,12 @@ class MeshDescent:
         state = ("tri", int(start_tri), np.asarray(q.start, dtype=np.float64))
         pts = [state[2]]
         reached, reason, last_tri = False, "max-steps", int(start_tri)
-        # The cycles rule: moves in a row that stay within tol of anchor (module docstring).
+        # The cycles rules: moves in a row that stay within tol of (ax, ay), within reach of
+        # (bx, by) (module docstring).
         escapes = still = crawl = cycles = moved = 0
-        tol, anchor = m.tolerance, (state[2][0], state[2][1])
-        reach, wide = crawl_reach(m), anchor
+        tol, reach = m.tolerance, crawl_reach(m)
+        ax = bx = state[2][0]
+        ay = by = state[2][1]
         checked = np.inf  # d_f at the last progress check
         for _ in range(max_steps):
             kind = state[0]
@@ -639,18 +641,10 @@ class MeshDescent:
                 state = tracer.vertex_step(v)
             if state[0] != "stuck":
                 z = state[-1] if state[0] != "vertex" else V[state[1]]
-                if abs(z[0] - anchor[0]) <= tol and abs(z[1] - anchor[1]) <= tol:
-                    still += 1
-                    if still > _STILL:
-                        state = ("stuck", "cycle")
-                else:
-                    still, anchor = 0, (z[0], z[1])
-                if abs(z[0] - wide[0]) <= reach and abs(z[1] - wide[1]) <= reach:
-                    crawl += 1
-                    if crawl > _CRAWL:
-                        state = ("stuck", "cycle")
-                else:
-                    crawl, wide = 0, (z[0], z[1])
+                still, ax, ay = _held(z[0], z[1], ax, ay, tol, still)
+                crawl, bx, by = _held(z[0], z[1], bx, by, reach, crawl)
+                if still > _STILL or crawl > _CRAWL:
+                    state = ("stuck", "cycle")
                 moved += 1
                 if moved >= _PROGRESS and state[0] != "stuck":
                     moved = 0
@@ -1040,6 +1034,17 @@ def crawl_reach(mesh) -> float:
     """Half the mesh's spacing (its tolerance if that is larger): the reach of the wide
     cycles rule (module docstring, *cycles*)."""
     return max(float(mesh.tolerance), 0.5 * float(mesh.info.get("spacing") or 0.0))
+
+
+@njit
+def _held(x, y, ax, ay, reach, count):
+    """One move of a cycles rule (module docstring, *cycles*) to (x, y): (moves in a row
+    within reach of the anchor, the anchor); both twins call it."""
+    if abs(x - ax) <= reach and abs(y - ay) <= reach:
+        return count + 1, ax, ay
+    return 0, x, y
+
+
 # Rows of the kernel's (n,) scratch: the point's coordinates, the search direction, a trial
 # point, coefficients, the two rows of grad phi; the same four for a neighbour's test (written
 # by `enters` only, see `memo`); two work rows of the triangle minimum and the escape.
@@ -1611,18 +1616,10 @@ def _trace_kernel(mesh, fld, start, goal, start_tri, goal_tri, tol, limits, seen
                 break
             kind, i1, i2, zx, zy = vertex_step(i1)
         if kind != _STUCK:
-            if abs(zx - ax) <= tol and abs(zy - ay) <= tol:
-                still += 1
-                if still > _STILL:
-                    kind, i1 = _STUCK, np.int64(_CYCLE)
-            else:
-                still, ax, ay = 0, zx, zy
-            if abs(zx - bx) <= reach and abs(zy - by) <= reach:
-                crawl += 1
-                if crawl > crawl_moves:
-                    kind, i1 = _STUCK, np.int64(_CYCLE)
-            else:
-                crawl, bx, by = 0, zx, zy
+            still, ax, ay = _held(zx, zy, ax, ay, tol, still)
+            crawl, bx, by = _held(zx, zy, bx, by, reach, crawl)
+            if still > _STILL or crawl > crawl_moves:
+                kind, i1 = _STUCK, np.int64(_CYCLE)
             moved += 1
             if moved >= progress_moves and kind != _STUCK:
                 moved = 0
