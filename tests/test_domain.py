@@ -264,6 +264,65 @@ def test_boundary_distance(square_with_holes):
     assert d.boundary_distance((1.5, 1.5)) == pytest.approx(0.5)  # inside hole A
 
 
+def _band_points(d, r, count, seed):
+    """Points at distances r +- r/4 from random places on the domain's rings (inwards and
+    outwards), where the samples of :meth:`Domain.near_boundary` are farthest apart too."""
+    rng = np.random.default_rng(seed)
+    P = []
+    for L in d.loops:
+        A, B = L, np.roll(L, -1, axis=0)
+        i = rng.integers(0, len(L), count)
+        t = rng.random(count)
+        E = B[i] - A[i]
+        N = np.c_[-E[:, 1], E[:, 0]] / np.linalg.norm(E, axis=1)[:, None]
+        s = rng.choice([-1.0, 1.0], count) * (r + rng.uniform(-r / 4, r / 4, count))
+        P.append(A[i] + t[:, None] * E + s[:, None] * N)
+    return np.concatenate(P)
+
+
+@pytest.mark.parametrize("r", [0.37, 0.5, 1e-3, 1.1])
+def test_near_boundary_is_the_exact_threshold(square_with_holes, r):
+    d = square_with_holes
+    rng = np.random.default_rng(1)
+    P = np.concatenate([_band_points(d, r, 3000, 2), rng.uniform(-1, 5, (3000, 2)),
+                        np.concatenate(d.loops),  # on the boundary: distance 0
+                        # r above the bottom edge's samples (x = 4j / ceil(16 / r)):
+                        # exactly r from it for r = 0.5, and then not near
+                        np.c_[4 * np.arange(40) / np.ceil(16 / r), np.full(40, r)]])
+    near = d.near_boundary(P, r)
+    np.testing.assert_array_equal(near, d.boundary_distance(P) < r)
+    # Both sides of the threshold are exercised, in the band where the samples decide least.
+    assert 0.1 < near[:6000].mean() < 0.9
+
+
+def test_near_boundary_on_a_cluttered_grid(monkeypatch):
+    from divroute import domain as domain_module
+    from divroute.maps.raster import grid_to_domain
+
+    rng = np.random.default_rng(3)
+    free = rng.random((40, 40)) > 0.2
+    d = grid_to_domain(free, cell=1.0, y_down=True)
+    assert len(d.holes) > 20
+    P = np.concatenate([_band_points(d, 0.3, 200, 4), rng.uniform(0, 40, (4000, 2))])
+    exact = d.boundary_distance(P)
+    for r in (0.05, 0.3, 1.7):
+        np.testing.assert_array_equal(d.near_boundary(P, r), exact < r)
+    # Past the sample budget, the exact query answers alone (same result).
+    monkeypatch.setattr(domain_module, "_NEAR_SAMPLES", 0)
+    np.testing.assert_array_equal(d.near_boundary(P, 0.3), exact < 0.3)
+
+
+def test_near_boundary_edge_cases(square_with_holes):
+    d = square_with_holes
+    assert d.near_boundary(np.empty((0, 2)), 1.0).shape == (0,)
+    assert not d.near_boundary([(0.0, 0.0), (0.5, 0.5)], 0.0).any()  # nothing is below 0
+    for bad in (-1.0, float("nan"), float("inf"), True, "1"):
+        with pytest.raises(ParameterError, match="distance must be"):
+            d.near_boundary([(0.5, 0.5)], bad)
+    with pytest.raises(ParameterError):
+        d.near_boundary([(np.nan, 0.5)], 1.0)
+
+
 @pytest.mark.parametrize(
     ("points", "tol", "exc"),
     [

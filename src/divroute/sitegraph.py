@@ -81,7 +81,7 @@ def farthest_point_sites(mesh, domain, m: int) -> NDArray[np.int64]:
     V = mesh.vertices
     cand = np.flatnonzero(~mesh.is_boundary)
     spacing = np.sqrt(domain.area / m)
-    far = domain.boundary_distance(V[cand]) >= 0.25 * spacing
+    far = ~domain.near_boundary(V[cand], 0.25 * spacing)
     if far.sum() >= m:
         cand = cand[far]
     if len(cand) < m:
