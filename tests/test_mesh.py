@@ -258,8 +258,12 @@ def _marks_for(loops, rng):
     out = []
     for i, P in enumerate(loops):
         cum = _ring_cumlength(P)
-        kind = i % 4
-        if kind == 0:
+        kind = i % 5
+        if kind == 4:  # many, as on a long outer ring: clusters, repeats, the ends
+            t = rng.uniform(-0.1, 1.1, 150) * cum[-1]
+            out.append(np.concatenate([t, t[:20], np.nextafter(t[20:40], np.inf),
+                                       [0.0, cum[-1], np.nextafter(cum[-1], 0)]]))
+        elif kind == 0:
             out.append(np.zeros(0))
         elif kind == 1:
             out.append(np.zeros(1))
@@ -269,6 +273,43 @@ def _marks_for(loops, rng):
         else:
             out.append(np.array([-0.25, 0.5, 0.5, 1.25]) * cum[-1])
     return out
+
+
+def test_min_angle_is_the_plain_one(rng):
+    """The compiled quality check equals the angle-by-angle numpy one: gallery meshes, with
+    and without excluded corners, a degenerate triangle (NaN), every corner excluded."""
+    from divroute.mesh import _min_angle, _min_angle_plain
+
+    for name in gallery.names():
+        m = triangulate(gallery.get(name), 3000)
+        V, F = m.vertices, m.triangles
+        W = V + rng.normal(0, 0.2 * np.sqrt(gallery.get(name).area / 3000), V.shape)
+        for P in (V, W):  # the mesh, and its vertices moved (smaller angles, other corners)
+            for sharp in (None, m.info["sharp_corners"], np.arange(0, len(V), 5),
+                          np.unique(F[F[:, 0] % 3 == 0])):
+                assert _min_angle(P, F, sharp) == _min_angle_plain(P, F, sharp)
+    V = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])  # the second has two equal vertices
+    assert np.isnan(_min_angle(V, F)) and np.isnan(_min_angle_plain(V, F))
+    assert _min_angle(V, F[:1], np.arange(3)) == _min_angle_plain(V, F[:1], np.arange(3)) \
+        == np.inf
+    assert _min_angle(V, F[:1]) == pytest.approx(45.0)
+
+
+def test_nearest_mark_is_the_minimum_over_all_marks(rng):
+    """The sorted-neighbour search gives the distances of the comparison with every mark."""
+    from divroute.mesh import _cyclic_diff, _nearest_mark
+
+    period = 7.3
+    for trial in range(30):
+        count = int(rng.integers(1, 300))
+        marks = np.mod(rng.uniform(-2, 10, count), period)
+        if trial % 3 == 0:  # clusters: repeats, neighbours an ulp apart, both ends
+            marks = np.concatenate([marks, marks[:5], np.nextafter(marks[:5], np.inf),
+                                    [0.0, period, np.nextafter(period, 0)]])
+        s = np.sort(np.concatenate([rng.uniform(0, period, 2000), marks[:10], [0.0]]))
+        full = np.min(np.abs(_cyclic_diff(s[:, None], marks[None, :], period)), axis=1)
+        np.testing.assert_array_equal(_nearest_mark(s, marks, period), full)
 
 
 def test_batched_resampling_is_the_plain_one_bit_for_bit(rng):

@@ -578,7 +578,7 @@ def _resample_loop(
     if len(marks):
         marks = np.mod(np.asarray(marks, dtype=np.float64), total)
         # Drop resampled points too close to a mark (not input corners) so no sliver appears.
-        near = np.min(np.abs(_cyclic_diff(s[:, None], marks[None, :], total)), axis=1)
+        near = _nearest_mark(s, marks, total)
         corner = np.isin(s, cum[:-1])
         s = s[(near > 0.3 * spacing) | corner]
         s = np.unique(np.concatenate([s, marks]))
@@ -643,9 +643,11 @@ def _resample_rings(P, starts, spacing, M, mstarts):
         if mstarts[r + 1] > mstarts[r]:
             marks = np.mod(M[mstarts[r]:mstarts[r + 1]], total)
             # the resampled points farther than 0.3 spacing from every mark, and corners
+            order = np.sort(marks)
+            at = np.searchsorted(order, s)
             near = np.full(len(s), np.inf)
-            for j in range(len(marks)):
-                d = np.mod(s - marks[j], total)
+            for o in range(-_MARK_WINDOW, _MARK_WINDOW):
+                d = np.mod(s - order[np.mod(at + o, len(order))], total)
                 d = np.abs(np.where(d > total / 2, d - total, d))
                 near = np.minimum(near, d)
             corners = cum[:-1]
@@ -684,6 +686,28 @@ def _resample_rings(P, starts, spacing, M, mstarts):
         Sc[k:k + c] = Ss[r]
         k += c
     return Qc, Sc, counts
+
+
+#: Marks on each side of a point, in sorted order, that :func:`_nearest_mark` compares.
+_MARK_WINDOW = 2
+
+
+def _nearest_mark(s, marks, period):
+    """The cyclic distance from each position s to its nearest mark (all in [0, period]):
+    ``min_j |_cyclic_diff(s, marks[j], period)|``, the same values.
+
+    Strategy: on a circle the nearest mark is a neighbour of s in sorted order; the two on
+    each side are compared (:data:`_MARK_WINDOW`; equal and nearly equal marks sit side by
+    side), each with the formula of the whole comparison, so that a loop with many marks
+    costs a few passes over s, not one per mark and not an (s, marks) array: 100 marks on
+    a maze's outer ring of 625,000 resampled points took 8 s and would take 0.5 GB."""
+    order = np.sort(marks)
+    at = np.searchsorted(order, s)
+    near = np.full(len(s), np.inf)
+    for o in range(-_MARK_WINDOW, _MARK_WINDOW):
+        near = np.minimum(near, np.abs(_cyclic_diff(s, order[np.mod(at + o, len(order))],
+                                                    period)))
+    return near
 
 
 def _cyclic_diff(a, b, period):
@@ -941,17 +965,66 @@ def _locality_order(k: int, F: NDArray[np.int64]) -> NDArray[np.int64]:
 
 
 def _min_angle(V, F, sharp=None) -> float:
-    """Smallest angle (degrees) of the triangles F, ignoring angles at the vertices ``sharp``."""
+    """Smallest angle (degrees) of the triangles F, ignoring angles at the vertices ``sharp``
+    (inf if that leaves none).
+
+    The cosines of :func:`_min_angle_plain` in one compiled pass (:func:`_max_cosine`, the
+    same operations in the same order), and one arccos of the largest: the same value, as
+    arccos decreases.  The mesher checks quality after every Triangle run; numpy took 1.1 s
+    for 2 million triangles, 1.5-2.3 s for 3 million (a maze's four runs: 6 s).  Without
+    numba, the plain function."""
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if not HAVE_NUMBA or not len(F):
+        return _min_angle_plain(V, F, sharp)
+    skip = np.zeros(len(V), dtype=np.bool_)
+    if sharp is not None and len(sharp):
+        skip[np.asarray(sharp, dtype=np.int64)] = True
+    top = _max_cosine(V, F, skip)
+    if np.isnan(top):
+        return float("nan")
+    return float(np.degrees(np.arccos(np.clip(top, -1, 1)))) if top > -np.inf else np.inf
+
+
+@njit
+def _max_cosine(V, F, skip):
+    """The largest cosine of a triangle's angle over the corners not at ``skip`` vertices
+    (-inf if none): :func:`_min_angle_plain`'s cosine, a.b / (|a| |b|)."""
+    top = -np.inf
+    for t in range(len(F)):
+        for i in range(3):
+            c = F[t, i]
+            if skip[c]:
+                continue
+            p = F[t, (i + 1) % 3]
+            q = F[t, (i + 2) % 3]
+            ax = V[p, 0] - V[c, 0]
+            ay = V[p, 1] - V[c, 1]
+            bx = V[q, 0] - V[c, 0]
+            by = V[q, 1] - V[c, 1]
+            d = math.sqrt(ax * ax + ay * ay) * math.sqrt(bx * bx + by * by)
+            cosv = (ax * bx + ay * by) / d if d > 0 else np.nan
+            if cosv != cosv:  # a degenerate triangle: NaN, as numpy's 0 / 0 and minimum
+                return cosv
+            if cosv > top:
+                top = cosv
+    return top
+
+
+def _min_angle_plain(V, F, sharp=None) -> float:
+    """:func:`_min_angle` angle by angle, the tests' reference."""
     P = np.asarray(V, dtype=np.float64)[np.asarray(F)]
     ang = np.empty(P.shape[:2])
     for i in range(3):
         a = P[:, (i + 1) % 3] - P[:, i]
         b = P[:, (i + 2) % 3] - P[:, i]
-        cosv = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        with np.errstate(invalid="ignore"):  # 0 / 0: a degenerate triangle gives NaN
+            cosv = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1)
+                                                 * np.linalg.norm(b, axis=1))
         ang[:, i] = np.degrees(np.arccos(np.clip(cosv, -1, 1)))
     if sharp is not None and len(sharp):
         ang = np.where(np.isin(np.asarray(F), sharp), np.inf, ang)
-    return float(ang.min())
+    return float(ang.min()) if ang.size else np.inf
 
 
 def _sharp_corners(Vin, Sin, min_angle):
