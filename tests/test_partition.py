@@ -91,6 +91,48 @@ def test_box_segment_membership_half_open():
     assert seg.tolist() == [0, 0, 1, 5]
 
 
+def _segment_queries(p, rng):
+    """Positions on every loop, in shuffled order: each segment's start (a tie), just
+    before it, 0, just below the loop's length, and random ones."""
+    loops, pos = [], []
+    for li in range(len(p.loop_lengths)):
+        starts = p.arclength[p.loop == li]
+        L = p.loop_lengths[li]
+        q = np.concatenate([starts, np.nextafter(starts, -np.inf).clip(0), [0.0, L * (1 - 1e-12)],
+                            rng.uniform(0, L, 5)])
+        loops.append(np.full(len(q), li))
+        pos.append(q)
+    loops, pos = np.concatenate(loops), np.concatenate(pos)
+    perm = rng.permutation(len(pos))
+    return loops[perm], pos[perm]
+
+
+def test_segments_of_is_segment_of_loop_by_loop(rng):
+    from divroute.maps.raster import grid_to_domain
+    from divroute.mesh import BoundaryLoops
+    from divroute.partition import cluster_partition
+
+    grid = rng.random((30, 30)) > 0.15
+    fl = BoundaryLoops(tuple(np.asarray(r) for r in grid_to_domain(grid).loops))
+    disk = triangulate(gallery.get("disk"), 1000).loops
+    office = triangulate(gallery.get("office"), 3000).loops
+    import dataclasses
+
+    e = make_partition(office, 40, "edges")
+    assert len(np.unique(e.loop)) > 2
+    # Starts past 0 (a position before the first start lies on the loop's last segment).
+    moved = dataclasses.replace(e, arclength=e.arclength + 0.3 * e.arc_lengths.min())
+    for p in (uniform_partition(disk, 7), e, moved,
+              cluster_partition(fl, 12), make_partition(fl, 3 * len(fl.loops), "uniform")):
+        loops, pos = _segment_queries(p, rng)
+        want = np.empty(len(pos), dtype=np.int64)
+        for li in np.unique(loops):
+            at = loops == li
+            want[at] = p.segment_of(li, pos[at])
+        np.testing.assert_array_equal(p.segments_of(loops, pos), want)
+    assert p.segments_of(np.zeros(0, np.int64), np.zeros(0)).shape == (0,)
+
+
 def test_bad_basis_and_width():
     dom = gallery.get("disk")
     m = triangulate(dom, 1000)

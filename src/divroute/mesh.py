@@ -874,12 +874,12 @@ def triangulate(
     # Input vertices keep their exact positions.
     is_input = bidx < nin
     arc[is_input] = arc_in[bidx[is_input]]
-    loop_vertices, loop_arcs = [], []
-    for li in range(len(loops.loops)):
-        sel = np.flatnonzero(loop == li)
-        order = np.argsort(arc[sel], kind="stable")
-        loop_vertices.append(bidx[sel][order])
-        loop_arcs.append(arc[sel][order])
+    # Each loop's vertices by arclength, ties in index order (a stable sort by loop, then
+    # arclength: one sort, where a scan per loop took 1-2 s for 12,000 loops).
+    order = np.lexsort((arc, loop))
+    cuts = np.cumsum(np.bincount(loop, minlength=len(loops.loops)))[:-1]
+    loop_vertices = np.split(bidx[order], cuts)
+    loop_arcs = np.split(arc[order], cuts)
     # Orient triangles counter-clockwise.
     P = V[F]
     d = (P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1]) - (P[:, 2, 0] - P[:, 0, 0]) * (

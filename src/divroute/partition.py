@@ -143,6 +143,34 @@ class Partition:
         pos = np.where(pos < 0, len(sel) - 1, pos)
         return sel[pos]
 
+    def segments_of(self, loops: NDArray[np.int64],
+                    arclength: NDArray[np.float64]) -> NDArray[np.int64]:
+        """:meth:`segment_of` of many positions on many loops at once: position i on loop
+        ``loops[i]``; the same indices.
+
+        Strategy: the segments' starts and the positions in one sort by (loop, arclength),
+        starts before positions on ties (side="right"); a position's segment is the last
+        start before it on its loop, or the loop's last segment before the first start.
+        One loop at a time cost a scan of every segment per loop: 1 s for 12,000 loops."""
+        loops = np.asarray(loops, dtype=np.int64)
+        arclength = np.asarray(arclength, dtype=np.float64)
+        n_loops = int(max(self.loop.max(initial=-1), loops.max(initial=-1))) + 1
+        order = np.lexsort((self.arclength, self.loop))  # each loop's segments, in order
+        count = np.bincount(self.loop, minlength=n_loops)
+        first = np.cumsum(count) - count
+        m, q = len(order), len(loops)
+        key_loop = np.concatenate([self.loop[order], loops])
+        key_arc = np.concatenate([self.arclength[order], arclength])
+        kind = np.r_[np.zeros(m, np.int8), np.ones(q, np.int8)]
+        merged = np.lexsort((kind, key_arc, key_loop))
+        starts_before = np.cumsum(kind[merged] == 0)
+        at = np.empty(q, dtype=np.int64)
+        is_q = kind[merged] == 1
+        at[merged[is_q] - m] = starts_before[is_q]
+        pos = at - first[loops] - 1
+        pos = np.where(pos < 0, count[loops] - 1, pos)
+        return order[first[loops] + pos]
+
 
 def _allocate(n: int, lengths: NDArray[np.float64]) -> NDArray[np.int64]:
     """Largest-remainder split of n segments over loops, at least one each."""
@@ -399,17 +427,20 @@ def basis_values(
     seglen = partition.arc_lengths
     mid = np.mod(partition.arclength + seglen / 2, partition.loop_lengths[partition.loop])
     rows, cols, vals = [], [], []
+    sizes = np.fromiter(map(len, loop_arclength), dtype=np.int64, count=len(loop_arclength))
+    all_seg = partition.segments_of(np.repeat(np.arange(len(sizes)), sizes),
+                                    np.concatenate(loop_arclength) if len(sizes) else [])
+    if basis == "box":
+        b = int(sizes.sum())
+        G = sp.csr_matrix((np.ones(b), (np.arange(b), all_seg)), shape=(b, n))
+        M = partition.merge()
+        return G if M is None else (G @ M).tocsr()
     offset = 0
     for li, s in enumerate(loop_arclength):
         nb = len(s)
         r = offset + np.arange(nb)
         offset += nb
-        seg = partition.segment_of(li, s)
-        if basis == "box":
-            rows.append(r)
-            cols.append(seg)
-            vals.append(np.ones(nb))
-            continue
+        seg = all_seg[r]
         sel = np.flatnonzero(partition.loop == li)
         L = partition.loop_lengths[li]
         # Strategy: dense (boundary vertices of this loop) x (segments of this loop) block.
