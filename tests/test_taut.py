@@ -825,3 +825,98 @@ def test_loops_triangle_cannot_take_are_refused_not_crashed(bad, match):
     hole = np.array([[1, 1], [1, 2], [2, 2], [2, 1]], float)
     with pytest.raises(InvalidDomainError, match=match):
         coarse_triangulation(BoundaryLoops((outer, hole)))
+
+
+# --------------------------------------------------------------------------- collinear ends
+
+def _grid_nav():
+    """The navmesh of a small grid map: integer vertices, so points at quarters of its edges
+    lie on them exactly (cell centres on diagonals, as scenario files give them)."""
+    from divroute.maps.raster import grid_to_domain
+
+    rng = np.random.default_rng(5)
+    free = rng.random((12, 16)) > 0.2
+    free[0, :] = free[-1, :] = True
+    dom = grid_to_domain(free, cell=1.0, y_down=True)
+    return coarse_triangulation(dom)
+
+
+def test_start_and_goal_on_one_portal_pull_straight():
+    """Both ends on one interior edge, the polyline out through either triangle and back:
+    the shortest homotopic path is the segment between them along the edge (it went out to
+    the edge's end and back: 4.24 instead of 0 for a route from a point to itself)."""
+    nav = _grid_nav()
+    V, F = nav.vertices, nav.triangles
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    edges, count = np.unique(E, axis=0, return_counts=True)
+    owners = {}
+    for t, tri in enumerate(F):
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            owners.setdefault(tuple(sorted((int(tri[a]), int(tri[b])))), []).append(t)
+    checked = 0
+    for a, b in edges[count == 2][::3]:
+        A, B = V[a], V[b]
+        for t in owners[(int(a), int(b))]:
+            c = V[F[t]].mean(axis=0)
+            for u, w in ((0.25, 0.75), (0.75, 0.25), (0.5, 0.5), (0.25, 0.5)):
+                s, g = A + u * (B - A), A + w * (B - A)
+                assert _cross_exact(A, B, s) and _cross_exact(A, B, g)
+                P = np.array([s, c, g])
+                for pull in (taut, taut_reference):
+                    T, info = pull(nav, P)
+                    assert info["length"] == pytest.approx(np.linalg.norm(g - s), abs=1e-12)
+                    np.testing.assert_array_equal(T[[0, -1]], [s, g])
+                checked += 1
+    assert checked > 200
+
+
+def _cross_exact(A, B, C):
+    return (B[0] - A[0]) * (C[1] - A[1]) - (C[0] - A[0]) * (B[1] - A[1]) == 0.0
+
+
+def test_funnel_tightens_onto_a_collinear_end_before_a_side_end():
+    """The apex, a portal end and the goal on one line, the goal short of the side's end:
+    the path is straight (it bent at the side's farther end)."""
+    V = np.array([[2.0, 0.0], [6.0, 6.0], [0.0, 4.0]])
+    # apex (start) at (0, 0); portal (left (0, 4), right (6, 6)), then the goal at (3, 3) on
+    # the segment from the start to the right end; and the mirror image.
+    for portals, goal in (([[2, 1]], (3.0, 3.0)), ([[1, 0]], (3.0, 3.0))):
+        for f in (funnel, funnel_reference):
+            ids = f(V, np.array(portals), (0.0, 0.0), goal)
+            assert ids.tolist() == [START, GOAL], (f.__name__, portals, ids)
+
+
+PLAIN_MAP = """type octile
+height 10
+width 20
+map
+@@@@@@@@@@@@@@@@@@@@
+@..................@
+@..GGGG....TTTT....@
+@..GGGG....TTTT....@
+@......SSSS........@
+@......SSSS..WWW...@
+@..OOO.......WWW...@
+@..OOO.............@
+@..................@
+@@@@@@@@@@@@@@@@@@@@
+"""
+
+
+def test_a_route_from_a_point_to_itself_has_length_zero(tmp_path):
+    """Cell centres of a Moving AI map, each routed to itself by every method that pulls
+    taut (the mesh walk's went out to an obstacle corner and back from (4.5, 4.5): 4.24)."""
+    from divroute.maps.movingai import read_movingai_map
+
+    path = tmp_path / "plain.map"
+    path.write_text(PLAIN_MAP)
+    planner = divroute.build(read_movingai_map(path), vertices=5000, coords=8)
+    planner.build_graph(40)
+    xs, ys = np.meshgrid(np.arange(1, 19) + 0.5, np.arange(1, 9) + 0.5)
+    centres = np.c_[xs.ravel(), ys.ravel()]
+    centres = centres[planner.domain.contains(centres)]
+    assert len(centres) > 80
+    for p in centres:
+        for method in ("mesh", "descent", "graph", "optimal", "astar"):
+            res = planner.route(p, p, method=method)
+            assert res.reached and res.length == 0.0, (method, p.tolist(), res.length)

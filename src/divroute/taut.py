@@ -170,9 +170,26 @@ def _cross(ax, ay, bx, by, cx, cy):
 
 
 @njit
+def _on_ray_before(ax, ay, bx, by, cx, cy):
+    """c lies on the segment from a to b: collinear exactly, and not beyond either end."""
+    if _cross(ax, ay, bx, by, cx, cy) != 0.0:
+        return False
+    d = (cx - ax) * (bx - ax) + (cy - ay) * (by - ay)
+    return 0.0 <= d <= (bx - ax) * (bx - ax) + (by - ay) * (by - ay)
+
+
+@njit
 def _funnel(V, left, right, sx, sy, gx, gy):
     """The funnel over portals (left[i], right[i]) from s to g: the ids of the path's
-    vertices (START, navmesh vertices, GOAL)."""
+    vertices (START, navmesh vertices, GOAL).
+
+    Collinear points (grid maps are full of them) follow one rule: a new end that lies
+    exactly on a side, between the apex and that side's end, tightens the funnel instead of
+    crossing it.  Crossing made the path bend at the farther end: with the start and the
+    goal on one portal (cell centres on a diagonal edge), the path went out to the portal's
+    end and back; with the apex and a portal end collinear with a side, it went past that
+    end.  The funnel then has both sides along one ray, and the next step bends at the
+    nearer end."""
     m = len(left)
     out = [np.int64(START)]
     ox = sx  # the last output point
@@ -214,7 +231,9 @@ def _funnel(V, left, right, sx, sy, gx, gy):
         # portal the funnel is flat, and that end is collinear with the other side).
         if not (nrx == rx and nry == ry) and _cross(ax, ay, rx, ry, nrx, nry) >= 0.0:
             if ((ax == rx and ay == ry) or (ax == lx and ay == ly)
-                    or _cross(ax, ay, lx, ly, nrx, nry) < 0.0):
+                    or _cross(ax, ay, lx, ly, nrx, nry) < 0.0
+                    or _on_ray_before(ax, ay, lx, ly, nrx, nry)
+                    or _on_ray_before(ax, ay, rx, ry, nrx, nry)):
                 rx = nrx
                 ry = nry
                 rid = nr
@@ -236,7 +255,9 @@ def _funnel(V, left, right, sx, sy, gx, gy):
         # The left side, the mirror image.
         if not (nlx == lx and nly == ly) and _cross(ax, ay, lx, ly, nlx, nly) <= 0.0:
             if ((ax == lx and ay == ly) or (ax == rx and ay == ry)
-                    or _cross(ax, ay, rx, ry, nlx, nly) > 0.0):
+                    or _cross(ax, ay, rx, ry, nlx, nly) > 0.0
+                    or _on_ray_before(ax, ay, rx, ry, nlx, nly)
+                    or _on_ray_before(ax, ay, lx, ly, nlx, nly)):
                 lx = nlx
                 ly = nly
                 lid = nl
@@ -601,6 +622,12 @@ def funnel_reference(V: ArrayLike, portals: ArrayLike, start: ArrayLike, goal: A
     def cross(a, b, c):
         return (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])
 
+    def on_ray_before(a, b, c):
+        if cross(a, b, c) != 0.0:
+            return False
+        d = (c[0] - a[0]) * (b[0] - a[0]) + (c[1] - a[1]) * (b[1] - a[1])
+        return 0.0 <= d <= (b[0] - a[0]) * (b[0] - a[0]) + (b[1] - a[1]) * (b[1] - a[1])
+
     out, last = [START], s
     apex, a = 0, s
     (lid, lp), li = (START, s), 0
@@ -609,7 +636,8 @@ def funnel_reference(V: ArrayLike, portals: ArrayLike, start: ArrayLike, goal: A
     while i < len(ends):
         (nl, nlp), (nr, nrp) = ends[i]
         if nrp != rp and cross(a, rp, nrp) >= 0.0:
-            if a == rp or a == lp or cross(a, lp, nrp) < 0.0:
+            if (a == rp or a == lp or cross(a, lp, nrp) < 0.0
+                    or on_ray_before(a, lp, nrp) or on_ray_before(a, rp, nrp)):
                 rid, rp, ri = nr, nrp, i
             else:
                 if lp != last:
@@ -620,7 +648,8 @@ def funnel_reference(V: ArrayLike, portals: ArrayLike, start: ArrayLike, goal: A
                 i = apex + 1
                 continue
         if nlp != lp and cross(a, lp, nlp) <= 0.0:
-            if a == lp or a == rp or cross(a, rp, nlp) > 0.0:
+            if (a == lp or a == rp or cross(a, rp, nlp) > 0.0
+                    or on_ray_before(a, rp, nlp) or on_ray_before(a, lp, nlp)):
                 lid, lp, li = nl, nlp, i
             else:
                 if rp != last:
