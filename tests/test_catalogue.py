@@ -151,8 +151,8 @@ BAD_DOMAINS = [
     ("two vertices", [(0, 0), (1, 0)], (), "fewer than 3 distinct vertices"),
     ("one vertex", [(0, 0)], (), "fewer than 3 distinct vertices"),
     ("no vertices", [], (), r"must be a \(n, 2\) array of numbers, got shape \(0,\)"),
-    ("repeated vertex", [(0, 0), (1, 0), (1, 0), (1, 1), (0, 1)], (),
-     r"vertex 2 \(1, 0\) repeats vertex 1"),
+    ("repeated vertex", [(0, 0), (1, 0), (1, 1e-13), (1, 1), (0, 1)], (),
+     r"vertex 2 \(1, 1e-13\) repeats vertex 1"),
     ("pinch: repeated non-adjacent vertex", [(0, 0), (2, 0), (1, 1), (2, 2), (0, 2), (1, 1)], (),
      "vertex 5 .* repeats vertex 2"),
     ("hole outside", SQUARE, [[(20, 20), (21, 20), (21, 21)]], "hole 0 lies outside the outer"),
@@ -226,7 +226,8 @@ BAD_GEOJSON = [
         {"type": "Feature", "geometry": {"type": "Point", "coordinates": [0, 0]}}]},
      r"no polygonal feature \(Point\)"),
     ("two parts, no component", {"type": "MultiPolygon", "coordinates": [
-        [[[0, 0], [1, 0], [1, 1]]], [[[5, 5], [6, 5], [6, 6]]]]}, "has 2 parts; pass component="),
+        [[[0, 0], [1, 0], [1, 1]]], [[[5, 5], [6, 5], [6, 6]]]]},
+     "makes 2 separate free areas; pass component="),
 ]
 
 
@@ -1032,12 +1033,16 @@ def test_cli_output_to_a_missing_directory_fails_before_any_work(files, maps, tm
 def test_cli_output_folder_that_is_a_file_fails_before_any_work(files, maps, tmp_path, capsys,
                                                                 monkeypatch, argv):
     import divroute.bench
+    import divroute.demo
     import divroute.planner
 
     def forbidden(*args, **kwargs):
         raise AssertionError("the command did work before checking its output")
 
+    # Every name the commands build through (demo imports build: patched there too, and
+    # imported before, or its first import in this process would keep the patched one).
     monkeypatch.setattr(divroute.planner, "build", forbidden)
+    monkeypatch.setattr(divroute.demo, "build", forbidden)
     monkeypatch.setattr(divroute.bench, "compare_domain", forbidden)
     code, _, err = run([*_fill(argv, files, maps, tmp_path), "--quiet"], capsys)
     assert_cli_error(code, err, 1, "it is a file, not a folder")

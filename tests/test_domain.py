@@ -52,6 +52,20 @@ def test_start_vertex_is_lexicographic_minimum():
     assert d.outer.tolist() == [[0.0, 1.0], [1.0, 0.0], [2.0, 1.0], [0.0, 3.0]]
 
 
+def test_exact_repeats_are_dropped_as_geos_accepts_them():
+    """Repeated vertices as exported files carry them: doubled, tripled, a doubled closing
+    vertex, in the outer ring and in holes; the domain is the one without them."""
+    plain = Domain(SQUARE, [HOLE_A])
+    rep = [SQUARE[0], SQUARE[1], SQUARE[1], SQUARE[1], SQUARE[2], SQUARE[3], SQUARE[0],
+           SQUARE[0]]
+    hole = [HOLE_A[0], HOLE_A[0], *HOLE_A[1:], HOLE_A[0]]
+    assert Domain(rep, [hole]) == plain
+    gj = {"type": "Polygon", "coordinates": [rep, hole]}
+    assert Domain.from_geojson(gj) == plain
+    many = [Domain(SQUARE, [hole] + [[(3.5, 0.5), (3.5, 0.5), (3.8, 0.5), (3.8, 0.8)]])]
+    assert len(many[0].holes) == 2 and len(many[0].holes[1]) == 3
+
+
 def test_closing_vertex_dropped():
     d = Domain([*SQUARE, SQUARE[0]])
     assert d.outer.shape == (4, 2)
@@ -125,7 +139,7 @@ def test_pickle_and_deepcopy(square_with_holes):
         ([(0, 0), (1, 1), (0, 0), (1, 1)], (), r"fewer than 3 distinct vertices \(4 given\)"),
         ([(0, 0), (1, 1), (2, 2), (3, 3)], (), r"zero area"),
         ([(0, 0), (1, 1e-14), (2, 0)], (), r"zero area"),
-        ([(0, 0), (2, 0), (2, 0), (2, 2)], (), r"vertex 2 \(2, 0\) repeats vertex 1"),
+        ([(0, 0), (2, 0), (2, 1e-14), (2, 2)], (), r"vertex 2 \(2, 1e-14\) repeats vertex 1"),
         ([(0, 0), (2, 0), (1, 1), (2, 0), (2, 2), (0, 2)], (), r"vertex 3 \(2, 0\) repeats"),
         ([(0, 0), (2, 2), (2, 0), (0, 2)], (), r"outer ring self-intersects at \(1, 1\)"),
         ([(0, 0), (2, 0), (2, 2), (1, 0), (0, 2)], (), r"self-intersects at \(1, 0\)"),
@@ -434,7 +448,7 @@ def test_feature_collection_with_several_polygons_needs_component():
     ]
     fc = {"type": "FeatureCollection", "features": feats}
     with pytest.raises(
-        InvalidDomainError, match="2 polygonal features has 2 parts; pass component="
+        InvalidDomainError, match="2 polygonal features makes 2 separate free areas; pass "
     ):
         Domain.from_geojson(fc)
     assert Domain.from_geojson(fc, component="largest").area == pytest.approx(3.0)
@@ -465,9 +479,68 @@ def test_from_geojson_invalid(obj, match):
         Domain.from_geojson(obj)
 
 
+def _fc(*polys):
+    return {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": None, "geometry": shapely.geometry.mapping(g)}
+        for g in polys]}
+
+
+def test_polygons_inside_others_are_obstacles(tmp_path):
+    """A room and one polygon per obstacle (the usual layout of a FeatureCollection): the
+    obstacles are cut out, by dict, text, WKT and file alike (files kept only the largest
+    polygon, so routes crossed the obstacles)."""
+    from divroute.maps import read_domain
+
+    room, box = shapely.box(0, 0, 10, 6), shapely.box(2, 2, 4, 4)
+    wall = shapely.box(0, 5, 3, 6)  # inside, along the wall: a notch
+    fc = _fc(room, box, wall)
+    path = tmp_path / "room.geojson"
+    path.write_text(json.dumps(fc))
+    mp = shapely.MultiPolygon([room, box, wall])  # invalid for GEOS, common in files
+    for d in (Domain.from_geojson(fc), Domain.from_geojson(json.dumps(fc)),
+              Domain.from_wkt(mp.wkt), Domain.from_shapely(mp), read_domain(path)):
+        assert d.area == pytest.approx(60 - 4 - 3)
+        assert len(d.holes) == 1
+        assert not d.contains((3.0, 3.0)) and d.contains((5.0, 3.0))
+        assert not d.contains((1.0, 5.5))
+    # Many obstacles, in any order, the room among them; a repeat of the room is dropped.
+    rng = np.random.default_rng(0)
+    cells = rng.choice(90 * 50, 300, replace=False)
+    boxes = [shapely.box(1 + 0.1 * (c % 90) * 1.0, 0.5 + 0.1 * (c // 90), 1.05 + 0.1 * (c % 90),
+                         0.55 + 0.1 * (c // 90)) for c in cells]
+    polys = boxes[:100] + [room] + boxes[100:] + [room]
+    d = Domain.from_geojson(_fc(*polys))
+    assert len(d.holes) == 300
+    assert d.area == pytest.approx(60 - 300 * 0.05 * 0.05)
+
+
+def test_polygons_side_by_side_are_joined_and_islands_are_separate():
+    left, right = shapely.box(0, 0, 6, 6), shapely.box(6, 0, 10, 6)
+    d = Domain.from_geojson(_fc(left, right))  # two rooms sharing a wall's edge
+    assert d.area == pytest.approx(60) and not d.holes
+    assert d.contains((6.0, 3.0))
+    # room > obstacle > island: the island is free again, apart from the room.
+    room, obstacle, island = shapely.box(0, 0, 10, 10), shapely.box(2, 2, 8, 8), \
+        shapely.box(4, 4, 6, 6)
+    fc = _fc(island, room, obstacle)
+    with pytest.raises(InvalidDomainError, match="makes 2 separate free areas"):
+        Domain.from_geojson(fc)
+    big = Domain.from_geojson(fc, component="largest")
+    assert big.area == pytest.approx(100 - 36) and len(big.holes) == 1
+    assert Domain.from_geojson(fc, component=(5, 5)).area == pytest.approx(4)
+
+
+def test_polygons_that_overlap_without_nesting_are_refused():
+    fc = _fc(shapely.box(0, 0, 6, 6), shapely.box(4, 0, 10, 6))
+    with pytest.raises(InvalidDomainError, match="polygons 0 and 1 overlap without one lying "
+                                                 "inside the other"):
+        Domain.from_geojson(fc, component="largest")
+
+
 def test_multipolygon_component_selection():
     mp = shapely.MultiPolygon([shapely.box(0, 0, 1, 1), shapely.box(2, 0, 5, 1)])
-    with pytest.raises(InvalidDomainError, match=r"MultiPolygon has 2 parts.*component='largest'"):
+    with pytest.raises(InvalidDomainError,
+                       match=r"MultiPolygon makes 2 separate.*component='largest'"):
         Domain.from_shapely(mp)
     assert Domain.from_shapely(mp, component="largest").bounds == (2.0, 0.0, 5.0, 1.0)
     assert Domain.from_shapely(mp, component=(0.5, 0.5)).bounds == (0.0, 0.0, 1.0, 1.0)

@@ -65,7 +65,27 @@ _NEAR_SAMPLES = 5_000_000
 _MAX_ABS = 1e150  # beyond this, squared lengths (areas) overflow float64
 _POLYGONAL = ("Polygon", "MultiPolygon")
 _WKT_TYPES = ("POLYGON", "MULTIPOLYGON", "POINT", "MULTIPOINT", "LINESTRING", "MULTILINESTRING",
-              "LINEARRING", "GEOMETRYCOLLECTION")  # fmt: skip
+              "LINEARRING", "GEOMETRYCOLLECTION", "CURVEPOLYGON", "MULTISURFACE",
+              "COMPOUNDCURVE", "CIRCULARSTRING", "MULTICURVE", "TRIANGLE", "TIN",
+              "POLYHEDRALSURFACE")  # fmt: skip
+#: WKT text: a type keyword, an optional dimension, then "(" or EMPTY (so that a file
+#: named "polygon.geojson" is a file name, not WKT).
+_WKT_RE = re.compile(r"\s*(?:SRID=\d+;\s*)?(?:" + "|".join(_WKT_TYPES) + r")\s*(?:ZM|Z|M)?\s*"
+                     r"(?:\(|EMPTY\b)", re.IGNORECASE)
+
+
+def is_geometry_text(text: str) -> bool:
+    """Whether a string is WKT or GeoJSON text rather than a name or path: WKT by
+    :data:`_WKT_RE`, GeoJSON when it starts with ``{`` or ``[``; but never the name of an
+    existing file (``polygon.geojson``, ``{map}.map``: files, as on the command line)."""
+    if not (_WKT_RE.match(text) or text.lstrip()[:1] in ("{", "[")):
+        return False
+    if "\n" in text or len(text) > 4096:
+        return True
+    try:
+        return not os.path.exists(text)
+    except (OSError, ValueError):  # a NUL byte, a name too long: not a file
+        return True
 _POINT_RE = re.compile(r"\[\s*([^\s\]]+)\s+([^\s\]]+)")  # "Self-intersection[x y]"
 
 
@@ -103,9 +123,21 @@ def _as_xy(obj: Any, what: str, item: str, exc: type[Exception]) -> NDArray[np.f
 
 
 def _as_ring(obj: Any, where: str) -> NDArray[np.float64]:
-    """One ring as a (n, 2) float64 array, its closing vertex (equal to the first) dropped."""
-    P = _as_xy(obj, where, "vertex", InvalidDomainError)
-    return P[:-1] if len(P) >= 2 and np.array_equal(P[-1], P[0]) else P
+    """One ring as a (n, 2) float64 array, each vertex exactly equal to the one before it
+    dropped: the closing vertex (equal to the first), and repeats as exported files carry
+    them (GEOS accepts them too).  A vertex merely near another is still refused."""
+    return _drop_repeats(_as_xy(obj, where, "vertex", InvalidDomainError))
+
+
+def _drop_repeats(P: NDArray[np.float64]) -> NDArray[np.float64]:
+    """P without the vertices exactly equal to the next one (cyclically: the closing vertex,
+    equal to the first, is the last one)."""
+    if len(P) < 2:
+        return P
+    repeat = np.all(P == np.roll(P, -1, axis=0), axis=1)
+    if repeat.all():
+        return P[:1]
+    return P[~repeat] if repeat.any() else P
 
 
 def _check_ring(P: NDArray[np.float64], where: str) -> float:
@@ -763,6 +795,13 @@ def _validated(outer: Any, holes: Any) -> _Loops:
         if k:
             _screened(rings[:k])
         _as_ring(outer if k == 0 else raw[k - 1], _ring_name(k))
+    # Exact repeats of a vertex, as `_as_ring` drops them (the closing vertex went above).
+    nxt = _layout(sizes)[2]
+    repeat = np.flatnonzero(np.all(P == P[nxt], axis=1))
+    if len(repeat):
+        ends = np.cumsum(sizes)
+        for k in np.unique(np.searchsorted(ends, repeat, side="right")).tolist():
+            rings[k] = _drop_repeats(rings[k])
     L = _screened(rings)
     if len(L.near[0]):
         _separated(L, rings)
@@ -782,7 +821,8 @@ class Domain:
     Parameters
     ----------
     outer : (p, 2) array_like of float
-        Outer ring, either orientation; a closing vertex equal to the first is dropped.
+        Outer ring, either orientation; a vertex exactly equal to the next (a closing
+        vertex, a repeat) is dropped.
     holes : iterable of (q, 2) array_like of float, optional
         The holes, either orientation.
     name : str, optional
@@ -1152,6 +1192,11 @@ class Domain:
                 geom = shapely.from_wkt(text)
         except shapely.errors.ShapelyError as err:
             raise InvalidDomainError(f"cannot parse WKT {text.strip()[:40]!r}: {err}") from None
+        except NotImplementedError:  # shapely has no class for curved types
+            kind = text.strip().split("(")[0].strip()[:40]
+            raise InvalidDomainError(
+                f"WKT type {kind!r} is not supported: curves must be made linear first "
+                "(for example ST_CurveToLine, or ogr2ogr -nlt CONVERT_TO_LINEAR)") from None
         return cls.from_shapely(geom, component=component, name=name)
 
     @classmethod
@@ -1290,11 +1335,6 @@ def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, wh
             point = np.empty(0)
         if isinstance(component, str) or point.shape != (2,) or not np.isfinite(point).all():
             raise ParameterError(f"component must be None, 'largest' or (x, y), got {component!r}")
-    if len(parts) > 1 and component is None:
-        raise InvalidDomainError(
-            f"{what} has {len(parts)} parts; pass component='largest' to take the part of "
-            "largest area, or component=(x, y) to take the part containing that point"
-        )
     domains = []
     for k, (outer, holes) in enumerate(parts):
         try:
@@ -1302,12 +1342,76 @@ def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, wh
         except InvalidDomainError as err:
             prefix = f"{what} part {k}: " if len(parts) > 1 else ""
             raise InvalidDomainError(f"{prefix}{err}") from None
+    if len(domains) > 1:
+        domains = _nested(domains, what, name)
+    if len(domains) > 1 and component is None:
+        raise InvalidDomainError(
+            f"{what} makes {len(domains)} separate free areas; pass component='largest' to "
+            "take the one of largest area, or component=(x, y) to take the one containing "
+            "that point"
+        )
     if point is None:
         return max(domains, key=lambda d: d.area)
     hits = [d for d in domains if shapely.intersects_xy(d._polygon, *point)]
     if not hits:
         raise InvalidDomainError(f"no part of the {what} contains the point {_fmt(point)}")
     return hits[0]
+
+
+def _nested(domains: list[Domain], what: str, name: str | None) -> list[Domain]:
+    """The free areas that several polygons make, nested by the even-odd rule: a polygon
+    inside another is an obstacle of it, one inside that obstacle free again (an island),
+    and so on; polygons whose interiors are disjoint are free space side by side, joined
+    where they share an edge.
+
+    This is how files with several polygons are drawn: a room and one polygon per obstacle
+    (a FeatureCollection), or several rooms.  A polygon that overlaps another without lying
+    inside it (or holding it) has no such reading and is refused, naming both; an exact
+    repeat of a polygon is dropped.  Returns the connected free areas, largest first.
+    """
+    polys = [d._polygon for d in domains]
+    tree = shapely.STRtree(polys)
+    a, b = tree.query(polys, predicate="intersects")
+    pair = a < b
+    a, b = a[pair], b[pair]
+    inner = shapely.relate_pattern(np.asarray(polys, dtype=object)[a],
+                                   np.asarray(polys, dtype=object)[b], "T********")
+    a, b = a[inner], b[inner]  # interiors meet
+    P = np.asarray(polys, dtype=object)
+    a_in_b = shapely.covered_by(P[a], P[b])
+    b_in_a = shapely.covered_by(P[b], P[a])
+    same = a_in_b & b_in_a
+    bad = ~a_in_b & ~b_in_a
+    if bad.any():
+        i, j = int(a[bad][0]), int(b[bad][0])
+        raise InvalidDomainError(
+            f"{what}: polygons {i} and {j} overlap without one lying inside the other; draw "
+            "each obstacle inside its free area (it is then cut out) and free areas side by "
+            "side (they are then joined)")
+    dropped = np.zeros(len(polys), dtype=bool)
+    dropped[b[same]] = True  # a repeat: the first copy stays
+    keep = ~dropped[a] & ~dropped[b] & ~same
+    depth = np.zeros(len(polys), dtype=np.int64)
+    np.add.at(depth, a[keep & a_in_b], 1)
+    np.add.at(depth, b[keep & b_in_a], 1)
+    alive = np.flatnonzero(~dropped)
+    free = None
+    for d in range(int(depth[alive].max()), -1, -1):  # D0 - (D1 - (D2 - ...))
+        layer = shapely.union_all(P[alive[depth[alive] == d]])
+        free = layer if free is None else shapely.difference(layer, free)
+    free = shapely.normalize(free)
+    parts = [free] if isinstance(free, shapely.Polygon) else list(getattr(free, "geoms", []))
+    parts = [g for g in parts if isinstance(g, shapely.Polygon) and not g.is_empty]
+    if not parts:
+        raise InvalidDomainError(f"{what}: the obstacles cover all of the free area")
+    out = []
+    for k, g in enumerate(sorted(parts, key=lambda g: -g.area)):
+        try:
+            out.append(Domain(shapely.get_coordinates(g.exterior),
+                              [shapely.get_coordinates(r) for r in g.interiors], name=name))
+        except InvalidDomainError as err:
+            raise InvalidDomainError(f"{what}, free area {k} after nesting: {err}") from None
+    return out
 
 
 def thread_copy(geometry: shapely.Geometry) -> shapely.Geometry:
@@ -1325,8 +1429,10 @@ def as_domain(obj: Any, *, component: Any = None, name: str | None = None) -> Do
     ----------
     obj : Domain, shapely geometry, GeoJSON dict, WKT or GeoJSON text, or file path
         A Domain is returned as-is (``name`` and ``component`` are then ignored). A string
-        starting with a WKT keyword (``POLYGON``, ``MULTIPOLYGON``, ...) is WKT, one starting
-        with ``{`` or ``[`` is GeoJSON text; any other string or ``os.PathLike`` is a path.
+        that starts like WKT (a type keyword such as ``POLYGON`` or ``MULTIPOLYGON``, then
+        ``(`` or ``EMPTY``) is WKT, one starting with ``{`` or ``[`` GeoJSON text, unless it
+        names an existing file; any other string or ``os.PathLike`` is a path
+        (:func:`is_geometry_text`).
     component, name
         As in `Domain.from_shapely`.
 
@@ -1346,10 +1452,9 @@ def as_domain(obj: Any, *, component: Any = None, name: str | None = None) -> Do
     if isinstance(obj, str):
         if not obj.strip():
             raise InvalidDomainError("cannot make a Domain from an empty string")
-        head = obj.lstrip()[:20].upper()
-        if head.startswith(_WKT_TYPES):
-            return Domain.from_wkt(obj, component=component, name=name)
-        if head.startswith(("{", "[")):
+        if is_geometry_text(obj):
+            if _WKT_RE.match(obj):
+                return Domain.from_wkt(obj, component=component, name=name)
             return Domain.from_geojson(obj, component=component, name=name)
     if isinstance(obj, (str, os.PathLike)):
         return Domain.from_file(obj, component=component, name=name)

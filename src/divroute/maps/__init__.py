@@ -125,7 +125,7 @@ def resolve_domain(domain, **map_options):
     import inspect
 
     from .. import gallery
-    from ..domain import _WKT_TYPES, as_domain
+    from ..domain import as_domain, is_geometry_text
 
     known = [n for n in inspect.signature(read_domain).parameters if n not in ("path", "name")]
     unknown = sorted(set(map_options) - set(known))
@@ -133,8 +133,8 @@ def resolve_domain(domain, **map_options):
         raise ParameterError(f"unknown map option {', '.join(map(repr, unknown))} (map "
                              f"options: {', '.join(known)})")
     options = {k: v for k, v in map_options.items() if v is not None}
-    is_name = (isinstance(domain, (str, Path)) and str(domain) != ""
-               and not str(domain).lstrip().upper().startswith((*_WKT_TYPES, "{", "[")))
+    is_name = (isinstance(domain, Path)
+               or (isinstance(domain, str) and domain != "" and not is_geometry_text(domain)))
     if is_name:
         if isinstance(domain, str) and domain in gallery.names():
             if options:
