@@ -9,9 +9,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import textwrap
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -604,12 +606,15 @@ def cmd_route(args) -> int:
 
 
 def _check_output_dir(path) -> None:
-    """Fail before the work, not after it, when the output's folder does not exist."""
-    parent = Path(path).parent
-    if str(parent) and not parent.is_dir():
-        raise ParameterError(f"cannot write {path}: directory {parent} does not exist")
-    if Path(path).is_dir():
-        raise ParameterError(f"cannot write {path}: it is a directory")
+    """Fail before the work, not after it, when the output cannot be written: its folder
+    does not exist, or it is a directory, a device or a pipe
+    (:func:`divroute.modelfile.output_target`)."""
+    from .modelfile import output_target
+
+    try:
+        output_target(path)
+    except ModelFileError as err:
+        raise ParameterError(str(err)) from None
 
 
 def _check_figure_path(path: str) -> None:
@@ -710,6 +715,7 @@ def cmd_scen(args) -> int:
     suffix = Path(map_path).suffix.lower()
     if suffix == ".npz":
         planner = load(map_path, prepare=False)
+        _check_model_fits(planner, map_path, scenarios)
     elif suffix == ".map":
         grid = read_movingai_grid(map_path, water=args.water)
         check_scenarios_fit(scenarios, grid)
@@ -728,6 +734,27 @@ def cmd_scen(args) -> int:
     text = json.dumps(report, indent=2) if args.json else scenarios_markdown(report)
     _emit(text, args.output)
     return 0
+
+
+def _check_model_fits(planner, path, scenarios) -> None:
+    """A model meets a scenario file only if it was made from a Moving AI map of the
+    scenarios' size (scenarios give map cells): the size it recorded when built from the
+    .map, or else its domain lying within that map's grid; otherwise every route would fail,
+    or go between the wrong points."""
+    size = planner.params.get("map_size")
+    for s in scenarios:
+        if size is not None and (s.width, s.height) != tuple(int(v) for v in size):
+            raise ParameterError(
+                f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x "
+                f"height), but {path} was built from a {size[0]}x{size[1]} map")
+        x0, y0, x1, y1 = planner.domain.bounds
+        tol = 1e-9 * max(s.width, s.height)
+        if size is None and not (x0 >= -tol and y0 >= -tol and x1 <= s.width + tol
+                                 and y1 <= s.height + tol):
+            raise ParameterError(
+                f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x "
+                f"height), but the domain of {path} spans x {x0:g}..{x1:g}, y {y0:g}..{y1:g}: "
+                "not a model of that map (run the .map itself: divroute scen MAP.map SCEN)")
 
 
 def cmd_bench(args) -> int:
@@ -840,11 +867,31 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line of the command's voice (not Python's file:line and source)."""
+    print(f"divroute: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        if not args.debug:
+            warnings.showwarning = _show_warning
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        # The reader went away (divroute inspect ... | head): stop quietly, as a pipeline
+        # expects, and keep Python from reporting the pipe again when it flushes at exit.
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141  # 128 + SIGPIPE, what a shell reports for a command killed by the pipe
     except UsageError as exc:
         print(f"divroute {args.command}: usage error: {exc}", file=sys.stderr)
         return 2

@@ -15,18 +15,33 @@ import numpy as np
 from .errors import ModelFileError
 
 
+def output_target(path: str | os.PathLike) -> Path:
+    """The file an output named ``path`` is written to: ``path``, or the file a symbolic
+    link there points to (the link stays).  Raises ModelFileError, naming the path, when its
+    folder does not exist, or when it exists and is not a regular file: a directory, a
+    device such as /dev/full or /dev/stdout, a pipe (a rename over it replaced the device
+    with a file)."""
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise ModelFileError(f"cannot write {path}: directory {directory} does not exist")
+    if target.is_dir():
+        raise ModelFileError(f"cannot write {path}: it is a directory")
+    if target.exists() and not target.is_file():
+        raise ModelFileError(f"cannot write {path}: it exists and is not a regular file (a "
+                             "device, pipe or socket); name a file")
+    return target
+
+
 def atomic_write(path: str | os.PathLike, write) -> Path:
     """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it into place.
 
     An interrupted or failing write leaves no partial file behind (and an existing file at
     ``path`` untouched).
     """
-    path = Path(path)
+    path = output_target(path)
     directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise ModelFileError(f"cannot write {path}: directory {directory} does not exist")
-    if path.is_dir():
-        raise ModelFileError(f"cannot write {path}: it is a directory")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would

@@ -229,7 +229,10 @@ def build(
         "backend": solver.backend,
     }
     if y_down:
+        from .maps.movingai import map_size
+
         params["y_down"] = True
+        params["map_size"] = list(map_size(domain))  # (width, height): scenarios must match
     planner = Planner(dom, mesh, part, Phi, params=params, timings=timings, divergence=div)
     # The harmonic and full baselines solve with this factor too: keep it (not saved).
     planner._engines.get("solver", lambda: solver)

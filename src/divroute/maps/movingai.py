@@ -209,6 +209,14 @@ def _free_table(water: str) -> NDArray[np.int8]:
     return table
 
 
+def map_size(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """``(width, height)`` of a Moving AI map, from its header (the file checked as
+    :func:`read_movingai_grid` checks the header)."""
+    p, lines = _read_lines(path, "map")
+    H, W, _ = _parse_header(p, lines)
+    return W, H
+
+
 def read_movingai_grid(path: str | os.PathLike[str], *, water: str = "blocked") -> MovingAIGrid:
     """Read a Moving AI ``.map`` file into a boolean grid.
 
@@ -256,6 +264,11 @@ def read_movingai_grid(path: str | os.PathLike[str], *, water: str = "blocked") 
             raise InvalidDomainError(
                 f"{p}:{lineno}: grid row {r} has {len(row)} characters, expected width {W}")
         grid.append(row)
+    after = lines[first + H].strip() if len(lines) > first + H else b""
+    if len(after) == W and (table[np.frombuffer(after, dtype=np.uint8)] >= 0).all():
+        warnings.warn(f"{p}:{first + H + 1}: a row of {W} map characters after the "
+                      f"{H} grid rows that height {H} gives; it and the lines after it are "
+                      "not read (is the height right?)", DivrouteWarning, stacklevel=2)
     # Made from the checked rows: a huge width in the header allocates nothing.
     terrain = np.frombuffer(b"".join(grid), dtype=np.uint8).reshape(H, W).copy()
     free = table[terrain]
@@ -469,6 +482,8 @@ def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
             warnings.warn(f"{p}:{i + 1}: text after the last scenario is not read ({rest} "
                           f"line{'s' if rest != 1 else ''})", DivrouteWarning, stacklevel=2)
             break
+    if not out:
+        raise InvalidDomainError(f"{p}: no scenarios after its version line")
     return out
 
 

@@ -1,0 +1,173 @@
+"""Files and outputs as users meet them (a QA sweep of circulating files found these):
+outputs that are not regular files, a closed pipe, warnings in the command's voice, quoted
+ROS flags, Moving AI headers that disagree with the grid, scenario files that do not fit
+the model."""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from divroute import cli
+from divroute.errors import DivrouteWarning, InvalidDomainError
+from divroute.maps.movingai import read_movingai_map, read_scenarios
+from divroute.maps.ros import read_ros_map
+
+PLAIN = """type octile
+height 6
+width 10
+map
+@@@@@@@@@@
+@........@
+@..@@....@
+@..@@....@
+@........@
+@@@@@@@@@@
+"""
+
+
+def run(args, capsys):
+    code = cli.main(args)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture
+def plain(tmp_path):
+    path = tmp_path / "plain.map"
+    path.write_text(PLAIN)
+    return path
+
+
+def _scen(path, rows, size=(10, 6)):
+    lines = ["version 1"] + [f"0\tplain.map\t{size[0]}\t{size[1]}\t{a}\t{b}\t{c}\t{d}\t5.0"
+                             for a, b, c, d in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+# ---- outputs ------------------------------------------------------------------------------
+
+def test_an_output_that_is_a_pipe_is_refused_before_any_work(plain, tmp_path, capsys):
+    fifo = tmp_path / "model.npz"
+    os.mkfifo(fifo)
+    code, _, err = run(["build", str(plain), "--vertices", "2000", "-o", str(fifo),
+                        "--quiet"], capsys)
+    assert code == 1
+    assert "is not a regular file" in err and str(fifo) in err
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)  # still the pipe, not replaced by a file
+
+
+def test_an_output_through_a_link_writes_the_target_and_keeps_the_link(plain, tmp_path,
+                                                                       capsys):
+    target = tmp_path / "models" / "m.npz"
+    target.parent.mkdir()
+    target.write_bytes(b"old")
+    link = tmp_path / "latest.npz"
+    link.symlink_to(target)
+    code, _, _ = run(["build", str(plain), "--vertices", "2000", "-o", str(link), "--quiet"],
+                     capsys)
+    assert code == 0
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert target.read_bytes()[:2] == b"PK"  # the model, in the link's target
+    assert not list(target.parent.glob(".*.part"))
+
+
+def test_a_closed_pipe_ends_the_command_quietly(plain, tmp_path):
+    model = tmp_path / "m.npz"
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    proc = subprocess.Popen([sys.executable, "-m", "divroute.cli", "inspect", str(model)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line (| head -0)
+    with proc.stderr:
+        err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert "Broken pipe" not in err and "Traceback" not in err
+
+
+# ---- warnings -----------------------------------------------------------------------------
+
+def test_warnings_speak_as_the_command(plain, tmp_path):
+    scen = _scen(tmp_path / "plain.map.scen", [(1, 1, 8, 4)])
+    scen.write_text(scen.read_text() + "\nCite: Sturtevant, 2012.\n")
+    r = subprocess.run([sys.executable, "-m", "divroute.cli", "scen", str(plain), str(scen),
+                        "--quiet", "--vertices", "2000"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "divroute: warning: " in r.stderr and "text after the last scenario" in r.stderr
+    assert "warnings.warn" not in r.stderr and ".py:" not in r.stderr
+
+
+# ---- ROS ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("value", "negated"), [("0", False), ("1", True), (" 1 ", True),
+                                                ("true", True), ("False", False)])
+def test_a_quoted_negate_reads_as_map_server_reads_it(tmp_path, value, negated):
+    A = np.full((20, 20), 254, dtype=np.uint8)
+    A[:2], A[-2:], A[:, :2], A[:, -2:] = 0, 0, 0, 0
+    (tmp_path / "m.pgm").write_bytes(b"P5\n20 20\n255\n" + A.tobytes())
+    meta = {"image": "m.pgm", "resolution": 0.1, "origin": [0.0, 0.0, 0.0],
+            "occupied_thresh": 0.65, "free_thresh": 0.196, "negate": value}
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(meta))
+    if negated:  # white is occupied: only the (black) walls are free, in pieces
+        with pytest.raises(InvalidDomainError):
+            read_ros_map(tmp_path / "m.yaml", simplify=0.0, min_hole_area=0.0,
+                         component=(0.5, 0.5))
+    else:
+        dom = read_ros_map(tmp_path / "m.yaml", simplify=0.0, min_hole_area=0.0)
+        assert dom.area == pytest.approx((1.6) ** 2)
+    meta["negate"] = "2"
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(InvalidDomainError, match="negate must be 0, 1, false or true"):
+        read_ros_map(tmp_path / "m.yaml")
+
+
+# ---- Moving AI ----------------------------------------------------------------------------
+
+def test_a_height_short_of_the_grid_rows_is_told(tmp_path):
+    path = tmp_path / "short.map"
+    path.write_text(PLAIN.replace("height 6", "height 4"))
+    with pytest.warns(DivrouteWarning, match=r"short.map:9: a row of 10 map characters after "
+                                             r"the 4 grid rows.*is the height right"):
+        dom = read_movingai_map(path)
+    assert dom.area == pytest.approx(8 + 6 + 6)  # the 4 rows the header gives
+    notes = tmp_path / "notes.map"
+    notes.write_text(PLAIN + "converted by hand\n")
+    read_movingai_map(notes)  # prose after the grid: read without a word (pytest: no warning)
+
+
+def test_a_scenario_file_with_no_scenarios_says_so(tmp_path):
+    path = tmp_path / "empty.scen"
+    path.write_text("version 1\n\n")
+    with pytest.raises(InvalidDomainError, match="no scenarios after its version line"):
+        read_scenarios(path)
+
+
+def test_a_model_must_fit_the_scenarios(plain, tmp_path, capsys):
+    model = tmp_path / "plain.npz"
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    good = _scen(tmp_path / "good.scen", [(1, 1, 8, 4), (5, 1, 1, 4)])
+    code, out, _ = run(["scen", str(model), str(good), "--quiet", "--json"], capsys)
+    assert code == 0 and '"failures": []' in out
+    wrong = _scen(tmp_path / "wrong.scen", [(1, 1, 8, 4)], size=(12, 6))
+    code, _, err = run(["scen", str(model), str(wrong), "--quiet"], capsys)
+    assert code == 1
+    assert "line 2 is for a 12x6 map" in err and "built from a 10x6 map" in err
+    # A metric map (a ROS map's origin is often negative) is not a model of the grid.
+    poly = tmp_path / "room.wkt"
+    poly.write_text("POLYGON ((-2 -1, 8 -1, 8 5, -2 5, -2 -1))")
+    other = tmp_path / "room.npz"
+    assert cli.main(["build", str(poly), "--vertices", "2000", "-o", str(other),
+                     "--quiet"]) == 0
+    code, _, err = run(["scen", str(other), str(good), "--quiet"], capsys)
+    assert code == 1 and "spans x -2..8, y -1..5: not a model of that map" in err
+    assert Path(model).exists()
