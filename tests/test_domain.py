@@ -52,6 +52,17 @@ def test_start_vertex_is_lexicographic_minimum():
     assert d.outer.tolist() == [[0.0, 1.0], [1.0, 0.0], [2.0, 1.0], [0.0, 3.0]]
 
 
+def test_rings_in_the_wrong_order_are_named():
+    """A hole listed before the outer ring (GeoJSON's first ring is the exterior)."""
+    gj = {"type": "Polygon", "coordinates": [[[2, 2], [4, 2], [4, 4], [2, 4], [2, 2]],
+                                             [[0, 0], [10, 0], [10, 10], [0, 10], [0, 0]]]}
+    with pytest.raises(InvalidDomainError, match="hole 0 contains the outer ring: the outer "
+                                                 "ring comes first"):
+        Domain.from_geojson(gj)
+    with pytest.raises(InvalidDomainError, match="hole 1 lies outside the outer ring"):
+        Domain(SQUARE, [HOLE_A, [(5, 5), (6, 5), (6, 6)]])
+
+
 def test_exact_repeats_are_dropped_as_geos_accepts_them():
     """Repeated vertices as exported files carry them: doubled, tripled, a doubled closing
     vertex, in the outer ring and in holes; the domain is the one without them."""

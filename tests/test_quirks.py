@@ -171,3 +171,25 @@ def test_a_model_must_fit_the_scenarios(plain, tmp_path, capsys):
     code, _, err = run(["scen", str(other), str(good), "--quiet"], capsys)
     assert code == 1 and "spans x -2..8, y -1..5: not a model of that map" in err
     assert Path(model).exists()
+
+
+# ---- the command itself -------------------------------------------------------------------
+
+def test_python_m_divroute_is_the_command():
+    r = subprocess.run([sys.executable, "-m", "divroute", "--version"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.startswith("divroute ")
+
+
+def test_a_ctrl_c_while_the_command_loads_ends_without_a_traceback():
+    code = ("import sys, types\n"
+            "class Slow(types.ModuleType):\n"
+            "    def __getattr__(self, name):\n"
+            "        raise KeyboardInterrupt\n"
+            "sys.modules['divroute.cli'] = Slow('divroute.cli')\n"
+            "from divroute._console import main\n"
+            "sys.exit(main())\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 130
+    assert r.stderr.strip() == "divroute: interrupted"

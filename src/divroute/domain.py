@@ -735,9 +735,15 @@ def _contained(L: _Loops, rings: list[Any]) -> None:
     first = L.P[L.start[1:]]
     outside = ~shapely.contains_xy(O, first[:, 0], first[:, 1])
     if outside.any():
-        k = int(L.origin[1 + int(np.flatnonzero(outside)[0])])
+        li = 1 + int(np.flatnonzero(outside)[0])
+        k = int(L.origin[li])
         if k == 0:  # a pocket of the outer ring outside it: the ring crosses itself
             raise _ring_error(rings[0], 0)
+        hole = shapely.Polygon(L.P[L.start[li]:L.start[li] + L.sizes[li]])
+        if shapely.contains_xy(hole, *L.P[0]):  # the rings in the wrong order
+            raise InvalidDomainError(
+                f"hole {k - 1} contains the outer ring: the outer ring comes first (in "
+                "GeoJSON and WKT, a polygon's first ring is its exterior)")
         raise InvalidDomainError(f"hole {k - 1} lies outside the outer ring")
     a, b = L.overlap  # only holes whose boxes overlap can nest
     if not len(a):
