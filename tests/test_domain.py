@@ -52,6 +52,15 @@ def test_start_vertex_is_lexicographic_minimum():
     assert d.outer.tolist() == [[0.0, 1.0], [1.0, 0.0], [2.0, 1.0], [0.0, 3.0]]
 
 
+def test_geojson_positions_of_mixed_dimension_lose_their_altitude():
+    gj = {"type": "Polygon", "coordinates": [[[0, 0, 1], [4, 0], [4, 4, 2.5], [0, 4], [0, 0]],
+                                             [[1, 1], [2, 1, 7], [2, 2], [1, 2]]]}
+    d = Domain.from_geojson(gj)
+    assert d == Domain(SQUARE, [HOLE_A])
+    with pytest.raises(InvalidDomainError, match="not a .n, 2. array of numbers"):
+        Domain.from_geojson({"type": "Polygon", "coordinates": [[[0, 0], [4], [4, 4]]]})
+
+
 def test_rings_in_the_wrong_order_are_named():
     """A hole listed before the outer ring (GeoJSON's first ring is the exterior)."""
     gj = {"type": "Polygon", "coordinates": [[[2, 2], [4, 2], [4, 4], [2, 4], [2, 2]],

@@ -1324,9 +1324,14 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
 
 
 def _drop_altitude(ring: Any) -> Any:
+    """A GeoJSON ring's positions without their altitude (and any further values): RFC 7946
+    allows them, and exported files mix [x, y] and [x, y, z] in one ring."""
     try:
         A = np.asarray(ring, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
+        if isinstance(ring, (list, tuple)) and all(
+                isinstance(p, (list, tuple)) and len(p) >= 2 for p in ring):
+            return [p[:2] for p in ring]  # positions of mixed lengths
         return ring  # Domain reports the bad shape (or the int beyond float range)
     return A[:, :2] if A.ndim == 2 and A.shape[1] > 2 else ring
 
