@@ -750,3 +750,12 @@ def test_scaled_copy_is_a_valid_hole(data, shrink):
     assert d.n_holes == 1 and signed_area(d.holes[0] - d.holes[0].min(axis=0)) < 0
     assert d.area == pytest.approx(shapely.Polygon(P).area * (1 - shrink**2), rel=1e-9)
     assert not d.contains(centre)
+
+
+def test_near_boundary_with_a_vanishing_distance_takes_the_exact_query(square_with_holes):
+    """Distances so small that the samples' count overflows: the exact query, no numpy
+    error."""
+    d = square_with_holes
+    P = [(0.5, 0.5), (0.0, 2.0), (1.0, 1.5)]
+    for r in (3e-19, 1e-300, 5e-324):
+        np.testing.assert_array_equal(d.near_boundary(P, r), d.boundary_distance(P) < r)

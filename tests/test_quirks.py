@@ -72,9 +72,8 @@ def test_an_output_through_a_link_writes_the_target_and_keeps_the_link(plain, tm
     target.write_bytes(b"old")
     link = tmp_path / "latest.npz"
     link.symlink_to(target)
-    code, _, _ = run(["build", str(plain), "--vertices", "2000", "-o", str(link), "--quiet"],
-                     capsys)
-    assert code == 0
+    code, out, _ = run(["build", str(plain), "--vertices", "2000", "-o", str(link)], capsys)
+    assert code == 0 and f"wrote {link}:" in out  # the name the user gave
     assert link.is_symlink() and os.readlink(link) == str(target)
     assert target.read_bytes()[:2] == b"PK"  # the model, in the link's target
     assert not list(target.parent.glob(".*.part"))
@@ -84,8 +83,9 @@ def test_a_closed_pipe_ends_the_command_quietly(plain, tmp_path):
     model = tmp_path / "m.npz"
     assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
                      "--quiet"]) == 0
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # as users run it
     proc = subprocess.Popen([sys.executable, "-m", "divroute.cli", "inspect", str(model)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     proc.stdout.close()  # the reader is gone before the first line (| head -0)
     with proc.stderr:
         err = proc.stderr.read().decode()
@@ -144,11 +144,12 @@ def test_a_height_short_of_the_grid_rows_is_told(tmp_path):
     read_movingai_map(notes)  # prose after the grid: read without a word (pytest: no warning)
 
 
-def test_a_scenario_file_with_no_scenarios_says_so(tmp_path):
+def test_a_scenario_file_with_no_scenarios_says_so(plain, tmp_path, capsys):
     path = tmp_path / "empty.scen"
     path.write_text("version 1\n\n")
-    with pytest.raises(InvalidDomainError, match="no scenarios after its version line"):
-        read_scenarios(path)
+    assert read_scenarios(path) == []  # a batch skips such a map
+    code, _, err = run(["scen", str(plain), str(path), "--quiet"], capsys)
+    assert code == 1 and "empty.scen: no scenarios after its version line" in err
 
 
 def test_a_model_must_fit_the_scenarios(plain, tmp_path, capsys):

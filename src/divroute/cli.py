@@ -712,6 +712,8 @@ def cmd_scen(args) -> int:
     if args.output is not None:
         _check_output_dir(args.output)
     scenarios = read_scenarios(scen_path)
+    if not scenarios:  # (a batch skips such a map; one pair has nothing else to do)
+        raise ParameterError(f"{scen_path}: no scenarios after its version line")
     suffix = Path(map_path).suffix.lower()
     if suffix == ".npz":
         planner = load(map_path, prepare=False)
@@ -883,7 +885,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args) -> int:
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a pipe's buffer goes out here, inside the handler, not at exit
+        return code
     except BrokenPipeError:
         # The reader went away (divroute inspect ... | head): stop quietly, as a pipeline
         # expects, and keep Python from reporting the pipe again when it flushes at exit.

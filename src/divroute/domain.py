@@ -70,7 +70,7 @@ _WKT_TYPES = ("POLYGON", "MULTIPOLYGON", "POINT", "MULTIPOINT", "LINESTRING", "M
               "POLYHEDRALSURFACE")  # fmt: skip
 #: WKT text: a type keyword, an optional dimension, then "(" or EMPTY (so that a file
 #: named "polygon.geojson" is a file name, not WKT).
-_WKT_RE = re.compile(r"\s*(?:SRID=\d+;\s*)?(?:" + "|".join(_WKT_TYPES) + r")\s*(?:ZM|Z|M)?\s*"
+_WKT_RE = re.compile(r"\s*(?:" + "|".join(_WKT_TYPES) + r")\s*(?:ZM|Z|M)?\s*"
                      r"(?:\(|EMPTY\b)", re.IGNORECASE)
 
 
@@ -1047,10 +1047,12 @@ class Domain:
         sizes = np.fromiter(map(len, self.loops), dtype=np.intp, count=len(self.loops))
         B = A[_layout(sizes)[2]]
         h = distance / 4
-        count = np.ceil(np.linalg.norm(B - A, axis=1) / h).astype(np.int64)
-        total = int(count.sum())
-        if total > _NEAR_SAMPLES:  # a tiny distance on a long boundary: the exact query
+        with np.errstate(all="ignore"):  # a tiny distance: inf samples, the exact query
+            fcount = np.ceil(np.linalg.norm(B - A, axis=1) / h)
+        if not float(fcount.sum()) <= _NEAR_SAMPLES:  # a long boundary for the distance
             return self.boundary_distance(P) < distance
+        count = fcount.astype(np.int64)
+        total = int(count.sum())
         seg = np.repeat(np.arange(len(A)), count)
         t = (np.arange(total) - np.repeat(np.cumsum(count) - count, count)) / count[seg]
         S = np.concatenate([A, A[seg] + t[:, None] * (B - A)[seg]])
@@ -1135,16 +1137,18 @@ class Domain:
         ----------
         geom : shapely.Polygon or shapely.MultiPolygon
         component : None, "largest" or (x, y), optional
-            Which part of a multi-part geometry to take (required when there are several):
-            the one of largest area, or the one that covers the point. Every part is
-            validated.
+            Several parts nest first (:func:`_nested`: a part inside another is an obstacle
+            of it, parts side by side are joined); where that leaves several separate free
+            areas, which to take (required then): the one of largest area, or the one that
+            covers the point. Every part is validated.
         name : str, optional
 
         Raises
         ------
         InvalidDomainError
-            Another geometry type (named), an empty geometry, several parts without
-            ``component``, a point in no part, or an invalid part (numbered).
+            Another geometry type (named), an empty geometry, parts that overlap without
+            nesting, several separate free areas without ``component``, a point in none,
+            or an invalid part (numbered).
         ParameterError
             A ``component`` that is neither None, "largest" nor a finite point.
         """
@@ -1166,8 +1170,8 @@ class Domain:
         """Domain from a GeoJSON dict or JSON text.
 
         A Polygon or MultiPolygon geometry, a Feature holding one, or a FeatureCollection
-        with exactly one polygonal feature (or several, with ``component`` as in
-        `from_shapely`). Altitudes are dropped. Without ``name``, a Feature's string
+        of polygonal features (several nest, with ``component`` as in `from_shapely`).
+        Altitudes are dropped. Without ``name``, a Feature's string
         ``properties["name"]`` is used. Raises InvalidDomainError for invalid JSON, another
         type (named in the message), missing members or an invalid polygon.
         """
@@ -1337,7 +1341,8 @@ def _drop_altitude(ring: Any) -> Any:
 
 
 def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, what: str) -> Domain:
-    """Build the chosen part: the only one, the largest, or the one covering a point."""
+    """Build the chosen free area: the parts nested (:func:`_nested`), then the only area
+    left, the largest, or the one covering a point."""
     point = None
     if component is not None and not (isinstance(component, str) and component == "largest"):
         try:

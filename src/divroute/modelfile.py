@@ -35,12 +35,15 @@ def output_target(path: str | os.PathLike) -> Path:
 
 
 def atomic_write(path: str | os.PathLike, write) -> Path:
-    """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it into place.
+    """Call ``write(fileobj)`` on a temporary file beside ``path`` (beside the file a link
+    at ``path`` points to: that file is replaced, the link stays), then rename it into
+    place; returns ``path`` as given.
 
     An interrupted or failing write leaves no partial file behind (and an existing file at
     ``path`` untouched).
     """
-    path = output_target(path)
+    given = Path(path)
+    path = output_target(given)
     directory = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
     try:
@@ -56,7 +59,7 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
         except OSError:
             pass
         raise
-    return path
+    return given
 
 
 #: Every archive member carries this timestamp, so equal content gives equal bytes.

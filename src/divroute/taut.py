@@ -188,8 +188,8 @@ def _funnel(V, left, right, sx, sy, gx, gy):
     crossing it.  Crossing made the path bend at the farther end: with the start and the
     goal on one portal (cell centres on a diagonal edge), the path went out to the portal's
     end and back; with the apex and a portal end collinear with a side, it went past that
-    end.  The funnel then has both sides along one ray, and the next step bends at the
-    nearer end."""
+    end.  The funnel then has both sides along one ray, and a later crossing bends at the
+    end on the inside of the turn, as any other."""
     m = len(left)
     out = [np.int64(START)]
     ox = sx  # the last output point

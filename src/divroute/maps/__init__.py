@@ -146,7 +146,8 @@ def resolve_domain(domain, **map_options):
             raise ParameterError(
                 f"domain {str(domain)!r} is neither a gallery domain "
                 f"({', '.join(gallery.names())}) nor an existing file")
-        # Multi-part polygons: the largest part (or the one holding a free point).
+        # Multi-part polygons: nested, then the largest free area (or the one holding a
+        # free point).
         return read_domain(domain, **options)
     if options:
         raise ParameterError(f"{', '.join(sorted(options))} apply only to map files")

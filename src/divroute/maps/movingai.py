@@ -264,11 +264,6 @@ def read_movingai_grid(path: str | os.PathLike[str], *, water: str = "blocked") 
             raise InvalidDomainError(
                 f"{p}:{lineno}: grid row {r} has {len(row)} characters, expected width {W}")
         grid.append(row)
-    after = lines[first + H].strip() if len(lines) > first + H else b""
-    if len(after) == W and (table[np.frombuffer(after, dtype=np.uint8)] >= 0).all():
-        warnings.warn(f"{p}:{first + H + 1}: a row of {W} map characters after the "
-                      f"{H} grid rows that height {H} gives; it and the lines after it are "
-                      "not read (is the height right?)", DivrouteWarning, stacklevel=2)
     # Made from the checked rows: a huge width in the header allocates nothing.
     terrain = np.frombuffer(b"".join(grid), dtype=np.uint8).reshape(H, W).copy()
     free = table[terrain]
@@ -279,6 +274,13 @@ def read_movingai_grid(path: str | os.PathLike[str], *, water: str = "blocked") 
         raise InvalidDomainError(
             f"{p}:{first + r + 1}: unknown terrain {letter} at column {c} of grid row {r} "
             f"(expected one of {FREE_TERRAIN + BLOCKED_TERRAIN + WATER!r})")
+    # A row of the grid's width in map letters right after it: the height is likely short
+    # (prose after the grid, which real files carry, is not such a row; nor is one letter).
+    after = lines[first + H].strip() if len(lines) > first + H else b""
+    if W >= 3 and len(after) == W and (table[np.frombuffer(after, dtype=np.uint8)] >= 0).all():
+        warnings.warn(f"{p}:{first + H + 1}: a row of {W} map characters after the "
+                      f"{H} grid rows that height {H} gives; it and the lines after it are "
+                      "not read (is the height right?)", DivrouteWarning, stacklevel=2)
     free = free.astype(bool)
     free.flags.writeable = False
     terrain.flags.writeable = False
@@ -482,8 +484,6 @@ def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
             warnings.warn(f"{p}:{i + 1}: text after the last scenario is not read ({rest} "
                           f"line{'s' if rest != 1 else ''})", DivrouteWarning, stacklevel=2)
             break
-    if not out:
-        raise InvalidDomainError(f"{p}: no scenarios after its version line")
     return out
 
 

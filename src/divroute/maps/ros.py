@@ -470,7 +470,8 @@ def _negate(meta: dict[str, Any], src: Path) -> bool:
         return value
     if isinstance(value, int) and value in (0, 1):
         return bool(value)
-    # Quoted ("0"): map_server reads the scalar as an int all the same (yaml-cpp as<int>).
+    # Quoted ("0"): map_server reads the scalar as an int all the same (yaml-cpp as<int>);
+    # quoted "true" / "false", which it refuses, are read as the unquoted ones here.
     if isinstance(value, str) and value.strip().lower() in ("0", "1", "false", "true"):
         return value.strip().lower() in ("1", "true")
     raise InvalidDomainError(f"{src}: negate must be 0, 1, false or true, got {value!r}")
