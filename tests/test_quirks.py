@@ -194,3 +194,89 @@ def test_a_ctrl_c_while_the_command_loads_ends_without_a_traceback():
                        timeout=120)
     assert r.returncode == 130
     assert r.stderr.strip() == "divroute: interrupted"
+
+
+# ---- the Python API, used as engineers use it (a second sweep) -----------------------------
+
+@pytest.fixture(scope="module")
+def disk():
+    import divroute
+
+    return divroute.build("disk", vertices=2000, coords=8, sites=30)
+
+
+def test_distance_reads_integer_points_as_points(disk):
+    """(3, 4) is a point, as route and distance_field read it (it was vertices 3 and 4)."""
+    p = disk
+    y = (0.1, 0.1)
+    for pts in ((0, 0), [(0, 0)], np.array([[0, 0]])):
+        np.testing.assert_array_equal(p.distance(y, pts), p.distance(y, [(0.0, 0.0)]))
+    field = p.distance_field(y, exact=True)
+    np.testing.assert_array_equal(p.distance(y, np.array([5, 100, 200])), field[[5, 100, 200]])
+    np.testing.assert_array_equal(p.distance(y, np.array([[5], [100]])), field[[5, 100]])
+
+
+def test_a_tiny_max_segment_length_is_refused_before_any_allocation():
+    import divroute
+    from divroute.errors import ParameterError
+
+    for length in (1e-9, 1e-5):
+        with pytest.raises(ParameterError, match=r"would split the boundary .* into about "
+                                                 r"[0-9.e+]+ segments"):
+            divroute.build("disk", vertices=3000, partition="edges", max_segment_length=length)
+
+
+@pytest.mark.parametrize("value", [float("inf"), float("nan"), -1.0, 0])
+@pytest.mark.parametrize("method", ["optimal", "full"])
+def test_memory_limits_must_be_finite_and_positive(disk, method, value):
+    from divroute.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="memory_limit must be None or a number of bytes"):
+        disk.route((0.1, 0.1), (0.5, 0.2), method=method, memory_limit=value)
+
+
+def test_descent_steps_beyond_64_bits_are_refused(disk):
+    from divroute.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="max_steps must be at most"):
+        disk.route((0.1, 0.1), (0.5, 0.2), method="descent", max_steps=10**30)
+    assert disk.route((0.1, 0.1), (0.5, 0.2), method="descent", max_steps=10**6).reached
+
+
+def test_a_table_route_takes_a_bool_taut(disk):
+    from divroute.errors import ParameterError
+    from divroute.routing import table_from_graph
+
+    table = table_from_graph(disk.graph, disk.domain)
+    with pytest.raises(ParameterError, match="taut must be a bool"):
+        table.route((0.1, 0.1), (0.5, 0.2), taut="no")
+    assert table.route((0.1, 0.1), (0.5, 0.2), taut=True).reached
+
+
+def test_a_path_from_a_point_to_itself_is_a_valid_geojson_line(disk):
+    import shapely.geometry
+
+    for method in ("descent", "mesh", "optimal"):
+        g = disk.route((0.1, 0.1), (0.1, 0.1), method=method).to_geojson()["geometry"]
+        assert len(g["coordinates"]) >= 2
+        assert shapely.geometry.shape(g).length == 0.0
+
+
+def test_scen_refuses_bad_vertices_and_sites(plain, tmp_path, capsys):
+    scen = _scen(tmp_path / "plain.map.scen", [(1, 1, 8, 4)])
+    for extra, message in ((["--vertices", "-5"], "vertices must be an integer >= 100"),
+                           (["--vertices", "10"], "vertices must be an integer >= 100"),
+                           (["--method", "graph", "--sites", "0"],
+                            "sites must be an integer >= 2")):
+        code, _, err = run(["scen", str(plain), str(scen), "--quiet", *extra], capsys)
+        assert code == 1 and message in err, (extra, err)
+
+
+def test_check_greedy_checks_its_options(disk):
+    from divroute.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="samples must be an integer >= 0"):
+        disk.check_greedy(samples=-1)
+    with pytest.raises(TypeError):
+        disk.check_greedy(foo=1)
+    assert disk.check_greedy()["violations"] == []

@@ -235,9 +235,18 @@ def map_planners(grid, scenarios, *, method: str = "graph", vertices: int = 100_
     -------
     list of Planner
     """
+    from ._validate import check_int
     from .maps.movingai import scenario_domains
+    from .mesh import MAX_VERTICES, MIN_VERTICES
     from .planner import build
 
+    # Checked as build checks them, before they are shared out (and clamped per component).
+    vertices = check_int(vertices, "vertices", minimum=MIN_VERTICES)
+    if vertices > MAX_VERTICES:
+        raise ParameterError(f"vertices must be between {MIN_VERTICES} and {MAX_VERTICES:,}, "
+                             f"got {vertices:,}")
+    if method == "graph":
+        check_int(sites, "sites", minimum=2)
     domains = scenario_domains(grid, scenarios)
     if not domains:
         raise ParameterError(f"{source if source is not None else grid.path}: no scenario "

@@ -209,6 +209,10 @@ def uniform_partition(loops: BoundaryLoops, n: int) -> Partition:
     )
 
 
+#: Most segments a partition may have (each is a coordinate, a column of the k x n table).
+MAX_SEGMENTS = 100_000
+
+
 def _edge_counts(edge_len: NDArray[np.float64], max_len: float) -> NDArray[np.int64]:
     return np.maximum(1, np.ceil(edge_len / max_len * (1 - 1e-12)).astype(np.int64))
 
@@ -235,6 +239,15 @@ def edge_partition(
             max_segment_length = lo
     elif not max_segment_length > 0:
         raise ParameterError(f"max_segment_length must be > 0, got {max_segment_length}")
+    # Counted in floating point before any array of segments exists: a tiny length would
+    # allocate them by the billion (1e-9 on the unit disk: the process was killed).
+    with np.errstate(over="ignore"):
+        estimate = float(np.sum(np.ceil(edge_len / max_segment_length)))
+    if not estimate <= MAX_SEGMENTS:
+        raise ParameterError(
+            f"max_segment_length={max_segment_length:g} would split the boundary (length "
+            f"{edge_len.sum():g}) into about {estimate:.3g} segments, more than "
+            f"{MAX_SEGMENTS:,} (and each is a coordinate); give a longer length")
     loop, arc, pts = [], [], []
     for li, (P, cum) in enumerate(zip(loops.loops, cums)):
         el = np.diff(cum)

@@ -88,9 +88,12 @@ class PathResult:
         return {**self.stats(), "points": self.points.tolist()}
 
     def to_geojson(self) -> dict:
-        """A GeoJSON Feature with a LineString geometry and the stats as properties."""
-        return {"type": "Feature",
-                "geometry": {"type": "LineString", "coordinates": self.points.tolist()},
+        """A GeoJSON Feature with a LineString geometry and the stats as properties (a path
+        of one point, from a point to itself, gives it twice: a LineString needs two)."""
+        coords = self.points.tolist()
+        if len(coords) == 1:
+            coords = coords * 2
+        return {"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords},
                 "properties": self.stats()}
 
     def __repr__(self) -> str:

@@ -455,10 +455,19 @@ class Planner:
         return self.field_evaluator(div).field(y)
 
     def distance(self, target, points, *, divergence=None) -> NDArray[np.float64]:
-        """Exact (float64) ``d_f(target, z)`` for a few points z (vertex indices or (N, 2))."""
+        """Exact (float64) ``d_f(target, z)`` for a few points z.
+
+        ``points``: an (N, 2) array or one (x, y) pair, of any numbers, as ``route`` and
+        ``distance_field`` read points (integers too: ``(3, 4)`` is the point (3, 4)); or
+        mesh vertex indices, a scalar or a 1-D integer array of another length than 2 (two
+        vertices: ``[[i], [j]]``)."""
         y = self.target_coordinates(target)
         div = self._div(divergence)
         pts = np.asarray(points)
+        if pts.dtype.kind in "iu" and (pts.shape == (2,) or (pts.ndim == 2 and pts.shape[1] == 2)):
+            pts = pts.astype(np.float64)  # points given in integers
+        elif pts.dtype.kind in "iu" and pts.ndim == 2 and pts.shape[1] == 1:
+            pts = pts[:, 0]  # vertex indices as a column
         if pts.dtype.kind in "iu" and pts.size and (pts.min() < 0 or pts.max() >= self.n_vertices):
             bad = int(pts.min() if pts.min() < 0 else pts.max())
             raise ParameterError(f"vertex index {bad} is out of range 0..{self.n_vertices - 1}")
@@ -744,12 +753,17 @@ class Planner:
                                  "planner.build_graph(m) or `divroute build ... --sites M`")
         return self.graph
 
-    def check_greedy(self, **options) -> dict:
+    def check_greedy(self, *, route_limit: int = 1000, samples: int = 200_000,
+                     seed: int = 0) -> dict:
         """Exhaustive check of property (7) and greedy routing of all pairs (m <= 1000) or a
         seeded sample; see :func:`divroute.routing.check_greedy`."""
+        from ._validate import check_int
         from .routing import check_greedy
 
-        return check_greedy(self.require_graph(), **options)
+        for value, name in ((route_limit, "route_limit"), (samples, "samples"), (seed, "seed")):
+            check_int(value, name, minimum=0)
+        return check_greedy(self.require_graph(), route_limit=route_limit, samples=samples,
+                            seed=seed)
 
     def routing_tree(self, target) -> NDArray[np.int64]:
         """Every site's greedy next hop towards ``target`` (a site index, or a point: its

@@ -304,6 +304,9 @@ class RoutingTable:
         OutsideDomainError
             A point outside the domain, in a hole or on the boundary.
         """
+        from ._validate import check_bool
+
+        check_bool(taut, "taut")
         t0 = time.perf_counter()
         s, ps = self._end(start, "start")
         t, pg = self._end(goal, "goal")

@@ -9,7 +9,7 @@ import numpy as np
 
 from .._validate import check_real
 from ..coordinates import FULL_KERNEL_LIMIT
-from ..errors import ResourceLimitError
+from ..errors import ParameterError, ResourceLimitError
 from . import RouteMethod, register
 
 #: Bytes per vertex and boundary vertex: the float32 kernel, its float64 copy and transform.
@@ -26,8 +26,11 @@ class FullOptions:
     memory_limit: float | None = FULL_KERNEL_LIMIT
 
     def __post_init__(self):
-        check_real(self.memory_limit, "memory_limit", what="a number of bytes",
-                   allow_none=True)
+        limit = check_real(self.memory_limit, "memory_limit",
+                           what="a number of bytes (finite, > 0)", allow_none=True, finite=True)
+        if limit is not None and not limit > 0:
+            raise ParameterError(f"memory_limit must be None or a number of bytes (finite, > 0), "
+                                 f"got {self.memory_limit!r}")
 
 
 @register

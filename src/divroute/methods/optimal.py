@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 from .._validate import check_real
-from ..errors import ResourceLimitError
+from ..errors import ParameterError, ResourceLimitError
 from . import RouteMethod, register
 
 #: Default memory limit of the exact method, in bytes: the engine's estimate is refused up
@@ -46,8 +46,11 @@ class OptimalOptions:
     memory_limit: float | None = OPTIMAL_LIMIT
 
     def __post_init__(self):
-        check_real(self.memory_limit, "memory_limit", what="a number of bytes",
-                   allow_none=True)
+        limit = check_real(self.memory_limit, "memory_limit",
+                           what="a number of bytes (finite, > 0)", allow_none=True, finite=True)
+        if limit is not None and not limit > 0:
+            raise ParameterError(f"memory_limit must be None or a number of bytes (finite, > 0), "
+                                 f"got {self.memory_limit!r}")
 
 
 @register

@@ -5,7 +5,11 @@ from __future__ import annotations
 import dataclasses
 
 from .._validate import check_int
+from ..errors import ParameterError
 from . import RouteMethod, register
+
+#: The most moves a descent may be given (the compiled trace's counters are 64-bit).
+MAX_STEPS = 10**15
 
 
 def mesh_engine(model):
@@ -47,6 +51,9 @@ class DescentOptions:
 
     def __post_init__(self):
         check_int(self.max_steps, "max_steps", minimum=1, allow_none=True)
+        if self.max_steps is not None and self.max_steps > MAX_STEPS:
+            raise ParameterError(f"max_steps must be at most {MAX_STEPS:,} (the compiled "
+                                 f"trace counts in 64 bits), got {self.max_steps:,}")
 
 
 @register
