@@ -280,3 +280,124 @@ def test_check_greedy_checks_its_options(disk):
     with pytest.raises(TypeError):
         disk.check_greedy(foo=1)
     assert disk.check_greedy()["violations"] == []
+
+
+def test_points_of_strings_or_bools_are_refused_as_the_service_refuses_them(disk):
+    from divroute.errors import ParameterError
+
+    for bad in (("0.1", "0.1"), (True, True), [np.True_, np.False_]):
+        with pytest.raises(ParameterError, match="start must be an .x, y. point of numbers"):
+            disk.route(bad, (0.5, 0.2))
+    assert disk.route(np.array([0.1, 0.1], dtype=np.float32), (0.5, 0.2)).reached
+    assert disk.route([0, 0], (0.5, 0.2)).reached  # integers are numbers
+
+
+def test_distance_field_takes_a_bool_exact(disk):
+    from divroute.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="exact must be a bool"):
+        disk.distance_field((0.1, 0.1), exact="yes")
+
+
+# ---- options that would be ignored are refused (a second sweep) ----------------------------
+
+def test_build_refuses_options_it_would_ignore_before_meshing(monkeypatch):
+    import divroute
+    from divroute import planner as planner_module
+    from divroute.errors import OutsideDomainError, ParameterError
+
+    def no_mesh(*args, **kwargs):
+        raise AssertionError("meshed before the options were checked")
+
+    monkeypatch.setattr(planner_module, "triangulate", no_mesh)
+    cases = [
+        (dict(width=2.0), ParameterError, "width applies to the tent and gaussian bases"),
+        (dict(basis="box", width=0.5), ParameterError, "the box basis has none"),
+        (dict(max_segment_length=0.1), ParameterError,
+         "max_segment_length applies to partition='edges' only, got partition='auto'"),
+        (dict(partition="uniform", max_segment_length=0.1), ParameterError,
+         "got partition='uniform'"),
+        (dict(site_method="grid"), ParameterError, "site method must be one of fps, random"),
+        (dict(sites=1), ParameterError, "a routing graph needs at least 2 sites, got 1"),
+        (dict(sites=[[0.0, 0.0], [5.0, 5.0]]), OutsideDomainError, r"site 1 \(5, 5\) is outside"),
+        (dict(sites="many"), ParameterError, "sites must"),
+    ]
+    for kwargs, exc, match in cases:
+        with pytest.raises(exc, match=match):
+            divroute.build("disk", vertices=2000, coords=8, **kwargs)
+    with pytest.raises(AssertionError, match="meshed before"):  # the valid ones go on
+        divroute.build("disk", vertices=2000, coords=8, basis="tent", width=0.5, sites=10)
+    with pytest.raises(AssertionError, match="meshed before"):
+        divroute.build("disk", vertices=2000, coords=8, partition="edges",
+                       max_segment_length=0.5)
+
+
+def test_the_cli_refuses_contradictory_options(plain, tmp_path, capsys):
+    model = tmp_path / "plain.npz"
+    code, _, err = run(["build", "disk", "--vertices", "2000", "--site-method", "random",
+                        "-o", str(model), "--quiet"], capsys)
+    assert code == 2 and "--site-method chooses the sites of --sites M" in err
+    code, _, err = run(["build", "disk", "--vertices", "2000", "--width", "2",
+                        "-o", str(model), "--quiet"], capsys)
+    assert code == 1 and "width applies to the tent and gaussian bases" in err
+    assert not model.exists()
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    code, _, err = run(["route", str(model), "--from", "1.5", "1.5", "--to", "8.5", "4.5",
+                        "--json", "--format", "csv"], capsys)
+    assert code == 2 and "--json and --format csv contradict each other" in err
+    code, out, _ = run(["route", str(model), "--from", "1.5", "1.5", "--to", "8.5", "4.5",
+                        "--json", "--format", "json"], capsys)
+    assert code == 0 and out.lstrip().startswith("{")
+    scen = _scen(tmp_path / "good.scen", [(1, 1, 8, 4)])
+    for flags, named in ((["--vertices", "5000"], "--vertices applies"),
+                         (["--coords", "9", "--water", "passable"], "--coords, --water apply")):
+        code, _, err = run(["scen", str(model), str(scen), "--quiet", *flags], capsys)
+        assert code == 2 and named in err and "not to the model" in err
+    code, _, err = run(["scen", str(model), str(scen), "--quiet", "--method", "mesh",
+                        "--sites", "50"], capsys)
+    assert code == 2 and "--method is mesh" in err
+    code, out, _ = run(["scen", str(model), str(scen), "--quiet", "--method", "mesh", "--json"],
+                       capsys)
+    assert code == 0 and '"failures": []' in out
+
+
+def test_a_route_from_a_point_to_itself_is_that_point_for_every_method_raw_or_taut(disk):
+    """The raw graph route went to the entry site and back (0.59 on holes3), the raw mesh
+    walk to a vertex and back; now every method answers with the one point."""
+    from divroute.methods import METHODS
+
+    p = disk.route((0.1, 0.1), (0.1, 0.1)).points  # a warm planner either way
+    assert p.tolist() == [[0.1, 0.1]]
+    for method in METHODS:
+        if method == "graph" and disk.graph is None:
+            continue
+        for taut in (True, False):
+            r = disk.route((0.3, -0.2), (0.3, -0.2), method=method, taut=taut)
+            assert r.reached and r.length == r.raw_length == 0.0 and r.hops == 0, method
+            assert r.points.tolist() == r.raw_points.tolist() == [[0.3, -0.2]], method
+            assert r.method == method
+    with pytest.raises(Exception, match="outside"):  # the checks still come first
+        disk.route((5.0, 5.0), (5.0, 5.0))
+
+
+def test_saving_a_divergence_defined_in_the_running_script_warns(tmp_path):
+    """A script's function is saved as __main__:name, which another program cannot import:
+    the save says so (the load elsewhere would be refused, naming the function)."""
+    script = tmp_path / "plan.py"
+    model = tmp_path / "m.npz"
+    script.write_text("import numpy as np, divroute\n"
+                      "def kl2(x):\n"
+                      "    return x * np.log(x) - x + 1\n"
+                      "p = divroute.build('disk', vertices=2000, coords=8, divergence=kl2)\n"
+                      f"p.save({str(model)!r})\n"
+                      f"assert divroute.load({str(model)!r}).divergence.f is kl2\n")
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "plan.py:5: DivrouteWarning: the model's divergence function __main__:kl2" in r.stderr
+    assert "define it in an importable module" in r.stderr
+    load = f"import divroute; divroute.load({str(model)!r})"
+    elsewhere = subprocess.run([sys.executable, "-c", load], capture_output=True, text=True,
+                               timeout=300, cwd=tmp_path)
+    assert elsewhere.returncode != 0 and "divergence function __main__:kl2" in elsewhere.stderr

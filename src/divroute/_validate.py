@@ -16,6 +16,18 @@ import numpy as np
 from .errors import OutsideDomainError, ParameterError
 
 
+def number_text(v) -> str:
+    """A coordinate as messages print it: exact and short (Python's repr, which round-trips;
+    ``5`` for 5.0), so a point 10,000,000.5 is not shown as 1e+07."""
+    t = repr(float(v))
+    return t[:-2] if t.endswith(".0") else t
+
+
+def point_text(x, y) -> str:
+    """``(x, y)`` with :func:`number_text` coordinates."""
+    return f"({number_text(x)}, {number_text(y)})"
+
+
 def is_integer(value) -> bool:
     """An int or numpy integer, but not a bool."""
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
@@ -84,11 +96,14 @@ def as_point(p, what: str) -> np.ndarray:
         if math.isfinite(p[0]) and math.isfinite(p[1]):  # the common case, in 0.3 us
             return np.array(p, dtype=np.float64)
     try:
+        raw = np.asarray(p)
         P = np.asarray(p, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
     if P.shape != (2,):
         raise ParameterError(f"{what} must be an (x, y) point, got shape {P.shape}")
+    if raw.dtype.kind not in "iuf":  # "1" and True would convert; numbers only, as served
+        raise ParameterError(f"{what} must be an (x, y) point of numbers, got {p!r}")
     if not np.all(np.isfinite(P)):
         raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
     return P

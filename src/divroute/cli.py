@@ -140,7 +140,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--sites", type=int, default=None, metavar="M",
                    help="also build the greedy routing graph on M sites")
-    b.add_argument("--site-method", choices=SITE_METHODS, default="fps",
+    b.add_argument("--site-method", choices=SITE_METHODS, default=None,
                    help="site choice: fps (even coverage, default) or random (seeded)")
     mg = b.add_argument_group("map files (ROS .yaml, Moving AI .map, GeoJSON, WKT)")
     mg.add_argument("--inflate", type=float, default=0.0, metavar="R",
@@ -300,12 +300,13 @@ def _parser() -> argparse.ArgumentParser:
                     "model .npz followed by its .scen file")
     sc.add_argument("--method", choices=ROUTE_METHODS, default="graph")
     sc.add_argument("--divergence", choices=DIVERGENCES, default=None)
-    sc.add_argument("--vertices", type=int, default=100_000, metavar="K",
+    sc.add_argument("--vertices", type=int, default=None, metavar="K",
                     help="mesh size when building from a .map (default 100000)")
     sc.add_argument("--coords", type=int, default=None, metavar="N")
-    sc.add_argument("--sites", type=int, default=400, metavar="M",
+    sc.add_argument("--sites", type=int, default=None, metavar="M",
                     help="routing-graph sites when building, for --method graph (default 400)")
-    sc.add_argument("--water", choices=WATER_RULES, default="blocked")
+    sc.add_argument("--water", choices=WATER_RULES, default=None,
+                    help="what W (water) cells count as when building (default blocked)")
     sc.add_argument("--json", action="store_true", help="JSON instead of markdown")
     sc.add_argument("-o", "--output", default=None, metavar="REPORT",
                     help="write the report here (atomically) instead of printing it")
@@ -422,6 +423,8 @@ def cmd_build(args) -> int:
 
     _check_output_dir(args.output)
     opts = _check_map_options(args)
+    if args.site_method is not None and args.sites is None:
+        raise UsageError("--site-method chooses the sites of --sites M; give --sites too")
     planner = build(
         args.domain,
         vertices=args.vertices,
@@ -433,7 +436,7 @@ def cmd_build(args) -> int:
         seed=args.seed,
         max_segment_length=args.max_segment_length,
         sites=args.sites,
-        site_method=args.site_method,
+        site_method=args.site_method or "fps",
         map_options=opts,
         progress=not args.quiet,
     )
@@ -561,6 +564,8 @@ def cmd_route(args) -> int:
     from .path import paths_to_csv, paths_to_geojson
     from .planner import load, prepare_read
 
+    if args.json and args.format not in ("text", "json"):
+        raise UsageError(f"--json and --format {args.format} contradict each other; give one")
     fmt = "json" if args.json else args.format
     if args.output is not None:
         _check_output_dir(args.output)
@@ -694,6 +699,9 @@ def cmd_scen(args) -> int:
     from .planner import load
     from .scenarios import run_scenarios, scenarios_markdown
 
+    build_options = {"vertices": 100_000 if args.vertices is None else args.vertices,
+                     "coords": args.coords, "sites": 400 if args.sites is None else args.sites,
+                     "water": args.water or "blocked"}
     many = args.resume or any(v is not None for v in (args.scen_dir, args.out, args.workers,
                                                       args.scheduler, args.summarize))
     single = single_pair(args.inputs, batch_options=many)
@@ -705,8 +713,7 @@ def cmd_scen(args) -> int:
                             resume=args.resume, workers=args.workers, scheduler=args.scheduler,
                             summarize_path=args.summarize, as_json=args.json,
                             output=args.output, method=args.method, divergence=args.divergence,
-                            build_options={"vertices": args.vertices, "coords": args.coords,
-                                           "sites": args.sites, "water": args.water},
+                            build_options=build_options,
                             progress=not args.quiet)
     map_path, scen_path = single
     if args.output is not None:
@@ -716,21 +723,32 @@ def cmd_scen(args) -> int:
         raise ParameterError(f"{scen_path}: no scenarios after its version line")
     suffix = Path(map_path).suffix.lower()
     if suffix == ".npz":
+        given = [f for f, v in (("--vertices", args.vertices), ("--coords", args.coords),
+                                ("--water", args.water)) if v is not None]
+        if given:  # a model is built already: these would be ignored
+            raise UsageError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} "
+                             f"when building from a .map, not to the model {map_path}")
         planner = load(map_path, prepare=False)
         _check_model_fits(planner, map_path, scenarios)
+        if args.sites is not None and (planner.graph is not None or args.method != "graph"):
+            raise UsageError("--sites builds a routing graph for --method graph on a model "
+                             "without one; "
+                             + (f"{map_path} has one already" if planner.graph is not None
+                                else f"--method is {args.method}"))
     elif suffix == ".map":
-        grid = read_movingai_grid(map_path, water=args.water)
+        grid = read_movingai_grid(map_path, water=build_options["water"])
         check_scenarios_fit(scenarios, grid)
         # One planner per component that holds a start, the vertices and sites shared by area
         # (a map's free space is often several islands or closed rooms).
-        planner = map_planners(grid, scenarios, method=args.method, vertices=args.vertices,
-                               coords=args.coords, sites=args.sites, progress=not args.quiet,
+        planner = map_planners(grid, scenarios, method=args.method,
+                               vertices=build_options["vertices"], coords=args.coords,
+                               sites=build_options["sites"], progress=not args.quiet,
                                source=scen_path)
     else:
         raise ParameterError(f"MAP_OR_MODEL must be a Moving AI .map or a model .npz, got "
                              f"{map_path}")
     if args.method == "graph" and not isinstance(planner, list) and planner.graph is None:
-        planner.build_graph(args.sites)
+        planner.build_graph(build_options["sites"])
     report = run_scenarios(planner, scenarios, method=args.method,
                            divergence=args.divergence, progress=not args.quiet)
     text = json.dumps(report, indent=2) if args.json else scenarios_markdown(report)

@@ -1092,6 +1092,8 @@ class Domain:
         """``"on the boundary of"`` or ``"outside"``: how a point that is not strictly inside
         lies (the words of every "is outside the domain" message)."""
         P = np.asarray(point, dtype=np.float64).reshape(1, 2)
+        if not (np.abs(P) <= _MAX_ABS).all():  # far beyond any domain (and any rounding)
+            return "outside"
         on = self.boundary_distance(P)[0] <= 1e-12 * self.diameter
         return "on the boundary of" if on else "outside"
 

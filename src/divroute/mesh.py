@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._jit import HAVE_NUMBA, njit
+from ._validate import point_text
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
 from .locate import Locator
 from .topology import Topology, vertex_graph
@@ -325,7 +326,7 @@ class Mesh:
         if len(far):
             x, y = P[far[0]]
             more = f" (and {len(far) - 1} more)" if len(far) > 1 else ""
-            raise OutsideDomainError(f"point ({x:.6g}, {y:.6g}) is outside the domain{more}")
+            raise OutsideDomainError(f"point {point_text(x, y)} is outside the domain{more}")
         bary = self.barycentric(Q, tri)
         return tri, bary
 

@@ -16,6 +16,7 @@ from ._validate import (
     check_int,
     check_seed,
     is_integer,
+    point_text,
 )
 from .coordinates import COORD_FLOOR, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
@@ -33,6 +34,7 @@ from .mesh import (
     triangulate,
 )
 from .partition import BASES, RULES, Partition, basis_values, make_partition
+from .path import PathResult
 from .progress import as_progress
 from .query import LazyCache, PerThread, Query, Workspace
 from .taut import leaving_segment
@@ -156,9 +158,23 @@ def build(
             f"coords must be at least {MIN_COORDS} (Theorem 1 needs n >= 3), got {coords}"
         )
     check_choice(partition, "partition", ("auto", *RULES))
+    check_choice(basis, "basis", BASES)
+    # Options that would be ignored are refused: a width without a basis that has one, a
+    # segment length without the edges rule, a site method or bad sites found only after
+    # the long build.
+    if width is not None and basis == "box":
+        raise ParameterError("width applies to the tent and gaussian bases; the box basis "
+                             "has none (give basis='tent' or 'gaussian', or no width)")
+    if max_segment_length is not None and partition != "edges":
+        raise ParameterError(f"max_segment_length applies to partition='edges' only, got "
+                             f"partition={partition!r}")
+    from .sitegraph import SITE_METHODS
+
+    check_choice(site_method, "site method", SITE_METHODS)
+    if sites is not None:
+        _check_sites_early(sites, dom)
     if partition == "auto":
         partition = default_partition(dom, coords)
-    check_choice(basis, "basis", BASES)
     auto = vertices is None
     vertices = DEFAULT_VERTICES if auto else check_int(vertices, "vertices")
     if not MIN_VERTICES <= vertices <= MAX_VERTICES:
@@ -240,6 +256,17 @@ def build(
         with prog.step("routing graph"):
             planner.build_graph(sites, method=site_method, seed=seed)
     return planner
+
+
+def _check_sites_early(sites, dom) -> None:
+    """Refuse a bad ``sites`` argument of :func:`build` before the build, not after it."""
+    if isinstance(sites, (int, np.integer)) and not isinstance(sites, bool):
+        if int(sites) < 2:
+            raise ParameterError(f"a routing graph needs at least 2 sites, got {int(sites)}")
+    else:
+        from .sitegraph import check_sites
+
+        check_sites(sites, dom)
 
 
 class Planner:
@@ -433,7 +460,7 @@ class Planner:
             i = int(np.flatnonzero(~inside)[0])
             x, y = P[i]
             name = what if isinstance(what, str) else what[i]
-            raise OutsideDomainError(f"{name} ({x:.6g}, {y:.6g}) is "
+            raise OutsideDomainError(f"{name} {point_text(x, y)} is "
                                      f"{self.domain.where_outside(P[i])} the domain (or in a hole)")
 
     def distance_field(
@@ -450,6 +477,7 @@ class Planner:
         """
         y = self.target_coordinates(target)
         div = self._div(divergence)
+        exact = check_bool(exact, "exact")
         if exact:
             return naive_distance(div, y, self.coordinates, self.partition.segment_lengths)
         return self.field_evaluator(div).field(y)
@@ -554,6 +582,8 @@ class Planner:
         inside = shapely.lib.contains_xy(polygon, ends[:, 0], ends[:, 1])
         if not (inside[0] and inside[1]):
             self.check_inside(ends, what=("start", "goal"))
+        # Checked for every method, used by those with uses_divergence (a service's page sends
+        # its standing divergence with every route, whatever the method).
         div = self._div(divergence)
         strategy.check(self, div)
         t1 = time.perf_counter()
@@ -563,11 +593,17 @@ class Planner:
         if prepared > 1e-3:
             self.timings.setdefault(f"prepare_{method}", prepared)
         prepared += ready
-        q = Query.locate(self.mesh, self.coordinates, start, goal, div, ends=ends)
-        result = strategy.solve(self, q, ws, opts)
-        result.method = method
-        if result.reached:
-            self._check_and_pull(nav, result, taut)
+        if start[0] == goal[0] and start[1] == goal[1]:
+            # Already there: the one-point path, for every method, raw or taut (a method's
+            # own path would go out to a mesh vertex or a site and back).
+            result = PathResult(points=start[None].copy(), length=0.0, hops=0, evaluated=0,
+                                stuck=0, seconds=0.0, reached=True, method=method)
+        else:
+            q = Query.locate(self.mesh, self.coordinates, start, goal, div, ends=ends)
+            result = strategy.solve(self, q, ws, opts)
+            result.method = method
+            if result.reached:
+                self._check_and_pull(nav, result, taut)
         result.seconds = time.perf_counter() - t0 - prepared
         return result
 

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import njit
+from ._validate import point_text
 from .divergence import get_divergence
 from .errors import ModelFileError, NoPathError, OutsideDomainError, ParameterError
 from .path import PathResult, polyline_length
@@ -263,7 +264,7 @@ class RoutingTable:
         import shapely
 
         if not shapely.contains_xy(self._geometry.get()[0], P[0], P[1]):
-            raise OutsideDomainError(f"{what} ({P[0]:.6g}, {P[1]:.6g}) is "
+            raise OutsideDomainError(f"{what} {point_text(P[0], P[1])} is "
                                      f"{self.domain.where_outside(P)} the domain (or in a hole)")
         return -1, P
 
@@ -316,7 +317,7 @@ class RoutingTable:
                 continue
             site = self.visible_site(p)
             if site < 0:
-                reason = (f"the {what} ({p[0]:.6g}, {p[1]:.6g}) sees none of its "
+                reason = (f"the {what} {point_text(p[0], p[1])} sees none of its "
                           f"{min(self.CANDIDATES, self.m)} nearest sites in a straight line")
                 return self._result(ps[None] if ps is not None else self.points[[s]],
                                     np.zeros(0, np.int64), t0, False, {"reason": reason})

@@ -87,6 +87,7 @@ Migration of version 1 (read, never written)
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,7 +97,7 @@ from numpy.typing import NDArray
 from ._validate import check_path
 from .divergence import NAMES, Divergence, describe, from_description
 from .domain import Domain
-from .errors import DivrouteError, ModelFileError, ParameterError
+from .errors import DivrouteError, DivrouteWarning, ModelFileError, ParameterError
 from .mesh import BoundaryLoops, Mesh
 from .modelfile import load_npz, pack_list, require, save_npz, unpack_list
 from .partition import Partition
@@ -179,9 +180,16 @@ def _cast(arrays: dict, dtypes: dict) -> dict:
 
 def _describe(div: Divergence, what: str) -> str | dict:
     try:
-        return describe(div)
+        desc = describe(div)
     except ParameterError as exc:
         raise ParameterError(f"cannot save the {what}: {exc}") from None
+    if isinstance(desc, dict) and desc["function"].startswith("__main__:"):
+        # Saved by name like any other; but another program's __main__ is another module.
+        warnings.warn(f"the {what}'s divergence function {desc['function']} is defined in the "
+                      "running script: the file loads only in a program whose __main__ defines "
+                      "it too; define it in an importable module to load it anywhere",
+                      DivrouteWarning, stacklevel=4)
+    return desc
 
 
 def _domain_arrays(d: Domain) -> dict:

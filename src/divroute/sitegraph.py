@@ -57,6 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import HAVE_NUMBA, njit
+from ._validate import point_text
 from .divergence import (
     Divergence,
     affine_transform,
@@ -718,11 +719,11 @@ def check_sites(points, domain) -> NDArray[np.float64]:
     inside = domain.contains(P)
     if not np.all(inside):
         i = int(np.flatnonzero(~inside)[0])
-        raise OutsideDomainError(f"site {i} ({P[i, 0]:.6g}, {P[i, 1]:.6g}) is outside the "
+        raise OutsideDomainError(f"site {i} {point_text(P[i, 0], P[i, 1])} is outside the "
                                  "domain, in a hole or on the boundary")
     u, inv, cnt = np.unique(P, axis=0, return_inverse=True, return_counts=True)
     if np.any(cnt > 1):
         dup = np.flatnonzero(cnt[inv.ravel()] > 1)[:2]
         raise ParameterError(f"sites {dup[0]} and {dup[1]} are the same point "
-                             f"({P[dup[0], 0]:.6g}, {P[dup[0], 1]:.6g})")
+                             f"{point_text(P[dup[0], 0], P[dup[0], 1])}")
     return P
