@@ -285,8 +285,13 @@ def test_check_greedy_checks_its_options(disk):
 def test_points_of_strings_or_bools_are_refused_as_the_service_refuses_them(disk):
     from divroute.errors import ParameterError
 
-    for bad in (("0.1", "0.1"), (True, True), [np.True_, np.False_]):
-        with pytest.raises(ParameterError, match="start must be an .x, y. point of numbers"):
+    from divroute.errors import OutsideDomainError
+
+    for far in ((10**400, 0), [10**20, 1]):  # ints beyond float64 / int64: numbers, outside
+        with pytest.raises(OutsideDomainError, match="start .* is outside the domain"):
+            disk.route(far, (0.5, 0.2))
+    for bad in (("0.1", "0.1"), (True, True), [np.True_, np.False_], (True, 0.5)):
+        with pytest.raises(ParameterError, match="start must be an .x, y. point, got"):
             disk.route(bad, (0.5, 0.2))
     assert disk.route(np.array([0.1, 0.1], dtype=np.float32), (0.5, 0.2)).reached
     assert disk.route([0, 0], (0.5, 0.2)).reached  # integers are numbers

@@ -91,19 +91,34 @@ _PAIRS = (tuple, list)
 
 
 def as_point(p, what: str) -> np.ndarray:
-    """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'."""
-    if type(p) in _PAIRS and len(p) == 2 and type(p[0]) in _FLOATS and type(p[1]) in _FLOATS:
-        if math.isfinite(p[0]) and math.isfinite(p[1]):  # the common case, in 0.3 us
-            return np.array(p, dtype=np.float64)
+    """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'.
+
+    Numbers only: Python ints (of any size), floats and numpy numbers, not strings or bools.
+    """
+    tp = type(p)
+    if tp in _PAIRS and len(p) == 2:
+        x, y = p
+        if type(x) in _FLOATS and type(y) in _FLOATS and math.isfinite(x) and math.isfinite(y):
+            return np.array((x, y))  # the common case, in 0.3 us
+    elif tp is np.ndarray and p.shape == (2,) and p.dtype == np.float64:
+        if math.isfinite(p[0]) and math.isfinite(p[1]):  # a row of an array, in 0.5 us
+            return p.copy()
     try:
         raw = np.asarray(p)
-        P = np.asarray(p, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
-    if P.shape != (2,):
-        raise ParameterError(f"{what} must be an (x, y) point, got shape {P.shape}")
-    if raw.dtype.kind not in "iuf":  # "1" and True would convert; numbers only, as served
-        raise ParameterError(f"{what} must be an (x, y) point of numbers, got {p!r}")
-    if not np.all(np.isfinite(P)):
+    if raw.shape != (2,) and raw.dtype.kind not in "USV":  # text is named below
+        raise ParameterError(f"{what} must be an (x, y) point, got shape {raw.shape}")
+    # (True, 0.5) converts to a float array: bools are looked for among the items too.
+    items = list(p) if tp in _PAIRS else raw.tolist()
+    if raw.ndim == 0 or raw.dtype.kind not in "iufO" or not all(is_real(v) for v in items):
+        raise ParameterError(f"{what} must be an (x, y) point, got {p!r}")
+    try:
+        P = np.array([float(v) for v in items])
+    except OverflowError:  # an int beyond float64: far outside any domain
+        shown = repr(p) if len(repr(p)) <= 60 else repr(p)[:57] + "..."
+        raise OutsideDomainError(f"{what} {shown} is outside the domain (a coordinate beyond "
+                                 "float64)") from None
+    if not (math.isfinite(P[0]) and math.isfinite(P[1])):
         raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
     return P
