@@ -486,3 +486,22 @@ def test_loops_kept_whole_stay_whole_at_finer_spacings(rng):
             elif sum(len(L) for L in loops.loops) == total:
                 whole, seen_whole = loops, seen_whole + 1
     assert seen_whole == 3
+
+
+def test_vertex_order_follows_a_hilbert_curve(monkeypatch):
+    """On a grid the order visits every cell once, each step to a side neighbour (the
+    Hilbert curve's defining property); on a mesh, neighbours get nearby indices."""
+    import divroute.mesh as mesh_module
+
+    monkeypatch.setattr(mesh_module, "_HILBERT_BITS", 4)
+    xs, ys = np.meshgrid(np.arange(16.0), np.arange(16.0))
+    V = np.c_[xs.ravel(), ys.ravel()]
+    order = mesh_module._locality_order(V)
+    assert sorted(order.tolist()) == list(range(256))
+    steps = np.abs(np.diff(V[order], axis=0)).sum(axis=1)
+    assert (steps == 1).all()
+    monkeypatch.undo()
+    m = triangulate(gallery.get("office"), 20_000)
+    src = np.repeat(np.arange(m.n_vertices), np.diff(m.topology.indptr))
+    gap = np.abs(m.topology.indices - src)
+    assert np.median(gap) <= 8 and np.percentile(gap, 90) < 0.02 * m.n_vertices

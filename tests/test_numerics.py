@@ -31,12 +31,14 @@ def test_underflowing_coordinates_are_floored_and_finite(corridor):
     assert (C[inner] >= COORD_FLOOR).all() and np.isfinite(C).all()
     assert np.abs(C.sum(axis=1) - 1).max() < 1e-9
     # Above the floor the values keep their relative precision (one-signed substitutions):
-    # the measure of the far end decays monotonically along the corridor's centre line.
-    far = p.partition.loop.size - 1
-    xs = np.linspace(5, 100, 20)
+    # the measure of a segment at the far end decays along the corridor's centre line as in
+    # a strip of width 1, by exp(-pi) per unit of length, down to 1e-200 and below.
+    far = int(np.argmax(p.coordinates_at((LENGTH - 0.5, 0.5))))
+    xs = np.linspace(100, 250, 16)
     vals = p.coordinates_at(np.column_stack([xs, np.full_like(xs, 0.5)]))[:, far]
-    live = vals > 1e-290
-    assert live.sum() >= 3 and np.all(np.diff(np.log(vals[live])) < 0)
+    assert vals[0] < 1e-200 and (vals > 1e-290).all()
+    rate = np.diff(np.log(vals)) / np.diff(xs)
+    np.testing.assert_allclose(rate, np.pi, rtol=0.02)
 
 
 def test_fields_are_finite_inside_even_where_coordinates_underflow(corridor):

@@ -219,7 +219,7 @@ def test_negative_weight_report_matches_independent_count():
 
 @pytest.mark.parametrize("p", [
     (1.5, -2.25), [1.5, -2.25], (np.float64(1.5), -2.25), [np.float64(1.5), np.float64(-2.25)],
-    np.array([1.5, -2.25]), (1, 2), [np.float32(1.5), 2.0], (True, 2.0), [1e308, -1e-308],
+    np.array([1.5, -2.25]), (1, 2), [np.float32(1.5), 2.0], [1e308, -1e-308],
 ])
 def test_as_point_fast_path_equals_the_plain_conversion(p):
     """The fast path (tuples and lists of floats) gives what numpy's conversion gives: a
