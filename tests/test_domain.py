@@ -196,23 +196,23 @@ def test_self_intersection_reports_point_at_huge_coordinates():
     (SQUARE, [HOLE_A, [(2, 2), (3, 2), (3, 3)]]),  # two holes sharing a vertex
     (np.array(SQUARE) * 1e-12, [np.array([(1e-13, 1.0), (1.0, 1.0), (1.0, 2.0)]) * 1e-12]),
 ])
-def test_point_contacts_are_separated_not_refused(outer, holes):
-    """Isolated contacts (within the relative tolerance too) are separated by the documented
-    offset (issue 14; tests/test_touching_rings.py has the full rules)."""
+def test_point_contacts_are_closed_not_refused(outer, holes):
+    """Isolated contacts (within the relative tolerance too) are closed: the rings that
+    touched join there, by a diamond within the documented reach of the contact (issue 14;
+    tests/test_touching_rings.py has the full rules)."""
     import shapely
 
-    from divroute.domain import SEPARATION
+    from divroute.domain import CLOSE_FACTOR, SEPARATION
 
     d = Domain(outer, holes)
-    assert d.to_shapely().is_valid and d.n_holes == len(holes)
+    assert d.to_shapely().is_valid and d.n_holes < len(holes)  # joined
     rings = [shapely.LinearRing(r) for r in d.loops]
     for i in range(len(rings)):
         for j in range(i + 1, len(rings)):
             assert rings[i].distance(rings[j]) > 0
-    given = np.concatenate([np.asarray(h, float) for h in holes])
-    stored = np.concatenate(d.holes)
-    gap = np.linalg.norm(given[:, None] - stored[None], axis=2).min(axis=1)
-    assert 0 < gap.max() <= SEPARATION * d.diameter * (1 + 1e-9)  # moved, by the offset
+    given = shapely.Polygon(outer, holes)
+    reach = CLOSE_FACTOR * SEPARATION * d.diameter
+    assert shapely.hausdorff_distance(d.to_shapely().boundary, given.boundary) <= 1.01 * reach
 
 
 @pytest.mark.parametrize(

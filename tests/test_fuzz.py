@@ -162,6 +162,8 @@ def check_map(folder, data, water="blocked"):
     attempt(read_domain, path, water=water)
 
 
+# (A mutated map may fall apart into free areas: the warning says which was kept.)
+@pytest.mark.filterwarnings("ignore:.*kept the largest of:divroute.errors.DivrouteWarning")
 @FUZZ
 @given(movingai_maps().flatmap(lambda b: mutated(b)), st.sampled_from(["blocked", "passable"]))
 def test_movingai_map_mutated(folder, data, water):
@@ -249,6 +251,8 @@ def check_ros(folder, header, image, fmt, *, unknown="obstacle"):
     attempt(read_domain, path, unknown=unknown)
 
 
+# (A mutated map may fall apart into free areas: the warning says which was kept.)
+@pytest.mark.filterwarnings("ignore:.*kept the largest of:divroute.errors.DivrouteWarning")
 @FUZZ
 @given(ros_maps(), st.data())
 def test_ros_yaml_mutated(folder, case, data):
@@ -256,6 +260,8 @@ def test_ros_yaml_mutated(folder, case, data):
     check_ros(folder, data.draw(mutated(header)), image, fmt)
 
 
+# (A mutated map may fall apart into free areas: the warning says which was kept.)
+@pytest.mark.filterwarnings("ignore:.*kept the largest of:divroute.errors.DivrouteWarning")
 @FUZZ
 @given(ros_maps(), st.data())
 def test_ros_yaml_random_values(folder, case, data):
@@ -273,6 +279,8 @@ def test_ros_yaml_random_values(folder, case, data):
                                                                              "free"])))
 
 
+# (A mutated map may fall apart into free areas: the warning says which was kept.)
+@pytest.mark.filterwarnings("ignore:.*kept the largest of:divroute.errors.DivrouteWarning")
 @FUZZ
 @given(ros_maps(), st.data())
 def test_ros_image_mutated(folder, case, data):

@@ -12,7 +12,7 @@ import shapely
 from scipy.sparse.csgraph import dijkstra
 
 import divroute
-from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
+from divroute.errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
 from divroute.maps.movingai import (
     Scenario,
     check_scenarios_fit,
@@ -280,7 +280,9 @@ def test_corner_touching_cells_are_separated(tmp_path):
     path = write_map(tmp_path / "pinch.map", rows)
     free = read_movingai_grid(path).free
     assert pinch_count(free) == 2
-    big = read_movingai_map(path)
+    with pytest.warns(DivrouteWarning, match="kept the largest of 2 separate free areas"):
+        big = read_movingai_map(path)
+    assert read_movingai_map(path, component="largest") == big  # asked for: no warning
     small = read_movingai_map(path, component=(5.0, 5.0))
     # at each pinch the two free cells each lose a corner triangle of area CORNER_CUT**2 / 2
     cut = CORNER_CUT**2 / 2

@@ -5,6 +5,7 @@ the model."""
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import subprocess
@@ -283,9 +284,7 @@ def test_check_greedy_checks_its_options(disk):
 
 
 def test_points_of_strings_or_bools_are_refused_as_the_service_refuses_them(disk):
-    from divroute.errors import ParameterError
-
-    from divroute.errors import OutsideDomainError
+    from divroute.errors import OutsideDomainError, ParameterError
 
     for far in ((10**400, 0), [10**20, 1]):  # ints beyond float64 / int64: numbers, outside
         with pytest.raises(OutsideDomainError, match="start .* is outside the domain"):
@@ -406,3 +405,161 @@ def test_saving_a_divergence_defined_in_the_running_script_warns(tmp_path):
     elsewhere = subprocess.run([sys.executable, "-c", load], capture_output=True, text=True,
                                timeout=300, cwd=tmp_path)
     assert elsewhere.returncode != 0 and "divergence function __main__:kl2" in elsewhere.stderr
+
+
+# ---- a third sweep: files as users name them, and free areas that are dropped -------------
+
+def test_an_output_naming_an_input_is_refused_and_the_input_kept(plain, tmp_path, capsys):
+    model = tmp_path / "plain.npz"
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    before = model.read_bytes()
+    code, _, err = run(["route", str(model), "--from", "1.5", "1.5", "--to", "8.5", "4.5",
+                        "--json", "-o", str(model)], capsys)
+    assert code == 1 and f"cannot write {model}: it is the input" in err
+    code, _, err = run(["plot", str(model), "--to", "8.5", "4.5", "-o", str(model)], capsys)
+    assert code == 1  # (a model is no figure either)
+    link = tmp_path / "again.npz"
+    link.symlink_to(model)  # the same file by another name
+    code, _, err = run(["route", str(model), "--from", "1.5", "1.5", "--to", "8.5", "4.5",
+                        "-o", str(link)], capsys)
+    assert code == 1 and "it is the input" in err
+    assert model.read_bytes() == before
+
+
+def test_a_build_writes_npz_models_only_and_never_over_its_map(tmp_path, capsys):
+    from PIL import Image
+
+    image = tmp_path / "room.pgm"
+    A = np.full((20, 30), 254, np.uint8)
+    A[0] = A[-1] = 0
+    A[:, 0] = A[:, -1] = 0
+    Image.fromarray(A).save(image)
+    (tmp_path / "room.yaml").write_text("image: room.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n"
+                                        "occupied_thresh: 0.65\nfree_thresh: 0.196\nnegate: 0\n")
+    before = image.read_bytes()
+    for out, say in ((image, "MODEL must end in .npz"), (tmp_path / "m.txt", "must end in .npz")):
+        code, _, err = run(["build", str(tmp_path / "room.yaml"), "--vertices", "2000", "-o",
+                            str(out), "--quiet"], capsys)
+        assert code == 1 and say in err
+    # An image named like a model is the input all the same.
+    (tmp_path / "img.npz").write_bytes(before)
+    (tmp_path / "r2.yaml").write_text((tmp_path / "room.yaml").read_text()
+                                      .replace("room.pgm", "img.npz"))
+    code, _, err = run(["build", str(tmp_path / "r2.yaml"), "--vertices", "2000", "-o",
+                        str(tmp_path / "img.npz"), "--quiet"], capsys)
+    assert code == 1 and "it is the input" in err
+    assert image.read_bytes() == before == (tmp_path / "img.npz").read_bytes()
+
+
+def test_dash_is_standard_output_for_text_and_no_file_for_models(plain, tmp_path, capsys,
+                                                                  monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / "plain.npz"
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    capsys.readouterr()
+    code, out, _ = run(["route", str(model), "--from", "1.5", "1.5", "--to", "8.5", "4.5",
+                        "--json", "-o", "-"], capsys)
+    assert code == 0 and out.lstrip().startswith("{") and not (tmp_path / "-").exists()
+    code, _, err = run(["export", str(model), "-o", "-"], capsys)
+    assert code == 1 and "cannot write '-'" in err and not (tmp_path / "-").exists()
+
+
+def test_dev_stdout_into_a_pipe_is_refused_before_any_work(plain, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    model = tmp_path / "plain.npz"
+    r = subprocess.run(
+        f"{sys.executable} -m divroute build {plain} --vertices 2000 -q -o {model} && "
+        f"{sys.executable} -m divroute route {model} --from 1.5 1.5 --to 8.5 4.5 --json "
+        f"-o /dev/stdout | cat", shell=True, capture_output=True, text=True, timeout=300,
+        env=env)
+    assert "cannot write /dev/stdout: it exists and is not a regular file" in r.stderr
+    assert "/proc/" not in r.stderr and ".part" not in r.stderr
+
+
+def test_dropping_a_second_free_area_warns_and_says_how_to_keep_it(tmp_path, capsys):
+    from divroute.domain import Domain
+    from divroute.maps import grid_to_domain
+
+    rooms = np.zeros((10, 21), dtype=bool)
+    rooms[1:9, 1:10] = True
+    rooms[1:9, 11:18] = True  # a second room, 56 of 128 free cells
+    with pytest.warns(DivrouteWarning, match=r"kept the largest of 2 separate free areas "
+                      r"\(72 of 128, 56\.2 %\); the largest dropped one \(56\) holds"):
+        d = grid_to_domain(rooms)
+    assert d.area == 72
+    held = grid_to_domain(rooms, component=(14.0, 5.0))  # the one asked for: no warning
+    assert held.area == 56
+    specks = np.zeros((40, 40), dtype=bool)
+    specks[6:39, 1:39] = True  # 1,254 cells
+    specks[2, 2] = specks[2, 30] = True  # single free cells walled in: no word
+    specks[1:4, 10:18] = True  # a pocket of 24 cells, 1.9 % of the rest: no word either
+    grid_to_domain(specks)  # (warnings are errors in the tests)
+    specks[1:4, 10:36] = True  # 78 cells, 6.2 %: a warning
+    with pytest.warns(DivrouteWarning, match="kept the largest of 3 separate free areas"):
+        grid_to_domain(specks)
+    two = {"type": "MultiPolygon", "coordinates": [
+        [[[0, 0], [10, 0], [10, 10], [0, 10], [0, 0]]],
+        [[[20, 0], [29, 0], [29, 9], [20, 9], [20, 0]]]]}
+    path = tmp_path / "two.geojson"
+    path.write_text(json.dumps(two))
+    from divroute.maps import read_domain
+
+    with pytest.warns(DivrouteWarning, match=r"kept the largest of 2 .* holds \(2\d"):
+        d = read_domain(path)
+    assert d.area == 100
+    assert Domain.from_file(path, component="largest") == d  # asked for: quietly
+    code, _, err = run(["build", str(path), "--vertices", "2000", "-q", "-o",
+                        str(tmp_path / "two.npz")], capsys)  # the command's own voice
+    assert code == 0 and "divroute: warning: MultiPolygon: kept the largest of 2" in err
+    code, _, err = run(["build", str(path), "--vertices", "2000", "-q", "--free-point", "25",
+                        "5", "-o", str(tmp_path / "small.npz")], capsys)
+    assert code == 0 and "warning" not in err
+
+
+def test_a_scenario_across_two_free_components_says_so(tmp_path, capsys):
+    """Both cells free, in two rooms with no door: 'different free components', not 'goal
+    outside the domain' (when each room holds a start, each has its planner)."""
+    rooms = tmp_path / "rooms.map"
+    rooms.write_text("type octile\nheight 6\nwidth 12\nmap\n@@@@@@@@@@@@\n@....@@....@\n"
+                     "@....@@....@\n@....@@....@\n@....@@....@\n@@@@@@@@@@@@\n")
+    scen = tmp_path / "rooms.map.scen"
+    scen.write_text("version 1\n0\trooms.map\t12\t6\t1\t1\t3\t3\t2.82842712\n"
+                    "0\trooms.map\t12\t6\t8\t1\t10\t3\t2.82842712\n"
+                    "0\trooms.map\t12\t6\t1\t1\t9\t3\t8.0\n")
+    code, out, _ = run(["scen", str(rooms), str(scen), "--vertices", "3000", "-q", "--method",
+                        "optimal", "--json"], capsys)
+    report = json.loads(out)
+    assert code == 0 and report["total"]["successes"] == 2
+    (failure,) = report["failures"]
+    assert failure["line"] == 4
+    assert "start and the goal lie in different free components" in failure["reason"]
+
+
+def test_small_messages_name_what_was_wrong(plain, tmp_path, capsys):
+    import errno
+
+    from divroute.errors import ModelFileError
+    from divroute.modelfile import atomic_write
+
+    def full(fh):
+        fh.write(b"x" * 10)
+        raise OSError(errno.EFBIG, "File too large")
+
+    out = tmp_path / "big.npz"
+    with pytest.raises(ModelFileError, match=r"cannot write .*big.npz: File too large"):
+        atomic_write(out, full)
+    assert [f.name for f in tmp_path.iterdir()] == ["plain.map"]  # no output, no temporary
+    code, _, err = run(["route", str(plain), "--from", "1.5", "1.5", "--to", "8.5", "4.5"],
+                       capsys)
+    assert code == 1 and "plain.map: a map, not a model file; build a model from it" in err
+    code, _, err = run(["build", str(plain), "--unknown", "free", "-o", str(out)], capsys)
+    assert code == 2 and "--unknown applies only to ROS map_server maps" in err
+    model = tmp_path / "plain.npz"
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text("# start goal\n1.5 1.5 8.5 4.5\n\n1.5 1.5 50 50\n")
+    code, _, err = run(["route", str(model), "--pairs", str(pairs)], capsys)
+    assert code == 1 and "pairs.txt:4: goal (50, 50) is outside the domain" in err

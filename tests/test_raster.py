@@ -7,7 +7,7 @@ import pytest
 import shapely
 
 import divroute
-from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
+from divroute.errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
 from divroute.maps import CORNER_CUT, free_space, grid_to_domain, read_domain
 from divroute.planner import default_coords
 
@@ -161,7 +161,9 @@ def test_component_largest_or_by_point():
     G = room(10, 21)
     G[:, 10] = False  # two rooms: columns 1-9 and 11-19; make the right one smaller
     G[1:4, 11:20] = False
-    big = grid_to_domain(G, y_down=True)
+    with pytest.warns(DivrouteWarning, match="kept the largest of 2 separate free areas"):
+        big = grid_to_domain(G, y_down=True)
+    assert grid_to_domain(G, y_down=True, component="largest") == big  # quietly
     assert big.contains((5.0, 5.0)) and not big.contains((15.0, 6.0))
     small = grid_to_domain(G, y_down=True, component=(15.0, 6.0))
     assert small.contains((15.0, 6.0)) and small.area == pytest.approx(9 * 5)

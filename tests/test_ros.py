@@ -10,7 +10,7 @@ import yaml
 from PIL import Image
 
 import divroute
-from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
+from divroute.errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
 from divroute.maps.ros import RosGrid, classify_pixels, read_ros_grid, read_ros_map
 
 OCC, FREE, UNK = 0, 254, 205  # map_saver's black, white and grey
@@ -273,7 +273,7 @@ def test_negate_reads_the_inverted_image_alike(tmp_path):
     assert inverted == plain
     assert read_ros_map(write_map(tmp_path, 255 - room(), stem="inv2", negate=True)) == plain
     # without negate, the inverted image's "free" is the walls
-    walls = read_ros_map(write_map(tmp_path, 255 - room(), stem="walls"))
+    walls = read_ros_map(write_map(tmp_path, 255 - room(), stem="walls"), component="largest")
     assert walls.area < plain.area / 2
 
 
@@ -309,7 +309,8 @@ def test_unknown_outside_the_walls_stays_out(tmp_path):
     A[5:-5, 5:-5] = room()
     path = write_map(tmp_path, A)
     assert read_ros_map(path).area == pytest.approx(ROOM_AREA, rel=1e-12)
-    assert read_ros_map(path, unknown="free").area == pytest.approx(ROOM_AREA, rel=1e-12)
+    with pytest.warns(DivrouteWarning, match="kept the largest of 2 separate free areas"):
+        assert read_ros_map(path, unknown="free").area == pytest.approx(ROOM_AREA, rel=1e-12)
     border = read_ros_map(path, unknown="free", component=centre(2, 2, h=H + 10))
     assert border.n_holes == 1
     assert border.area == pytest.approx((A == UNK).sum() * RES**2, rel=1e-12)
@@ -361,7 +362,8 @@ def test_component_largest_or_by_point(tmp_path):
     A = room(pillar=None)
     A[:, 38:40] = OCC  # a full wall: left room 36 x 36 px, right room 36 x 18 px
     path = write_map(tmp_path, A)
-    largest = read_ros_map(path)
+    with pytest.warns(DivrouteWarning, match="kept the largest of 2 separate free areas"):
+        largest = read_ros_map(path)
     assert largest.area == pytest.approx(36 * 36 * RES**2, rel=1e-12)
     right = read_ros_map(path, component=centre(20, 48))
     assert right.area == pytest.approx(36 * 18 * RES**2, rel=1e-12)

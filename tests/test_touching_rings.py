@@ -1,6 +1,7 @@
-"""Rings that touch at isolated points (issue 14): accepted, stored pulled apart by the
-documented offset, meshed and routed across; real crossings and overlaps still refused with
-their messages; the vectorised validation agrees with the plain per-ring check."""
+"""Rings that touch at isolated points (issue 14): accepted, closed there as documented (the
+rings join: no path passes where they touched), meshed and routed round; real crossings and
+overlaps still refused with their messages; the vectorised validation agrees with the plain
+per-ring check."""
 
 from __future__ import annotations
 
@@ -12,7 +13,14 @@ import pytest
 import shapely
 
 import divroute
-from divroute.domain import REL_TOL, SEPARATION, Domain, _as_ring, _check_ring, as_domain
+from divroute.domain import (
+    CLOSE_FACTOR,
+    SEPARATION,
+    Domain,
+    _as_ring,
+    _check_ring,
+    as_domain,
+)
 from divroute.errors import InvalidDomainError
 from divroute.maps import free_space, grid_to_domain
 
@@ -39,10 +47,6 @@ CASES = {
                             (0, 4)], [], (2, 0), (1.2, 0.2), (2.8, 0.2)),
 }
 IDS = list(CASES)
-#: How many ring vertices lie at each contact (a vertex on an edge: only that vertex).
-AT_CONTACT = {"hole vertex on outer vertex": 2, "hole vertex on outer edge": 1,
-              "holes vertex to vertex": 2, "pinched outer ring": 2}
-
 
 def _closed(ring):
     ring = [tuple(map(float, p)) for p in ring]
@@ -65,28 +69,31 @@ def _sources(outer, holes):
     }
 
 
-def _input_vertices(outer, holes):
-    return np.concatenate([np.asarray(r, dtype=float) for r in (outer, *holes)])
-
-
-def _moves(domain, outer, holes):
-    """For each stored vertex, its distance to the nearest input vertex."""
-    V = np.concatenate(domain.loops)
-    P = _input_vertices(outer, holes)
-    return np.min(np.hypot(*(V[:, None, :] - P[None]).transpose(2, 0, 1)), axis=1), V
-
-
 @pytest.fixture(scope="module")
 def planners():
     return {name: divroute.build(Domain(*CASES[name][:2]), vertices=5000, coords=8)
             for name in IDS}
 
 
-# ---- accepted, from every source, and pulled apart as documented ---------------------------
+# ---- accepted, from every source, and closed as documented ---------------------------------
+
+#: Rings left after closing: a hole that touched the outer ring became part of it (a notch),
+#: holes that touched each other one hole.
+HOLES_AFTER = {"hole vertex on outer vertex": 0, "hole vertex on outer edge": 0,
+               "holes vertex to vertex": 1, "pinched outer ring": 0}
+REACH = CLOSE_FACTOR * DELTA  # the diamond's half-diagonal at these contacts
+
+
+def _given(outer, holes):
+    """The polygon as given, the contact included (GEOS builds it, valid or not)."""
+    if holes:
+        return shapely.Polygon(outer, holes)
+    return shapely.Polygon(SQUARE).difference(  # the pinched ring: the square less its pocket
+        shapely.Polygon([(2, 0), (1, 1), (2, 2), (3, 1)]))
 
 
 @pytest.mark.parametrize("name", IDS)
-def test_every_source_gives_the_same_separated_domain(name):
+def test_every_source_gives_the_same_closed_domain(name):
     outer, holes = CASES[name][:2]
     domains = {src: make() for src, make in _sources(outer, holes).items()}
     first = domains["Domain"]
@@ -95,68 +102,50 @@ def test_every_source_gives_the_same_separated_domain(name):
 
 
 @pytest.mark.parametrize("name", IDS)
-def test_separated_rings_are_disjoint_and_valid(name):
-    d = Domain(*CASES[name][:2])
+def test_a_contact_is_closed_the_rings_join_there(name):
+    """The touching rings become one (a notch in the outer ring, or one hole), the contact
+    point and a neighbourhood of it are outside the domain, and the rings left are apart."""
+    outer, holes, contact = CASES[name][:3]
+    d = Domain(outer, holes)
     assert d.to_shapely().is_valid, shapely.is_valid_reason(d.to_shapely())
+    assert d.n_holes == HOLES_AFTER[name]
+    assert not d.contains(np.array([contact], dtype=float))[0]
+    assert d.to_shapely().distance(shapely.Point(contact)) >= 0.5 * DELTA
     rings = [shapely.LinearRing(L) for L in d.loops]
     for i in range(len(rings)):
         for j in range(i):
-            # apart by far more than the tolerance: every corner here is 45 degrees or wider
-            assert shapely.distance(rings[i], rings[j]) >= DELTA * np.sin(np.pi / 8) - ULPS
+            assert shapely.distance(rings[i], rings[j]) > 0.1
 
 
 @pytest.mark.parametrize("name", IDS)
-def test_only_the_contact_vertices_move_and_by_the_documented_offset(name):
+def test_the_domain_differs_from_the_given_one_only_at_the_contact(name):
+    """Every boundary point lies within the diamond's reach of the given boundary and back
+    (Hausdorff), and the free area changes by at most the diamond plus the moves' slivers."""
     outer, holes, contact = CASES[name][:3]
     d = Domain(outer, holes)
-    moved, V = _moves(d, outer, holes)
-    at_contact = np.hypot(*(V - contact).T) <= DELTA * (1 + 1e-9) + ULPS
-    # Every other vertex is an input vertex, bit for bit; every contact vertex moved DELTA.
-    assert (moved[~at_contact] == 0).all()
-    np.testing.assert_allclose(moved[at_contact], DELTA, rtol=1e-9, atol=ULPS)
-    assert at_contact.sum() == AT_CONTACT[name]
-    # The documented bound on the area: DELTA |next - previous| / 2 per moved vertex; the
-    # obstacles shrink, so the area grows.
-    area = shapely.Polygon(outer, holes).area if holes else _pinched_area()
-    bound = 0.0
-    for L in d.loops:
-        for i in np.flatnonzero(np.hypot(*(L - contact).T) <= 2 * DELTA):
-            bound += DELTA * np.hypot(*(L[(i + 1) % len(L)] - L[i - 1])) / 2
-    assert 0 < d.area - area <= bound * (1 + 1e-9)
+    given = _given(outer, holes)
+    assert shapely.hausdorff_distance(d.to_shapely().boundary, given.boundary) <= 1.01 * REACH
+    change = shapely.symmetric_difference(d.to_shapely(), given)
+    assert change.area <= 2 * REACH**2 + 4 * DELTA * 4  # the diamond, the slivers
+    # Away from the contact, nothing changed at all.
+    far = shapely.Point(contact).buffer(0.5)
+    assert shapely.equals_exact(d.to_shapely().difference(far), given.difference(far), 1e-12) \
+        or shapely.symmetric_difference(d.to_shapely().difference(far),
+                                        given.difference(far)).area < 4 * DELTA
 
 
-def _pinched_area():
-    return 16.0 - 2.0  # the square less its pinched-off pocket, a diamond of diagonals 2
-
-
-def test_the_moves_are_along_the_bisectors_into_the_obstacles():
-    # The pinch at (2, 0): the boundary's copy moves out of the domain (down, across the
-    # straight bottom edge), the pocket's copy into the pocket (up, its corner's bisector).
-    d = Domain(*CASES["pinched outer ring"][:2])
-    assert d.n_holes == 1
-    assert np.isclose(d.outer, [2.0, -DELTA], rtol=0, atol=1e-15).all(axis=1).any()
-    assert np.isclose(d.holes[0], [2.0, DELTA], rtol=0, atol=1e-15).all(axis=1).any()
-    # A hole's vertex on the outer corner (0, 0): the corner moves out along (-1, -1), the
-    # hole's vertex into the hole along the bisector of its corner.
-    outer, holes = CASES["hole vertex on outer vertex"][:2]
-    d = Domain(outer, holes)
-    np.testing.assert_allclose(d.outer[0], -DELTA / np.sqrt(2) * np.ones(2), rtol=1e-12)
-    a, b = np.array([1.5, 0.5]), np.array([0.5, 1.5])
-    bisector = (a / np.hypot(*a) + b / np.hypot(*b)) / np.hypot(*(a / np.hypot(*a) +
-                                                                b / np.hypot(*b)))
-    np.testing.assert_allclose(d.holes[0][0], DELTA * bisector, rtol=1e-9)
-
-
-def test_a_short_edge_caps_the_offset_at_a_tenth_of_it():
+def test_a_short_edge_at_the_contact_closes_it_within_its_reach():
     e = 1e-6 * DIAMETER  # the hole's edges at the contact: sqrt(2) e < 10 x DELTA
     hole = [(2, 0), (2 + e, e), (2, 1), (2 - e, e)]
     assert 0.1 * np.hypot(e, e) < DELTA
     d = Domain(SQUARE, [hole])
-    moved, _ = _moves(d, SQUARE, [hole])
-    np.testing.assert_allclose(moved.max(), 0.1 * np.hypot(e, e), rtol=1e-6)
+    assert d.n_holes == 0 and d.to_shapely().is_valid
+    given = shapely.Polygon(SQUARE, [hole])
+    reach = CLOSE_FACTOR * 0.1 * np.hypot(e, e)  # the move was capped at a tenth of an edge
+    assert shapely.hausdorff_distance(d.to_shapely().boundary, given.boundary) <= 1.01 * reach
 
 
-def test_rebuilding_a_separated_domain_changes_nothing():
+def test_rebuilding_a_closed_domain_changes_nothing():
     for name in IDS:
         d = Domain(*CASES[name][:2])
         again = Domain(d.outer, d.holes)
@@ -169,19 +158,23 @@ def test_a_near_touch_within_the_tolerance_is_a_touch():
     outer = np.array(SQUARE) * s
     hole = np.array([(1e-13, 1.0), (1.0, 1.0), (1.0, 2.0)]) * s  # 1e-25 from x = 0
     d = Domain(outer, [hole])
-    ring = shapely.LinearRing(d.holes[0])
-    assert shapely.distance(ring, shapely.LinearRing(d.outer)) > 100 * REL_TOL * 4 * s
+    assert d.n_holes == 0 and d.to_shapely().is_valid  # joined to the outer ring
+    assert d.area == pytest.approx((16 - 0.5) * s * s, rel=1e-4)
 
 
 def test_grid_like_contacts_a_chain_of_squares_corner_to_corner():
+    """200 squares corner to corner along the diagonal: one obstacle, not 200 with 199
+    passages between them; a route from one side of the chain to the other goes round."""
     n = 200
     sq = np.array([(0, 0), (1, 0), (1, 1), (0, 1)], dtype=float)
     outer = [(-1, -1), (n + 1, -1), (n + 1, n + 1), (-1, n + 1)]
     d = Domain(outer, [sq + (k, k) for k in range(n)])
-    assert d.n_holes == n and d.to_shapely().is_valid
-    rings = shapely.linearrings([np.asarray(h) for h in d.holes])
-    i, j = shapely.STRtree(rings).query(rings, predicate="dwithin", distance=0.0)
-    assert (i == j).all()
+    assert d.n_holes == 1 and d.to_shapely().is_valid
+    assert not d.contains(np.array([[k, k] for k in range(1, n)], dtype=float)).any()
+    # The squares shrank by the moves' slivers, delta |next - previous| / 2 per moved vertex.
+    delta = SEPARATION * np.hypot(n + 2, n + 2)
+    slivers = 2 * (n - 1) * delta * np.sqrt(2) / 2
+    assert 0 <= d.area - ((n + 2) ** 2 - n) <= 1.01 * slivers
 
 
 def test_three_rings_at_one_point():
@@ -190,7 +183,8 @@ def test_three_rings_at_one_point():
         Domain(SQUARE, holes)
     holes = [[(2, 0), (3, 1), (2.2, 1)], [(2, 0), (1.8, 1), (1, 1)]]
     d = Domain(SQUARE, holes)
-    assert d.n_holes == 2 and d.to_shapely().is_valid
+    assert d.n_holes == 0 and d.to_shapely().is_valid  # both joined to the outer ring
+    assert d.to_shapely().distance(shapely.Point(2, 0)) >= 0.5 * SEPARATION * DIAMETER
 
 
 def test_grids_keep_their_own_rule_corners_are_cut_not_separated():
@@ -208,12 +202,15 @@ def test_grids_keep_their_own_rule_corners_are_cut_not_separated():
     assert not d.contains((2.0, 2.0))
 
 
-# ---- built and routed across the contact -----------------------------------------------------
+# ---- built and routed: round the contact, every method alike ---------------------------------
 
 
-@pytest.mark.parametrize("method", ["mesh", "optimal"])
+@pytest.mark.parametrize("method", ["mesh", "descent", "optimal", "astar", "dijkstra"])
 @pytest.mark.parametrize("name", IDS)
-def test_routes_across_a_contact_arrive_and_stay_inside(planners, name, method):
+def test_routes_round_a_contact_arrive_stay_inside_and_agree(planners, name, method):
+    """No method passes where the rings touched (the exact method, A* and Dijkstra did, by
+    the gap the separation opened, while the walks went round): every method's taut path
+    is the exact one's."""
     planner = planners[name]
     start, goal = CASES[name][3:]
     r = planner.route(start, goal, method=method)
@@ -221,16 +218,21 @@ def test_routes_across_a_contact_arrive_and_stay_inside(planners, name, method):
     np.testing.assert_array_equal(r.points[0], start)
     np.testing.assert_array_equal(r.points[-1], goal)
     assert planner.path_inside(r.points)
+    best = planner.route(start, goal, method="optimal").length
+    assert r.length == pytest.approx(best, rel=1e-6)
+    contact = shapely.Point(CASES[name][2])
+    assert shapely.LineString(r.points).distance(contact) > 0.1
 
 
-def test_the_optimal_route_passes_where_the_rings_touched(planners):
-    # As a shortest path in the closed polygon does: through the contact point, up to the
-    # offset, not around the hole.
+def test_the_optimal_route_goes_round_the_obstacle_that_touches_the_wall(planners):
+    # A triangle (0, 0), (1.5, 0.5), (0.5, 1.5) with its corner in the room's corner: the
+    # shortest path from one side to the other bends at its two far corners.
     name = "hole vertex on outer vertex"
     start, goal = CASES[name][3:]
     r = planners[name].route(start, goal, method="optimal")
-    through = np.hypot(*start) + np.hypot(*goal)
-    assert r.length == pytest.approx(through, abs=4 * DELTA)
+    a, b = np.array([1.5, 0.5]), np.array([0.5, 1.5])
+    around = np.hypot(*(a - start)) + np.hypot(*(b - a)) + np.hypot(*(goal - b))
+    assert r.length == pytest.approx(around, abs=4 * DELTA)
 
 
 # ---- really invalid: today's messages --------------------------------------------------------
@@ -313,9 +315,9 @@ def test_a_contact_next_to_a_feature_narrower_than_the_offset_is_refused():
     assert shapely.Polygon(SQUARE, [hole]).is_valid and 2e-6 < DELTA
     with pytest.raises(InvalidDomainError, match=r"^hole 0 touches the outer ring at \(2, 0\)$"):
         Domain(SQUARE, [hole])
-    hole = [(2, 0), (3, 1), (2, 2e-5), (1, 1)]  # 2e-5 > DELTA: separated
+    hole = [(2, 0), (3, 1), (2, 2e-5), (1, 1)]  # 2e-5 > DELTA: closed
     d = Domain(SQUARE, [hole])
-    assert d.to_shapely().is_valid and divroute.domain._signed_area(d.holes[0]) < 0
+    assert d.to_shapely().is_valid and d.n_holes == 0
 
 
 # ---- the vectorised validation, at scale and against the plain per-ring check ---------------

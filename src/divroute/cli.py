@@ -19,7 +19,13 @@ from pathlib import Path
 from . import __version__
 from ._jit import light_blas_check
 from .divergence import NAMES as DIVERGENCES
-from .errors import DivrouteError, ModelFileError, ParameterError
+from .errors import (
+    DivrouteError,
+    DivrouteWarning,
+    ModelFileError,
+    OutsideDomainError,
+    ParameterError,
+)
 from .maps.movingai import WATER_RULES
 from .maps.ros import UNKNOWN_AS
 from .methods import names as method_names
@@ -153,9 +159,9 @@ def _parser() -> argparse.ArgumentParser:
     mg.add_argument("--min-hole-area", type=float, default=None, metavar="A",
                     help="drop obstacles smaller than A (default: 4 cells for ROS maps, 0 "
                     "otherwise)")
-    mg.add_argument("--unknown", choices=UNKNOWN_AS, default="obstacle",
+    mg.add_argument("--unknown", choices=UNKNOWN_AS, default=None,
                     help="ROS maps: what unknown cells count as (default obstacle)")
-    mg.add_argument("--water", choices=WATER_RULES, default="blocked",
+    mg.add_argument("--water", choices=WATER_RULES, default=None,
                     help="Moving AI maps: what W (water) cells count as (default blocked)")
     b.set_defaults(func=cmd_build)
 
@@ -400,9 +406,9 @@ def _map_options(args) -> dict:
     """The map options of `build` that differ from their defaults."""
     opts = {"inflate": args.inflate, "simplify": args.simplify,
             "min_hole_area": args.min_hole_area, "unknown": args.unknown, "water": args.water,
-            "component": tuple(args.free_point) if args.free_point else "largest"}
+            "component": tuple(args.free_point) if args.free_point else None}
     defaults = {"inflate": 0.0, "simplify": None, "min_hole_area": None,
-                "unknown": "obstacle", "water": "blocked", "component": "largest"}
+                "unknown": None, "water": None, "component": None}
     return {k: v for k, v in opts.items() if v != defaults[k]}
 
 
@@ -411,6 +417,11 @@ def _check_map_options(args) -> dict:
     from . import gallery
 
     opts = _map_options(args)
+    suffix = Path(args.domain).suffix.lower()
+    for key, suffixes, kind in (("unknown", (".yaml", ".yml"), "ROS map_server maps (.yaml)"),
+                                ("water", (".map",), "Moving AI maps (.map)")):
+        if key in opts and suffix not in suffixes and args.domain not in gallery.names():
+            raise UsageError(f"--{key} applies only to {kind}, not to {args.domain}")
     if opts and args.domain in gallery.names():
         flags = ", ".join("--" + k.replace("_", "-") for k in opts)
         raise UsageError(f"{flags} {'applies' if len(opts) == 1 else 'apply'} only to "
@@ -421,7 +432,10 @@ def _check_map_options(args) -> dict:
 def cmd_build(args) -> int:
     from .planner import build
 
-    _check_output_dir(args.output)
+    if Path(args.output).suffix.lower() != ".npz":
+        raise ParameterError(f"MODEL must end in .npz (a model file is a numpy archive), got "
+                             f"{args.output}")
+    _check_output_dir(args.output, inputs=_map_inputs(args.domain))
     opts = _check_map_options(args)
     if args.site_method is not None and args.sites is None:
         raise UsageError("--site-method chooses the sites of --sites M; give --sites too")
@@ -511,7 +525,13 @@ def cmd_inspect(args) -> int:
     return 0
 
 
-def read_pairs(path) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+class Pairs(list):
+    """The routes of a pairs file, with ``where[i]``: "FILE:LINE" of route i."""
+
+    where: list
+
+
+def read_pairs(path) -> Pairs:
     """Routes from a text file: one ``x0 y0 x1 y1`` per line (spaces or commas); blank lines
     and ``#`` comments are skipped."""
     p = Path(path)
@@ -521,7 +541,8 @@ def read_pairs(path) -> list[tuple[tuple[float, float], tuple[float, float]]]:
         raise ModelFileError(f"{p}: pairs file not found") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ModelFileError(f"{p}: cannot read the pairs file ({err})") from None
-    pairs = []
+    pairs = Pairs()
+    pairs.where = []
     for no, line in enumerate(text.splitlines(), 1):
         body = line.split("#", 1)[0].replace(",", " ").split()
         if not body:
@@ -534,6 +555,7 @@ def read_pairs(path) -> list[tuple[tuple[float, float], tuple[float, float]]]:
             raise ParameterError(f"{p}:{no}: expected four numbers 'x0 y0 x1 y1', got "
                                  f"{line.strip()[:60]!r}")
         pairs.append(((v[0], v[1]), (v[2], v[3])))
+        pairs.where.append(f"{p}:{no}")
     if not pairs:
         raise ParameterError(f"{p}: the pairs file holds no route")
     return pairs
@@ -567,8 +589,10 @@ def cmd_route(args) -> int:
     if args.json and args.format not in ("text", "json"):
         raise UsageError(f"--json and --format {args.format} contradict each other; give one")
     fmt = "json" if args.json else args.format
+    if args.output == "-":  # the convention: standard output
+        args.output = None
     if args.output is not None:
-        _check_output_dir(args.output)
+        _check_output_dir(args.output, inputs=(args.model, getattr(args, "pairs", None)))
     pairs = _route_pairs(args)
     with light_blas_check():  # the load (a large graph's distances) or first route sets numba up
         t0 = time.perf_counter()
@@ -581,10 +605,15 @@ def cmd_route(args) -> int:
         prepare_read(planner, args.model, (args.method,))
         prepared = time.perf_counter() - t0
         paths, setup = [], []
-        for s, g in pairs:
+        for i, (s, g) in enumerate(pairs):
             t0 = time.perf_counter()
-            paths.append(planner.route(s, g, method=args.method, divergence=args.divergence,
-                                       taut=not args.raw))
+            try:
+                paths.append(planner.route(s, g, method=args.method,
+                                           divergence=args.divergence, taut=not args.raw))
+            except OutsideDomainError as err:
+                if not isinstance(pairs, Pairs):
+                    raise
+                raise OutsideDomainError(f"{pairs.where[i]}: {err}") from None
             # The route's own time is its seconds; the rest of the call is the set-up its
             # first use needs (point locator, topology, the method's engines), counted with
             # the preparation for the first route.
@@ -610,16 +639,41 @@ def cmd_route(args) -> int:
     return 0 if all(p.reached for p in paths) else 1
 
 
-def _check_output_dir(path) -> None:
+def _map_inputs(domain: str) -> list[str]:
+    """The files a build reads: the domain's file, and a ROS map's image (named in its
+    YAML; read loosely here, the reader says what is wrong with it)."""
+    files = [domain]
+    if Path(domain).suffix.lower() in (".yaml", ".yml") and Path(domain).is_file():
+        try:
+            import yaml
+
+            image = yaml.safe_load(Path(domain).read_text(encoding="utf-8-sig")).get("image")
+            if isinstance(image, str):
+                files.append(str(Path(domain).parent / Path(image).expanduser()))
+        except Exception:  # noqa: BLE001 - the reader gives the real error later
+            pass
+    return files
+
+
+def _check_output_dir(path, inputs=()) -> None:
     """Fail before the work, not after it, when the output cannot be written: its folder
     does not exist, or it is a directory, a device or a pipe
-    (:func:`divroute.modelfile.output_target`)."""
+    (:func:`divroute.modelfile.output_target`), or it is one of the command's ``inputs``
+    (which the write would replace)."""
     from .modelfile import output_target
 
     try:
         output_target(path)
     except ModelFileError as err:
         raise ParameterError(str(err)) from None
+    for source in inputs:
+        try:
+            same = source is not None and os.path.samefile(path, source)
+        except OSError:  # either does not exist (yet)
+            same = False
+        if same:
+            raise ParameterError(f"cannot write {path}: it is the input {source}, which the "
+                                 "output would replace; name another file")
 
 
 def _check_figure_path(path: str) -> None:
@@ -631,7 +685,7 @@ def cmd_plot(args) -> int:
     from .planner import load
 
     _check_figure_path(args.output)
-    _check_output_dir(args.output)
+    _check_output_dir(args.output, inputs=(args.model,))
     if args.goal is None and not args.graph:
         raise UsageError("plot needs --to X Y (a field and paths) or --graph")
     planner = load(args.model, prepare=False)
@@ -684,7 +738,7 @@ def cmd_check(args) -> int:
 def cmd_export(args) -> int:
     from .planner import load
 
-    _check_output_dir(args.output)
+    _check_output_dir(args.output, inputs=(args.model,))
     planner = load(args.model, prepare=False)
     path = planner.export_table(args.output)
     g = planner.graph
@@ -716,8 +770,10 @@ def cmd_scen(args) -> int:
                             build_options=build_options,
                             progress=not args.quiet)
     map_path, scen_path = single
+    if args.output == "-":
+        args.output = None
     if args.output is not None:
-        _check_output_dir(args.output)
+        _check_output_dir(args.output, inputs=(map_path, scen_path))
     scenarios = read_scenarios(scen_path)
     if not scenarios:  # (a batch skips such a map; one pair has nothing else to do)
         raise ParameterError(f"{scen_path}: no scenarios after its version line")
@@ -897,6 +953,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     with warnings.catch_warnings():
         if not args.debug:
+            # divroute's own warnings are lines of the command's output, whatever filters
+            # the caller set (a test runner's "error" among them).
+            warnings.simplefilter("default", DivrouteWarning)
             warnings.showwarning = _show_warning
         return _run(args)
 

@@ -6,7 +6,7 @@ GEOS (shapely) calls a polygon valid when its holes touch the outer ring or each
 single points, and maps made from grids often have such contacts, or an outer ring that
 touches itself (pinched: GEOS's "Ring Self-intersection", the "inverted" polygons of ESRI
 shapefiles and of some GeoJSON). A `Domain` accepts all of these and stores rings that are
-pairwise apart, by two rules:
+pairwise apart, by three rules:
 
 1. *Pinches are cut.* A ring that passes twice through a point (or through a point of one of
    its own edges) is cut there into loops. An outer ring must give one loop of its own
@@ -21,10 +21,22 @@ pairwise apart, by two rules:
    corner, into the obstacle that ring bounds: into the hole, or out of the domain for the
    outer ring. The gap opened at a vertex of corner angle ``theta`` is at least
    ``delta * sin(theta / 2)``, and a moved vertex changes the area by at most
-   ``delta * |next - previous| / 2``: obstacles shrink by a sliver, so paths may pass where
-   the rings touched, as shortest paths in the closed polygon do. Where a feature narrower
+   ``delta * |next - previous| / 2``: obstacles shrink by a sliver. Where a feature narrower
    than ``delta`` lies at the contact, so that a move would cross or turn a ring inside out,
    the contact is refused as before ("hole 0 touches the outer ring at ...").
+3. *Contacts are closed.* A contact is a wall: no robot fits through it, a grid map's
+   diagonal contact of blocked cells is one (:mod:`divroute.maps.raster` cuts a diamond
+   there too), and a path through it would let the exact method pass where the mesh walks
+   cannot. So from the separated polygon a diamond of half-diagonal ``CLOSE_FACTOR`` (4)
+   times the move is cut around each moved vertex's original position; it overlaps the
+   obstacles on both sides, which join there: a hole touching the outer ring becomes a
+   notch in it, holes touching each other one hole, a pinched-off pocket part of the
+   exterior again. The boundary stays within ``4 delta`` of the given one (Hausdorff), the
+   area changes by at most the diamonds and the slivers, and the rings GEOS returns are
+   checked again (vertices it computed within twice the tolerance of another merged).
+   Slivers of free space a diamond cuts off are dropped; a cut that splits the domain into
+   parts of comparable size is refused ("closing the contacts there cuts the domain
+   apart").
 
 Contacts along a stretch of positive length (a shared edge or part of one), crossings and
 overlaps are refused with their messages ("hole 0 touches the outer ring at", "holes 0 and
@@ -33,8 +45,8 @@ ring twice, say), which cut the interior apart (GEOS: "Interior is disconnected"
 touching rings that GEOS calls invalid as given (a vertex that rounding left a hair across
 the other ring: a crossing), so that every accepted polygon is one shapely accepts too
 (pinches apart, which GEOS refuses and rule 1 cuts first).
-Separation is idempotent: a separated domain has no contacts, and rebuilding it from its
-rings (pickling, saved models) gives it back unchanged.
+Closing is idempotent: a closed domain has no contacts, and rebuilding it from its rings
+(pickling, saved models) gives it back unchanged.
 """
 
 from __future__ import annotations
@@ -42,6 +54,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -51,7 +64,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from divroute._validate import is_real
-from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
+from divroute.errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
 
 #: Features closer than ``REL_TOL`` times a ring's extent (plus a few ulps of its coordinates'
 #: magnitude) count as coincident, so validation behaves the same at every scale.
@@ -558,17 +571,18 @@ def _contact_error(L: _Loops, rings: list[Any], pairs: set[tuple[int, int]]) -> 
     return _pair_phrase(L, ra, rb, rings, at, ("", "cross" if shapely.overlaps(p, q) else "touch"))
 
 
-def _separated(L: _Loops, rings: list[Any]) -> None:
+def _separated(L: _Loops, rings: list[Any]) -> NDArray[np.float64] | None:
     """Pull apart the loops that touch at isolated points (`SEPARATION`), in place, or raise
     the error of the first pair of loops that cross, overlap or share an edge, or of contacts
-    that cut the domain's interior apart."""
+    that cut the domain's interior apart.  Returns the contacts, (c, 3): each moved vertex's
+    position before the move and the length of its move (None: no contact)."""
     tol = float(L.tol[0])
     s, t = L.near
     segs = shapely.linestrings(np.stack([L.P, L.P[L.nxt]], axis=1)[np.concatenate([s, t])])
     hit = shapely.distance(segs[: len(s)], segs[len(s):]) <= tol
     s, t = s[hit], t[hit]
     if not len(s):
-        return
+        return None
     swap = L.ring[s] > L.ring[t]
     s, t = np.where(swap, t, s), np.where(swap, s, t)
     P, nxt, loop = L.P, L.nxt, L.ring
@@ -586,6 +600,7 @@ def _separated(L: _Loops, rings: list[Any]) -> None:
     failing = set(zip(loop[s[bad]].tolist(), loop[t[bad]].tolist(), strict=True))
     s, t, na, nb, pa, pb = (x[~bad] for x in (s, t, na, nb, pa, pb))
     before = P.copy()
+    V = np.zeros(0, dtype=np.intp)
     if len(s):
         V = np.unique(ends[~bad][near[~bad]])
         P[V] += _separation(before, V, L.prv[V], nxt[V], _diameter(before[: L.sizes[0]]))
@@ -596,7 +611,9 @@ def _separated(L: _Loops, rings: list[Any]) -> None:
     pv = np.where(na == 1, pa, pb)  # the contact vertex (of the first edge, if both)
     _check_contact_tree(L, rings, s, t, pv, np.where(na + nb == 2, pb, pv), before)
     _check_geos(L, rings, before, s, t)
+    contacts = np.column_stack([before[V], np.hypot(*(P[V] - before[V]).T)])
     L.rotated()
+    return contacts if len(V) else None
 
 
 def _check_geos(L: _Loops, rings: list[Any], P: NDArray[np.float64], s: NDArray[np.intp],
@@ -809,10 +826,79 @@ def _validated(outer: Any, holes: Any) -> _Loops:
         for k in np.unique(np.searchsorted(ends, repeat, side="right")).tolist():
             rings[k] = _drop_repeats(rings[k])
     L = _screened(rings)
-    if len(L.near[0]):
-        _separated(L, rings)
+    contacts = _separated(L, rings) if len(L.near[0]) else None
     _contained(L, rings)
+    if contacts is not None:
+        L = _closed(L, contacts)
     return L
+
+
+#: Where rings touched, the diamond cut from the free space has this half-diagonal, in units
+#: of the separating move of the vertices there (rule 3 of the module docstring).
+CLOSE_FACTOR = 4.0
+
+
+def _closed(L: _Loops, contacts: NDArray[np.float64]) -> _Loops:
+    """The separated loops with every contact closed (rule 3 of the module docstring): the
+    free space minus a diamond of half-diagonal `CLOSE_FACTOR` x the move around each
+    contact vertex's original position, which overlaps the obstacles on both sides and so
+    joins them there; the rings are read back and checked again."""
+    n0 = int(L.sizes[0])
+    polygon = shapely.polygons(shapely.linearrings(L.P[:n0]),
+                               holes=shapely.linearrings(L.P[n0:], indices=L.ring[n0:] - 1)
+                               if len(L.sizes) > 1 else None)
+    c, r = _contact_points(contacts, 2 * float(L.tol[0]))
+    corners = np.stack([c + np.column_stack([r, 0 * r]), c + np.column_stack([0 * r, r]),
+                        c - np.column_stack([r, 0 * r]), c - np.column_stack([0 * r, r])],
+                       axis=1)
+    diamonds = shapely.polygons(corners)
+    # One diamond per contact; they are apart (each reaches at most 0.4 of the edges at its
+    # contact), so they make a valid MultiPolygon, but a union settles any that meet (a
+    # union of 10,000 took 0.5 s, the difference itself 0.26 s).
+    i, j = shapely.STRtree(diamonds).query(diamonds, predicate="intersects")
+    cut = shapely.union_all(diamonds) if (i != j).any() else shapely.multipolygons(diamonds)
+    free = shapely.difference(polygon, cut)
+    parts = sorted(shapely.get_parts(free), key=lambda g: -g.area)
+    if not parts or sum(g.area for g in parts[1:]) > 1e-3 * parts[0].area:
+        at = _fmt(c[0])
+        raise InvalidDomainError(f"the rings touch at {at}, and closing the contacts there "
+                                 "cuts the domain apart")
+    # (Slivers of the free space cut off between a diamond and the rings are dropped.)
+    main = shapely.normalize(parts[0])
+    rings = [np.asarray(main.exterior.coords)[:-1]] + [np.asarray(h.coords)[:-1]
+                                                      for h in main.interiors]
+    return _screened([_merge_close(R) for R in rings], origin=None)
+
+
+def _contact_points(contacts: NDArray[np.float64], tol: float):
+    """The contacts' points, coincident vertices (within ``tol``) as one, and the diamond's
+    half-diagonal at each: `CLOSE_FACTOR` x the largest move there."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    c = contacts[:, :2]
+    pairs = cKDTree(c).query_pairs(tol, output_type="ndarray")
+    n = len(c)
+    _, group = connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                                               shape=(n, n)), directed=False)
+    first = np.unique(group, return_index=True)[1]
+    reach = np.zeros(len(first))
+    np.maximum.at(reach, group, CLOSE_FACTOR * contacts[:, 2])
+    return c[first], reach
+
+
+def _merge_close(P: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A ring from GEOS with every vertex within twice the tolerance of the one kept before it
+    dropped (an intersection GEOS computed next to an input vertex)."""
+    limit = 2 * _tol(P)
+    while len(P) > 3:
+        close = np.hypot(*(P - np.roll(P, 1, axis=0)).T) <= limit
+        if not close.any():
+            break
+        close[1:] &= ~close[:-1]  # of a run of close vertices, drop every other one per pass
+        P = P[~close]
+    return P
 
 
 def _readonly(P: ArrayLike) -> NDArray[np.float64]:
@@ -1342,10 +1428,44 @@ def _drop_altitude(ring: Any) -> Any:
     return A[:, :2] if A.ndim == 2 and A.shape[1] > 2 else ring
 
 
+#: Free areas dropped beside the largest are worth a warning from this fraction of its area
+#: (pockets of a few cells on a game map are not; a second room is).
+DROPPED_WARN = 0.05
+
+
+def warn_dropped(kept: Any, dropped: Sequence[Any], what: str) -> None:
+    """Warn (:class:`DivrouteWarning`) when keeping the largest free area ``kept`` drops
+    others of at least `DROPPED_WARN` of its area: how many, how large, where the largest
+    is, and how to keep another.  Polygons in, nothing out."""
+    if not len(dropped):
+        return
+    areas = np.asarray(shapely.area(np.asarray(dropped, dtype=object)), dtype=float)
+    big = areas >= DROPPED_WARN * float(kept.area)
+    if not big.any():
+        return
+    i = int(np.argmax(areas))
+    at = shapely.point_on_surface(dropped[i])
+    total = float(kept.area) + float(areas.sum())
+    warnings.warn(
+        f"{what}: kept the largest of {len(dropped) + 1} separate free areas "
+        f"({float(kept.area):.6g} of {total:.6g}, {100 * float(kept.area) / total:.1f} %); "
+        f"the largest dropped one ({areas[i]:.6g}) holds {_fmt((at.x, at.y))}: pass "
+        "component=(x, y) (--free-point X Y) to keep the area holding that point",
+        DivrouteWarning, stacklevel=2)
+
+
+#: ``component`` of the map readers by default: the largest free area, with a warning
+#: (`warn_dropped`) when others of note are dropped; an explicit "largest" keeps it quietly.
+LARGEST_NOTED = "largest, noted"
+
+
 def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, what: str) -> Domain:
     """Build the chosen free area: the parts nested (:func:`_nested`), then the only area
     left, the largest, or the one covering a point."""
     point = None
+    noted = isinstance(component, str) and component == LARGEST_NOTED
+    if noted:
+        component = "largest"
     if component is not None and not (isinstance(component, str) and component == "largest"):
         try:
             point = np.asarray(component, dtype=np.float64)
@@ -1369,7 +1489,10 @@ def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, wh
             "that point"
         )
     if point is None:
-        return max(domains, key=lambda d: d.area)
+        kept = max(domains, key=lambda d: d.area)
+        if noted:
+            warn_dropped(kept._polygon, [d._polygon for d in domains if d is not kept], what)
+        return kept
     hits = [d for d in domains if shapely.intersects_xy(d._polygon, *point)]
     if not hits:
         raise InvalidDomainError(f"no part of the {what} contains the point {_fmt(point)}")

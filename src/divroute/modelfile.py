@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import struct
 import tempfile
 import zipfile
@@ -22,15 +23,24 @@ def output_target(path: str | os.PathLike) -> Path:
     device such as /dev/full or /dev/stdout, a pipe (a rename over it replaced the device
     with a file)."""
     path = Path(path)
+    if str(path) == "-":
+        raise ModelFileError("cannot write '-': it names no file here (text outputs go to "
+                             "standard output without -o); name a file")
+    # What the path is, links followed (/dev/stdout into a pipe is a link to the pipe, whose
+    # resolved name, /proc/<pid>/fd/pipe:[...], is no file to write beside).
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        mode = None
+    if mode is not None and stat.S_ISDIR(mode):
+        raise ModelFileError(f"cannot write {path}: it is a directory")
+    if mode is not None and not stat.S_ISREG(mode):
+        raise ModelFileError(f"cannot write {path}: it exists and is not a regular file (a "
+                             "device, pipe or socket); name a file")
     target = Path(os.path.realpath(path)) if path.is_symlink() else path
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
         raise ModelFileError(f"cannot write {path}: directory {directory} does not exist")
-    if target.is_dir():
-        raise ModelFileError(f"cannot write {path}: it is a directory")
-    if target.exists() and not target.is_file():
-        raise ModelFileError(f"cannot write {path}: it exists and is not a regular file (a "
-                             "device, pipe or socket); name a file")
     return target
 
 
@@ -53,14 +63,21 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(err, OSError) and not isinstance(err, (BrokenPipeError,)):
+            # ENOSPC, EFBIG (a file-size limit), EIO: say which output failed.
+            raise ModelFileError(f"cannot write {given}: {err.strerror or err} (nothing "
+                                 "written there)") from err
         raise
     return given
 
+
+#: Map and polygon files (divroute.maps.SUFFIXES; not imported: a lower stage).
+_MAP_SUFFIXES = (".yaml", ".yml", ".map", ".geojson", ".json", ".wkt", ".pgm", ".png")
 
 #: Every archive member carries this timestamp, so equal content gives equal bytes.
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
@@ -137,6 +154,9 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
     if path.stat().st_size == 0:
         raise ModelFileError(f"{path}: the file is empty")
     if not zipfile.is_zipfile(path):
+        if path.suffix.lower() in _MAP_SUFFIXES:  # a map where a model was wanted
+            raise ModelFileError(f"{path}: a map, not a {kind} file; build a model from it "
+                                 f"first: divroute build {path} -o {path.stem}.npz")
         raise ModelFileError(f"{path}: unreadable or truncated {kind} file (not an .npz "
                              "archive)")
     try:

@@ -176,8 +176,16 @@ def run_scenarios(
     with prog.loop(f"routing {len(scenarios)} scenarios ({method})", len(scenarios),
                    unit="query") as advance:
         for s in scenarios:
-            rows.append({"bucket": s.bucket, "line": s.line,
-                         **_route_one(_planner_for(planners, s), s, method, divergence)})
+            here = _planner_for(planners, s)
+            if len(planners) > 1 and not here.domain.contains(s.goal) and any(
+                    p.domain.contains(s.goal) for p in planners if p is not here):
+                # Both cells free, in two components: no path, and not "outside the domain".
+                row = {"ok": False, "ratio": None, "ms": 0.0, "length": None,
+                       "reason": "NoPathError: the start and the goal lie in different free "
+                                 "components of the map"}
+            else:
+                row = _route_one(here, s, method, divergence)
+            rows.append({"bucket": s.bucket, "line": s.line, **row})
             advance(1)
     if method == "graph" and planner.graph is not None:
         div_name = planner.graph.divergence.name

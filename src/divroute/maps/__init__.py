@@ -21,7 +21,7 @@ from typing import Any
 import shapely
 
 from .._validate import check_path, is_real
-from ..domain import Domain
+from ..domain import LARGEST_NOTED, Domain
 from ..errors import InvalidDomainError, ModelFileError, ParameterError
 from .raster import CORNER_CUT, free_space, grid_to_domain, inflate_parts
 
@@ -51,7 +51,7 @@ def _shrink(dom: Domain, inflate: float, simplify: float, component: Any, source
 
 def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
                 simplify: float | None = None, min_hole_area: float | None = None,
-                component: Any = "largest", unknown: str = "obstacle",
+                component: Any = None, unknown: str = "obstacle",
                 water: str = "blocked", name: str | None = None) -> Domain:
     """Read a domain from any supported file (see the table above).
 
@@ -66,8 +66,10 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     min_hole_area : float, optional
         Obstacles of smaller area are dropped (grids only). Default: 4 cells for ROS maps,
         0 for Moving AI maps.
-    component : "largest" or (x, y)
-        The free component to keep: the largest, or the one containing this point.
+    component : None, "largest" or (x, y)
+        The free component to keep: the largest (None, the default, warns when it drops
+        others of at least 5 % of its area, :func:`divroute.domain.warn_dropped`; "largest"
+        keeps it quietly), or the one containing this point.
     unknown : {"obstacle", "free"}
         ROS maps only: what unknown cells count as.
     water : {"blocked", "passable"}
@@ -106,9 +108,10 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
                                  min_hole_area=min_hole_area or 0.0, component=component,
                                  name=name)
     if suffix in POLYGON_SUFFIXES:
-        dom = Domain.from_file(p, component=component, name=name)
+        choice = LARGEST_NOTED if component is None else component
+        dom = Domain.from_file(p, component=choice, name=name)
         if inflate or simplify:
-            dom = _shrink(dom, float(inflate), float(simplify or 0.0), component, str(p))
+            dom = _shrink(dom, float(inflate), float(simplify or 0.0), choice, str(p))
         return dom
     raise ModelFileError(f"{p}: unsupported map suffix {p.suffix!r} (use "
                          f"{', '.join(SUFFIXES)})")

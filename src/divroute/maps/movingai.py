@@ -293,7 +293,7 @@ def read_movingai_map(
     water: str = "blocked",
     simplify: float = 0.0,
     min_hole_area: float = 0.0,
-    component: Any = "largest",
+    component: Any = None,
     name: str | None = None,
 ) -> Domain:
     """Read a Moving AI ``.map`` file as a polygon domain.
@@ -307,9 +307,11 @@ def read_movingai_map(
         Boundary simplification tolerance in cells (0 keeps the cell edges exactly).
     min_hole_area : float
         Obstacles of smaller area (in cells) are filled in as free space.
-    component : "largest" or (x, y)
+    component : None, "largest" or (x, y)
         The connected part of free space to keep: the largest, or the one containing the
         point (x, y) (in the map's coordinates, below).
+        None (the default) is the largest, with a warning when it drops others of at
+        least 5 % of its area (:func:`divroute.domain.warn_dropped`).
     name : str, optional
         The domain's name; by default the file's stem.
 

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from .._validate import is_real
-from ..domain import Domain
+from ..domain import Domain, warn_dropped
 from ..errors import InvalidDomainError, ParameterError
 
 #: Half-diagonal, in cells, of the diamond removed at a corner where free cells meet.
@@ -212,8 +212,9 @@ def _to_world(geom: shapely.Geometry, H: int, cell: float, origin: tuple[float, 
 
 
 def check_component(component: Any, *, source: str = "") -> NDArray[np.float64] | None:
-    """``component`` as None ("largest") or a finite point; ParameterError otherwise."""
-    if isinstance(component, str) and component == "largest":
+    """``component`` as None (None or "largest": the largest) or a finite point;
+    ParameterError otherwise."""
+    if component is None or (isinstance(component, str) and component == "largest"):
         return None
     try:
         point = np.asarray(component, dtype=np.float64)
@@ -250,7 +251,7 @@ def _check_options(cell: Any, origin: Any, yaw: Any, simplify: Any, min_hole_are
 def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0.0, 0.0),
                    y_down: bool = False, yaw: float = 0.0, simplify: float = 0.0,
                    min_hole_area: float = 0.0, inflate: float = 0.0,
-                   component: Any = "largest", name: str | None = None,
+                   component: Any = None, name: str | None = None,
                    source: str = "map") -> Domain:
     """The free space of an occupancy grid as a `Domain` in world coordinates.
 
@@ -273,8 +274,10 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
         Holes of smaller area (world units squared) are filled.
     inflate : float
         Robot radius in world units: obstacles grow by it.
-    component : "largest" or (x, y)
-        Which free component to keep: largest area, or the one containing this world point.
+    component : None, "largest" or (x, y)
+        The free component to keep: the largest (None, the default, warns when it drops
+        others of at least 5 % of its area, :func:`divroute.domain.warn_dropped`; "largest"
+        keeps it quietly), or the one containing this point.
     name : str, optional
     source : str
         How messages name the map (a file path).
@@ -292,6 +295,8 @@ def grid_to_domain(free: ArrayLike, *, cell: float = 1.0, origin: ArrayLike = (0
                          source)
     if point is None:
         poly = max(parts, key=lambda p: p.area)
+        if component is None:  # the default: say what is dropped ("largest": as asked)
+            warn_dropped(poly, [p for p in parts if p is not poly], source)
     else:
         hits = [p for p in parts if shapely.intersects_xy(p, *point)]
         if not hits:

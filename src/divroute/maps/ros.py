@@ -260,7 +260,7 @@ def read_ros_map(
     inflate: float = 0.0,
     simplify: float | None = None,
     min_hole_area: float | None = None,
-    component: Any = "largest",
+    component: Any = None,
     name: str | None = None,
 ) -> Domain:
     """Read a ROS map_server map as a `Domain` in world coordinates (metres).
@@ -283,9 +283,11 @@ def read_ros_map(
         ``None`` (default) means 4 cells (``4 * resolution**2``; a 2 x 2 obstacle is
         kept), so specks of sensor noise (1 to 3 pixels) do not become holes; 0 keeps
         every obstacle.
-    component : "largest" or (x, y)
+    component : None, "largest" or (x, y)
         The free component to keep: the one of largest area, or the one containing this
         world point.
+        None (the default) is the largest, with a warning when it drops others of at
+        least 5 % of its area (:func:`divroute.domain.warn_dropped`).
     name : str, optional
         The domain's name; default: the YAML file's stem.
 
