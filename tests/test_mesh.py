@@ -505,3 +505,33 @@ def test_vertex_order_follows_a_hilbert_curve(monkeypatch):
     src = np.repeat(np.arange(m.n_vertices), np.diff(m.topology.indptr))
     gap = np.abs(m.topology.indices - src)
     assert np.median(gap) <= 8 and np.percentile(gap, 90) < 0.02 * m.n_vertices
+
+
+def test_simplification_only_shrinks_free_space():
+    """A vertex within the tolerance of its neighbours' chord is dropped where that cuts
+    free space off (the outer ring bulging out, a notch of a hole) and kept where it would
+    give an obstacle's corner to free space (a hole bulging out): the meshed free space lies
+    within the domain, so a path in the mesh never enters an obstacle (a QA sweep measured
+    up to 8.8 mm inside on a map of 1,200 convex obstacles at k = 20k)."""
+    import shapely
+
+    from divroute.domain import Domain
+
+    spacing = 1.0
+    tol = SIMPLIFY_FRACTION * spacing
+    e = 0.4 * tol
+    outer = [(0, 0), (5, -e), (10, 0), (10, 10), (0, 10)]  # bulges out of the domain
+    hole_out = [(2, 2), (3, 2), (4, 2), (4, 4), (2, 4)]
+    hole_out[1] = (3, 2 - e)  # bulges into free space: an obstacle's corner
+    hole_in = [(6, 6), (7, 6 + e), (8, 6), (8, 8), (6, 8)]  # a notch of the obstacle
+    d = Domain(outer, [hole_out, hole_in])
+    L = simplified_loops(d, spacing)
+    kept = {tuple(map(float, p)) for loop in L.loops for p in loop}
+    assert (5.0, -e) not in kept and (7.0, 6 + e) not in kept  # free space shrinks there
+    assert (3.0, 2 - e) in kept  # the obstacle keeps its corner
+    meshed = shapely.Polygon(L.loops[0], list(L.loops[1:]))
+    assert meshed.is_valid
+    assert meshed.difference(d.to_shapely()).area <= 1e-12
+    m = triangulate(d, 3000)
+    inside = shapely.contains_xy(d.to_shapely().buffer(1e-9), *m.vertices.T)
+    assert inside.all()

@@ -735,36 +735,35 @@ def test_a_start_in_the_sliver_the_simplification_cuts_off():
         taut(nav, [(5.0, 2.0), (5.0, -0.5)])
 
 
-def test_a_dropped_reflex_vertex_makes_taut_shorter_than_the_domains_optimum_by_little():
-    """Where the simplification drops a reflex vertex (the loops then hold a little more
-    than the domain), a taut path may be shorter than the domain's own optimum, by at most
-    about the departure; it is never shorter than the optimum on the loops."""
+def test_a_reflex_vertex_of_the_domain_is_kept_so_taut_paths_stay_in_the_domain():
+    """A vertex within the simplification's tolerance of its neighbours' chord is dropped
+    only where that shrinks free space. A hole's top bulging up by ``dent`` (a reflex vertex
+    of the domain, an obstacle's corner) is kept: the taut path bends at it, equals the
+    domain's optimum, and stays in the domain's own rings (before, the vertex was dropped and
+    the path crossed the bump, shorter than the optimum by up to the departure). A dent
+    down into the hole (a convex vertex of the free space) is still dropped."""
     k = 3000
     from divroute.mesh import mesh_spacing
 
     h = mesh_spacing(100.0, k)
     dent = 0.004 * h
-    # The top of the hole bulges up by ``dent`` at its middle: a reflex vertex of the domain.
     d = divroute.Domain([(0, 0), (10, 0), (10, 10), (0, 10)],
                         [[(2, 4), (8, 4), (8, 6), (5, 6 + dent), (2, 6)]])
     planner = divroute.build(d, vertices=k, coords=10)
     nav = coarse_triangulation(planner.mesh)
-    assert nav.n_vertices == 4 + 4
-    s, g = (1.0, 5.5), (9.0, 5.5)  # over the hole, bending at the bump in the domain
+    assert nav.n_vertices == 4 + 5
+    s, g = (1.0, 5.5), (9.0, 5.5)  # over the hole, bending at the bump
     raw = _Raw(planner.route(s, g, method="astar"))
     P, info = taut(nav, raw.points)
     opt_domain = planner.route(s, g, method="optimal").length
-    opt_loops = _Optimal(planner)(s, g).length
-    assert opt_loops <= info["length"] * (1 + REL) and info["length"] <= opt_loops * (1 + REL)
-    assert opt_domain - 2 * nav.departure <= info["length"] < opt_domain
-    # A navmesh of the domain's own rings (a routing table's) has the bump, and the mesh
-    # path over the flat top of the loops leaves it by up to the dent: refused unless it is
-    # told the mesh's departure.
-    own = coarse_triangulation(d)
-    with pytest.raises(OutsideDomainError):
-        taut(own, raw.points)
-    Q, info = _both(coarse_triangulation(d, departure=nav.departure), raw.points)
-    assert info["slack"] >= 1 and info["length"] == pytest.approx(opt_domain, rel=REL)
+    assert info["length"] == pytest.approx(opt_domain, rel=REL)
+    own = coarse_triangulation(d)  # the domain's own rings, no slack
+    Q, info = taut(own, raw.points)
+    assert info["length"] == pytest.approx(opt_domain, rel=REL)
+    dented = divroute.Domain([(0, 0), (10, 0), (10, 10), (0, 10)],
+                             [[(2, 4), (8, 4), (8, 6), (5, 6 - dent), (2, 6)]])
+    assert coarse_triangulation(divroute.build(dented, vertices=k, coords=10).mesh
+                                ).n_vertices == 4 + 4
 
 
 # --------------------------------------------------------------------------- the pieces
