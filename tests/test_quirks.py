@@ -534,7 +534,8 @@ def test_a_scenario_across_two_free_components_says_so(tmp_path, capsys):
     assert code == 0 and report["total"]["successes"] == 2
     (failure,) = report["failures"]
     assert failure["line"] == 4
-    assert "start and the goal lie in different free components" in failure["reason"]
+    assert "the goal (9.5, 3.5) lies in another free area of the map than the start" in \
+        failure["reason"]
 
 
 def test_small_messages_name_what_was_wrong(plain, tmp_path, capsys):
@@ -563,3 +564,18 @@ def test_small_messages_name_what_was_wrong(plain, tmp_path, capsys):
     pairs.write_text("# start goal\n1.5 1.5 8.5 4.5\n\n1.5 1.5 50 50\n")
     code, _, err = run(["route", str(model), "--pairs", str(pairs)], capsys)
     assert code == 1 and "pairs.txt:4: goal (50, 50) is outside the domain" in err
+
+
+def test_a_second_to_is_a_usage_error_not_the_goal(plain, tmp_path, capsys):
+    model = tmp_path / "plain.npz"
+    assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
+                     "--quiet"]) == 0
+    for command in (["route", str(model), "--from", "1.5", "1.5"],
+                    ["plot", str(model), "-o", str(tmp_path / "f.png")]):
+        with pytest.raises(SystemExit) as exc:
+            cli.main([*command, "--to", "8.5", "4.5", "--to", "2.5", "4.5"])
+        assert exc.value.code == 2
+        assert "--to given twice; give it once" in capsys.readouterr().err
+    code, out, _ = run(["route", str(model), "--from", "1.5", "1.5", "--from", "2.5", "1.5",
+                        "--to", "8.5", "4.5", "--json"], capsys)  # --from repeats by design
+    assert code == 0 and out.count('"reached": true') == 2

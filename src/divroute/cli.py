@@ -55,6 +55,15 @@ EPILOG = textwrap.dedent("""\
     """)
 
 
+class _Once(argparse.Action):
+    """An option that may be given once: a second --to would silently win."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, self.dest, None) is not None:
+            parser.error(f"{option_string} given twice; give it once")
+        setattr(namespace, self.dest, values)
+
+
 class UsageError(Exception):
     """Options that argparse accepts one by one but not together: exit code 2."""
 
@@ -213,6 +222,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--from", dest="start", nargs=2, type=float, action="append", default=[],
                    metavar=("X", "Y"), help="start point (repeat for several)")
     r.add_argument("--to", dest="goal", nargs=2, type=float, default=None, metavar=("X", "Y"),
+                   action=_Once,
                    help="goal point")
     r.add_argument("--pairs", default=None, metavar="PAIRS",
                    help="a file of routes, one 'x0 y0 x1 y1' per line")
@@ -239,7 +249,7 @@ def _parser() -> argparse.ArgumentParser:
                               divroute plot office.npz --graph --to 17 9 -o tree.png
                             """))
     pl.add_argument("model", metavar="MODEL")
-    pl.add_argument("--to", dest="goal", nargs=2, type=float, metavar=("X", "Y"),
+    pl.add_argument("--to", dest="goal", nargs=2, type=float, metavar=("X", "Y"), action=_Once,
                     help="target point (field and paths)")
     pl.add_argument("--from", dest="sources", nargs=2, type=float, action="append", default=[],
                     metavar=("X", "Y"), help="a source (repeat for several)")

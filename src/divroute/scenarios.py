@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import point_text
 from .errors import DivrouteError, ParameterError, ResourceLimitError
 from .maps.movingai import Scenario
 from .path import PathResult
@@ -100,6 +101,15 @@ def _route_one(planner: Planner, s: Scenario, method: str, divergence: Any) -> d
             "reason": problem}
 
 
+def _apart(planners: Sequence[Planner], here: Planner, goal) -> str:
+    """Why a goal outside the start's planner has no path, in words."""
+    if any(p.domain.contains(goal) for p in planners if p is not here):
+        return (f"the goal {point_text(*goal)} lies in another free area of the map than the "
+                "start")
+    return (f"the goal {point_text(*goal)} is not in the start's free area (a separate part "
+            "of the map's free space, or an obstacle)")
+
+
 def _planner_for(planners: Sequence[Planner], s: Scenario) -> Planner:
     """The planner whose domain holds the scenario's start (the first one otherwise, where
     the query then fails with the reason)."""
@@ -177,12 +187,10 @@ def run_scenarios(
                    unit="query") as advance:
         for s in scenarios:
             here = _planner_for(planners, s)
-            if len(planners) > 1 and not here.domain.contains(s.goal) and any(
-                    p.domain.contains(s.goal) for p in planners if p is not here):
-                # Both cells free, in two components: no path, and not "outside the domain".
+            if here.domain.contains(s.start) and not here.domain.contains(s.goal):
+                # Not "the goal is outside the domain": it is outside the start's free area.
                 row = {"ok": False, "ratio": None, "ms": 0.0, "length": None,
-                       "reason": "NoPathError: the start and the goal lie in different free "
-                                 "components of the map"}
+                       "reason": f"NoPathError: {_apart(planners, here, s.goal)}: no path"}
             else:
                 row = _route_one(here, s, method, divergence)
             rows.append({"bucket": s.bucket, "line": s.line, **row})
