@@ -266,6 +266,11 @@ def test_plot_graph_and_tree(graph_model, tmp_path, capsys):
         code, out, _ = run(["plot", str(graph_model), *args, "-o", str(out_png)], capsys)
         assert code == 0 and what in out
         assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The graph's figures draw no paths and no mesh: options for those are refused.
+    code, _, err = run(["plot", str(graph_model), "--graph", "--to", "10", "7", "--from", "1",
+                        "1", "--method", "mesh", "-o", str(tmp_path / "x.png")], capsys)
+    assert code == 2 and "--from, --method apply to the field and paths figure" in err
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_bench_compare_quick(tmp_path, capsys):

@@ -579,3 +579,46 @@ def test_a_second_to_is_a_usage_error_not_the_goal(plain, tmp_path, capsys):
     code, out, _ = run(["route", str(model), "--from", "1.5", "1.5", "--from", "2.5", "1.5",
                         "--to", "8.5", "4.5", "--json"], capsys)  # --from repeats by design
     assert code == 0 and out.count('"reached": true') == 2
+
+
+def test_harmonic_sinks_at_an_interior_vertex_and_says_why_it_stops():
+    """A goal whose triangle has three boundary corners (beside a closed contact) made the
+    baseline use the last interior vertex's potential (index -1): it walked away to (9.9,
+    0.1). A plateau of the double-precision potential stops it with a reason now."""
+    import warnings
+
+    import divroute
+
+    d = divroute.Domain([(0, 0), (10, 0), (10, 10), (0, 10)], [[(4, 3), (6, 3), (5, 0)]])
+    p = divroute.build(d, vertices=4000, coords=8)
+    a, b = (4.9, 0.05), (5.1, 0.05)
+    best = p.route(a, b, method="optimal").length
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy warning either (G[y] was 0)
+        for kw in ({}, {"variant": "fresh"}, {"log_space": False}):
+            r = p.route(a, b, method="harmonic", **kw)
+            assert r.reached and r.length == pytest.approx(best, rel=1e-9), kw
+    corridor = divroute.build(divroute.Domain([(0, 0), (40, 0), (40, 1), (0, 1)]),
+                              vertices=3000, coords=8)
+    r = corridor.route((38.5, 0.5), (1.5, 0.5), method="harmonic", log_space=False)
+    assert not r.reached and "no neighbour has a lower potential (a plateau" in r.info["reason"]
+    assert corridor.route((38.5, 0.5), (1.5, 0.5), method="harmonic").reached
+
+
+def test_a_mesh_far_larger_than_asked_warns_and_a_geometry_in_memory_takes_a_component():
+    import divroute
+    import shapely
+
+    rooms = shapely.union_all([shapely.box(0, 0, 4, 4), shapely.box(4, 2 - 1e-4, 5, 2 + 1e-4),
+                               shapely.box(5, 0, 9, 4)])  # joined by a channel 2e-4 wide
+    with pytest.warns(DivrouteWarning, match=r"the mesh has [\d,]+ vertices, [\d.]+x "
+                      r"vertices=4,000: features narrower than its spacing"):
+        p = divroute.build(rooms, vertices=4000, coords=8)
+    assert p.n_vertices > 3 * 4000
+    two = shapely.MultiPolygon([shapely.box(0, 0, 4, 4), shapely.box(5, 0, 7, 2)])
+    with pytest.raises(InvalidDomainError, match=r"map_options=\{'component': \.\.\.\}"):
+        divroute.build(two, vertices=2000, coords=8)
+    small = divroute.build(two, vertices=2000, coords=8, map_options={"component": (6, 1)})
+    assert small.domain.area == 4.0
+    with pytest.raises(Exception, match="inflate apply only to map files"):
+        divroute.build(two, vertices=2000, map_options={"inflate": 0.1})

@@ -253,7 +253,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="target point (field and paths)")
     pl.add_argument("--from", dest="sources", nargs=2, type=float, action="append", default=[],
                     metavar=("X", "Y"), help="a source (repeat for several)")
-    pl.add_argument("--method", choices=ROUTE_METHODS, default="descent")
+    pl.add_argument("--method", choices=ROUTE_METHODS, default=None,
+                    help="the paths' method (default descent)")
     pl.add_argument("--divergence", choices=DIVERGENCES, default=None)
     pl.add_argument("--mesh", action="store_true", help="draw the mesh too")
     pl.add_argument("--raw", action="store_true",
@@ -698,6 +699,13 @@ def cmd_plot(args) -> int:
     _check_output_dir(args.output, inputs=(args.model,))
     if args.goal is None and not args.graph:
         raise UsageError("plot needs --to X Y (a field and paths) or --graph")
+    if args.graph:
+        ignored = [flag for flag, given in (("--from", args.sources), ("--method", args.method),
+                                            ("--raw", args.raw), ("--mesh", args.mesh))
+                   if given]
+        if ignored:  # the graph's figures draw no paths and no mesh
+            raise UsageError(f"{', '.join(ignored)} {'applies' if len(ignored) == 1 else 'apply'}"
+                             " to the field and paths figure, not to --graph")
     planner = load(args.model, prepare=False)
     import matplotlib
 
@@ -719,7 +727,7 @@ def cmd_plot(args) -> int:
             what = "graph"
     else:
         paths = plot_paths(planner, tuple(args.goal), [tuple(s) for s in args.sources], ax,
-                           method=args.method, divergence=args.divergence,
+                           method=args.method or "descent", divergence=args.divergence,
                            show_mesh=args.mesh, show_raw=args.raw)
         what = f"{len(paths)} paths"
     if planner.params.get("y_down"):

@@ -1486,7 +1486,8 @@ def _pick(parts: Sequence[tuple[Any, Any]], component: Any, name: str | None, wh
         raise InvalidDomainError(
             f"{what} makes {len(domains)} separate free areas; pass component='largest' to "
             "take the one of largest area, or component=(x, y) to take the one containing "
-            "that point"
+            "that point (divroute.build: map_options={'component': ...}; the command line: "
+            "--free-point X Y)"
         )
     if point is None:
         kept = max(domains, key=lambda d: d.area)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,13 @@ from ._validate import (
 from .coordinates import COORD_FLOOR, HarmonicSolver
 from .divergence import FieldEvaluator, get_divergence, naive_distance
 from .domain import Domain, thread_copy
-from .errors import DivrouteError, ModelFileError, OutsideDomainError, ParameterError
+from .errors import (
+    DivrouteError,
+    DivrouteWarning,
+    ModelFileError,
+    OutsideDomainError,
+    ParameterError,
+)
 from .laplacian import negative_cotangent_weights
 from .maps import resolve_domain
 from .mesh import (
@@ -41,6 +48,8 @@ from .taut import leaving_segment
 from .taut import taut as pull_taut
 
 MIN_COORDS = 3
+#: A mesh this many times larger than the vertices asked for is warned about.
+OVERSHOOT = 3.0
 
 
 #: Mesh vertices ``build`` aims at when given no count (more on maps with long boundaries).
@@ -96,7 +105,9 @@ def build(
     ----------
     domain : Domain, gallery name, shapely geometry, GeoJSON dict, WKT string or file path
     vertices : int, optional
-        Target number of mesh vertices k (reached within 15 %).  Default (None): 200,000,
+        Target number of mesh vertices k (reached within 15 % where the domain allows;
+        features narrower than the spacing force more, with a :class:`DivrouteWarning`
+        past `OVERSHOOT` times the target).  Default (None): 200,000,
         raised on maps whose boundary alone would take more than half of them (its vertices,
         or its length over the mesh spacing, whichever is more) until it takes half at most
         (a 512^2 grid with 30 % blocked cells has 245,880 boundary vertices; a maze of
@@ -129,7 +140,7 @@ def build(
     map_options : dict, optional
         Options of :func:`divroute.maps.read_domain` (``inflate``, ``simplify``,
         ``min_hole_area``, ``unknown``, ``water``, ``component``) when ``domain`` is a map
-        or polygon file.
+        or polygon file; ``component`` also picks a part of a geometry given in memory.
     progress : bool
         Progress bars on stderr.
 
@@ -216,6 +227,13 @@ def build(
             spacing=spacing,
             progress=prog.message,
         )
+    if mesh.n_vertices > OVERSHOOT * vertices:
+        warnings.warn(
+            f"the mesh has {mesh.n_vertices:,} vertices, {mesh.n_vertices / vertices:.1f}x "
+            f"vertices={int(vertices):,}: features narrower than its spacing ({spacing:.3g}: "
+            "narrow passages, short boundary edges) force smaller triangles; simplify or "
+            "widen them, or expect the time and memory of the larger mesh",
+            DivrouteWarning, stacklevel=2)
     with prog.step("factorising the Laplacian"):
         solver = HarmonicSolver(mesh, backend=backend)
     neg_edges, _ = negative_cotangent_weights(mesh.vertices, mesh.triangles)

@@ -90,17 +90,21 @@ class HarmonicPlanner:
         if log_space:
             with np.errstate(divide="ignore"):
                 return -np.log(G), G
-        return 1.0 - G / G[y], G
+        with np.errstate(divide="ignore", invalid="ignore"):  # G[y] > 0 for an interior y
+            return 1.0 - G / G[y], G
 
     def route(self, q, *, variant: str = "green", log_space: bool = True) -> PathResult:
         """Descend the potential of the goal's nearest interior corner from the start's
         triangle (:class:`divroute.query.Query` q)."""
         m = self.mesh
-        V, F = m.vertices, m.triangles
+        V = m.vertices
         start_point, goal_point = q.start, q.goal
-        y = int(m.nearest_interior_corner(q.goal_tri, q.goal_weights)[0])
+        y = _interior_near(m, q.goal_tri, q.goal)
+        if self._pos[y] < 0:  # a corridor with no interior vertex near the goal at all
+            return self._unreached(q, variant, log_space, "no interior mesh vertex near the "
+                                   "goal to put the potential's sink at")
         key, _ = self.potential(y, variant=variant, log_space=log_space)
-        s_cand = F[q.start_tri]
+        s_cand = m.interior_corners(q.start_tri)  # widened to the ring only where needed
         cur = int(s_cand[np.argmin(key[s_cand])])
         path = [cur]
         A = m.adjacency
@@ -119,6 +123,27 @@ class HarmonicPlanner:
         if reached:
             pts.append(np.asarray(goal_point, float)[None])
         P = np.concatenate(pts)
+        info = {"variant": variant, "log_space": log_space}
+        if not reached:
+            info["reason"] = (f"the descent stopped at vertex {cur}, where no neighbour has a "
+                              "lower potential (a plateau: the double-precision potential "
+                              "rounds to 1 far from the goal; log_space=True avoids it)"
+                              if not log_space else
+                              f"the descent stopped at vertex {cur}, where no neighbour has a "
+                              "lower potential")
         return PathResult(P, polyline_length(P), len(verts) - 1, m.n_vertices, stuck,
-                          0.0, bool(reached), "harmonic", verts,
-                          info={"variant": variant, "log_space": log_space})
+                          0.0, bool(reached), "harmonic", verts, info=info)
+
+    def _unreached(self, q, variant, log_space, reason) -> PathResult:
+        P = np.asarray(q.start, float)[None]
+        return PathResult(P, 0.0, 0, 0, 0, 0.0, False, "harmonic", np.zeros(0, np.int64),
+                          info={"variant": variant, "log_space": log_space, "reason": reason})
+
+
+def _interior_near(mesh, tri: int, point) -> int:
+    """The interior corner of ``point``'s triangle ``tri`` nearest it; where all three are on
+    the boundary (next to a notch, a closed contact or a narrow corridor), the nearest
+    interior vertex among their neighbours; a boundary corner only where none is interior."""
+    cand = mesh.interior_corners(tri)
+    d = np.hypot(*(mesh.vertices[cand] - np.asarray(point, float)).T)
+    return int(cand[np.argmin(d)])

@@ -152,9 +152,12 @@ def resolve_domain(domain, **map_options):
         # Multi-part polygons: nested, then the largest free area (or the one holding a
         # free point).
         return read_domain(domain, **options)
+    # A geometry in memory (shapely, GeoJSON, WKT) may be in several parts: ``component``
+    # picks one, as for a polygon file; the other options are the map readers'.
+    component = options.pop("component", None)
     if options:
         raise ParameterError(f"{', '.join(sorted(options))} apply only to map files")
-    return as_domain(domain)
+    return as_domain(domain, component=component)
 
 
 __all__ = ["CORNER_CUT", "MAP_SUFFIXES", "SUFFIXES", "free_space", "grid_to_domain",
