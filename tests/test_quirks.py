@@ -606,8 +606,9 @@ def test_harmonic_sinks_at_an_interior_vertex_and_says_why_it_stops():
 
 
 def test_a_mesh_far_larger_than_asked_warns_and_a_geometry_in_memory_takes_a_component():
-    import divroute
     import shapely
+
+    import divroute
 
     rooms = shapely.union_all([shapely.box(0, 0, 4, 4), shapely.box(4, 2 - 1e-4, 5, 2 + 1e-4),
                                shapely.box(5, 0, 9, 4)])  # joined by a channel 2e-4 wide

@@ -725,3 +725,21 @@ def test_non_finite_geometry_in_a_model_is_refused(small, tmp_path, member):
     bad = rewrite_member(path, tmp_path / "bad.npz", member, poison)
     with pytest.raises(ModelFileError, match=f"{member} holds values that are not finite"):
         divroute.load(bad)
+
+
+@pytest.mark.parametrize("member, value", [("coordinates", np.nan), ("coordinates", np.inf),
+                                           ("vertices", np.nan)])
+def test_non_finite_coordinates_or_vertices_are_a_corrupt_model(small, tmp_path, member,
+                                                                 value):
+    """A hand-tampered file with NaN in its coordinates loaded and routed without a word."""
+    path = small.save(tmp_path / "m.npz")
+
+    def spoil(a):
+        a = a.copy()
+        a.flat[len(a.flat) // 2] = value
+        return a
+
+    bad = rewrite_member(path, tmp_path / "bad.npz", member, spoil)
+    with pytest.raises(ModelFileError, match=rf"corrupt model \({member} hold(s)? values "
+                                             r"that are not finite\)"):
+        divroute.load(bad)

@@ -367,6 +367,11 @@ def read_model(path) -> ModelParts:
         if (Phi.shape != (k, part.n) or F.ndim != 2 or F.shape[1] != 3
                 or F.size and (F.min() < 0 or F.max() >= k)):
             raise ModelFileError(f"{path}: corrupt model (inconsistent array shapes)")
+        # NaN or inf anywhere makes the sum non-finite (coordinates are in [0, 1], so finite
+        # values cannot overflow it): 3 ms at k = 200k.  (Vertices are checked above.)
+        if not np.isfinite(Phi.sum()):
+            raise ModelFileError(f"{path}: corrupt model (coordinates hold values that are "
+                                 "not finite)")
     except ModelFileError:
         raise
     except (DivrouteError, ValueError, IndexError, TypeError, KeyError, OverflowError) as exc:
