@@ -603,7 +603,7 @@ def cmd_route(args) -> int:
     if args.output == "-":  # the convention: standard output
         args.output = None
     if args.output is not None:
-        _check_output_dir(args.output, inputs=(args.model, getattr(args, "pairs", None)))
+        _check_output_dir(args.output, inputs=(args.model, args.pairs))
     pairs = _route_pairs(args)
     with light_blas_check():  # the load (a large graph's distances) or first route sets numba up
         t0 = time.perf_counter()
@@ -650,20 +650,13 @@ def cmd_route(args) -> int:
     return 0 if all(p.reached for p in paths) else 1
 
 
-def _map_inputs(domain: str) -> list[str]:
-    """The files a build reads: the domain's file, and a ROS map's image (named in its
-    YAML; read loosely here, the reader says what is wrong with it)."""
-    files = [domain]
-    if Path(domain).suffix.lower() in (".yaml", ".yml") and Path(domain).is_file():
-        try:
-            import yaml
+def _map_inputs(domain: str) -> list:
+    """The files a build reads: the domain's file, and a ROS map's image (as the reader
+    resolves it, :func:`divroute.maps.ros.image_of`)."""
+    from .maps import ROS_SUFFIXES
+    from .maps.ros import image_of
 
-            image = yaml.safe_load(Path(domain).read_text(encoding="utf-8-sig")).get("image")
-            if isinstance(image, str):
-                files.append(str(Path(domain).parent / Path(image).expanduser()))
-        except Exception:  # noqa: BLE001 - the reader gives the real error later
-            pass
-    return files
+    return [domain, image_of(domain) if Path(domain).suffix.lower() in ROS_SUFFIXES else None]
 
 
 def _check_output_dir(path, inputs=()) -> None:

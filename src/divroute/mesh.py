@@ -130,14 +130,17 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     from .domain import oriented_rings
 
     refs = [np.asarray(L, dtype=np.float64) for L in domain.loops]
-    exact = BoundaryLoops(tuple(np.ascontiguousarray(L) for L in refs))
+
+    def exact():
+        return BoundaryLoops(tuple(np.ascontiguousarray(L) for L in refs))
+
     poly = domain.to_shapely()
     simple = shapely.simplify(poly, SIMPLIFY_FRACTION * spacing, preserve_topology=True)
     if simple.geom_type != "Polygon" or simple.is_empty or not simple.is_valid:
-        return exact
+        return exact()
     rings = shapely.get_rings(simple)  # the exterior, then the interiors in order
     if len(rings) != len(refs):
-        return exact
+        return exact()
     XY, ring_of = shapely.get_coordinates(rings, return_index=True)
     keep = np.r_[ring_of[1:] == ring_of[:-1], False]  # not each ring's repeated first vertex
     # The simplification keeps a subset of each ring's vertices, so oriented as the domain's
@@ -149,7 +152,7 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
         return BoundaryLoops(tuple(loops))
     kept = _free_space_only(refs, loops)
     if kept is None:
-        return exact
+        return exact()
     return BoundaryLoops(tuple(oriented_rings(np.concatenate(kept),
                                               np.array([len(L) for L in kept]))))
 
@@ -179,9 +182,10 @@ def _free_space_only(refs, loops):
         # them in R by their exact coordinates.
         key = np.ascontiguousarray(R).view(np.dtype((np.void, 16))).ravel()
         order = np.argsort(key)
+        ranked = key[order]
         want = np.ascontiguousarray(L).view(np.dtype((np.void, 16))).ravel()
-        at = np.minimum(np.searchsorted(key[order], want), len(R) - 1)
-        if not (key[order][at] == want).all():
+        at = np.minimum(np.searchsorted(ranked, want), len(R) - 1)
+        if not (ranked[at] == want).all():
             return None
         hit = np.zeros(len(R), dtype=bool)
         hit[order[at]] = True

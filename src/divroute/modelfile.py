@@ -68,7 +68,7 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
             os.unlink(tmp)
         except OSError:
             pass
-        if isinstance(err, OSError) and not isinstance(err, (BrokenPipeError,)):
+        if isinstance(err, OSError) and not isinstance(err, BrokenPipeError):
             # ENOSPC, EFBIG (a file-size limit), EIO: say which output failed.
             raise ModelFileError(f"cannot write {given}: {err.strerror or err} (nothing "
                                  "written there)") from err

@@ -278,12 +278,11 @@ def build(
 
 def _check_sites_early(sites, dom) -> None:
     """Refuse a bad ``sites`` argument of :func:`build` before the build, not after it."""
-    if isinstance(sites, (int, np.integer)) and not isinstance(sites, bool):
-        if int(sites) < 2:
-            raise ParameterError(f"a routing graph needs at least 2 sites, got {int(sites)}")
-    else:
-        from .sitegraph import check_sites
+    from .sitegraph import check_site_count, check_sites
 
+    if isinstance(sites, (int, np.integer)) and not isinstance(sites, bool):
+        check_site_count(sites)
+    else:
         check_sites(sites, dom)
 
 

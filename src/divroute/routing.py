@@ -461,6 +461,7 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         INITIAL_GRAPHS,
         SITE_METHODS,
         build_site_graph,
+        check_site_count,
         check_sites,
         farthest_point_sites,
         random_sites,
@@ -471,9 +472,7 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
                              f"{initial!r}")
     chosen = isinstance(sites, (int, np.integer)) and not isinstance(sites, bool)
     if chosen:
-        m = int(sites)
-        if m < 2:
-            raise ParameterError(f"a routing graph needs at least 2 sites, got {m}")
+        m = check_site_count(sites)
         interior = int(np.count_nonzero(~mesh.is_boundary))
         if m > interior:
             raise ParameterError(f"sites: {m} sites exceed the {interior} interior mesh vertices")

@@ -701,6 +701,13 @@ def edge_crossings(graph: SiteGraph) -> int:
     return int(np.count_nonzero(~share))
 
 
+def check_site_count(m) -> int:
+    """A number of sites to choose, at least 2."""
+    if int(m) < 2:
+        raise ParameterError(f"a routing graph needs at least 2 sites, got {int(m)}")
+    return int(m)
+
+
 def check_sites(points, domain) -> NDArray[np.float64]:
     """Validate user-supplied sites: inside, distinct, at least 2."""
     try:

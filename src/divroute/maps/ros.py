@@ -430,6 +430,16 @@ def _image_path(meta: dict[str, Any], src: Path) -> Path:
     return image if image.is_absolute() else src.parent / image
 
 
+def image_of(path: str | os.PathLike) -> Path | None:
+    """The image file a ROS map's YAML names, resolved as :func:`read_ros_grid` resolves it;
+    None when the YAML cannot say (the reader then says what is wrong)."""
+    try:
+        src = _yaml_path(path)
+        return _image_path(_load_yaml(src), src)
+    except (DivrouteError, KeyError):
+        return None
+
+
 def _as_number(value: Any) -> float | None:
     """A finite-or-not float from an int, a float or a numeric string; None otherwise."""
     if isinstance(value, bool):
@@ -585,4 +595,4 @@ def _check_length(key: str, value: Any, *, optional: bool) -> None:
 
 
 __all__ = ["MODES", "REQUIRED_KEYS", "UNKNOWN_AS", "RosGrid", "classify_pixels",
-           "read_ros_grid", "read_ros_map"]
+           "image_of", "read_ros_grid", "read_ros_map"]
