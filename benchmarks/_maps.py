@@ -105,7 +105,7 @@ def depot(folder: Path) -> Path:
     yaml = folder / "depot.yaml"
     yaml.write_text("image: depot.pgm\nmode: trinary\nresolution: 0.05\n"
                     "origin: [-1.0, -1.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\n"
-                    "free_thresh: 0.25\n")
+                    "free_thresh: 0.196\n")
     return yaml
 
 

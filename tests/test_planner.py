@@ -293,3 +293,27 @@ def test_load_checks_blas_without_scipy_linalg(graph_model, how):
     p = divroute.load(graph_model)
     a, b = divroute.gallery.points_inside(p.domain, 2, seed=3)
     assert float(out[4]) == float(p.route(a, b, method="mesh").points.sum())
+
+
+_IMPORTS_CHILD = r"""
+import sys
+import divroute
+
+p = divroute.load(sys.argv[1])
+a, b = divroute.gallery.points_inside(p.domain, 2, seed=3)
+for method in ("mesh", "graph", "descent", "optimal"):
+    assert p.route(a, b, method=method).reached
+heavy = ("scipy.ndimage", "scipy.sparse", "scipy.linalg", "scipy.spatial", "matplotlib")
+print(" ".join(name for name in heavy if name in sys.modules) or "none")
+"""
+
+
+def test_load_and_route_import_no_heavy_module(graph_model):
+    """A fresh process that loads a model and routes imports none of the modules only a
+    build, a map reader or a figure needs (scipy.ndimage alone took 0.16 s of a load)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _IMPORTS_CHILD, str(graph_model)],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["none"]

@@ -32,7 +32,6 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
 
 from .._validate import is_real
 from ..domain import Domain, warn_dropped
@@ -158,6 +157,8 @@ def _traced(G: NDArray[np.bool_]) -> shapely.Geometry:
     nxt = np.arange(len(XY)) + 1
     nxt[np.append(first[1:], len(XY)) - 1] = first
     twice_area = np.add.reduceat(XY[:, 0] * XY[nxt, 1] - XY[nxt, 0] * XY[:, 1], first)
+    from scipy import ndimage  # here: 0.16 s to import, and loading a model needs none
+
     labels, _ = ndimage.label(G)  # 4-connected
     comp = labels[fr[order[starts]], fc[order[starts]]]
     key = np.lexsort((twice_area < 0, comp))  # by component, its outer ring first
