@@ -177,7 +177,11 @@ def test_simplify_staircase():
     exact = grid_to_domain(G, y_down=True)
     simple = grid_to_domain(G, y_down=True, simplify=1.0)
     assert len(simple.outer) < 10 < len(exact.outer)
-    assert abs(simple.area - exact.area) < 0.05 * exact.area
+    # Shrinking only (divroute.simplify): the line through the blocked corners, the triangle
+    # of area n^2 / 2 of the n (n + 1) / 2 free cells; half a cell lost per step.
+    assert exact.area == n * (n + 1) / 2
+    assert simple.area == pytest.approx(n * n / 2, rel=1e-12)
+    assert exact.to_shapely().buffer(1e-9).covers(simple.to_shapely())
 
 
 @pytest.mark.parametrize("kwargs, exc, needle", [

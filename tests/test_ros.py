@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 import yaml
 from PIL import Image
 
@@ -249,11 +250,11 @@ def test_exact_outline_without_simplification(tmp_path):
     simple = read_ros_map(path)
     count = lambda d: sum(len(L) for L in d.loops)  # noqa: E731
     assert count(simple) < count(exact) / 4
-    # Douglas-Peucker within one cell moves the staircase; its area depends on where the
-    # rings start: 4.82-4.84 against 4.84 m^2 (up to 7.5 of the 1936 cells, 3.9e-3) for the
-    # starts and orientations tried, 4.84 for the normal form that free_space returns.
-    # Every other area in this file is exact, a sum of cells.
-    assert simple.area == pytest.approx(exact.area, rel=3e-3)
+    # Douglas-Peucker within one cell, shrinking only (divroute.simplify): the free space
+    # stays within the free cells, and each of the wall's 2 x 20 steps loses at most half a
+    # cell (the triangle beside its corner).
+    assert exact.to_shapely().buffer(1e-9).covers(simple.to_shapely())
+    assert exact.area - 2 * 20 * 0.5 * RES**2 * (1 + 1e-9) <= simple.area < exact.area
 
 
 def test_read_domain_dispatches_yaml_here(tmp_path):
@@ -579,3 +580,31 @@ def test_bad_options(tmp_path, kwargs, match):
 def test_path_must_be_a_path():
     with pytest.raises(ParameterError, match="expected the path of a ROS map YAML file, got int"):
         read_ros_grid(42)
+
+
+def _occupied_cells(A, *, h=H, res=RES, origin=ORIGIN):
+    """The union of the occupied pixels' squares, in world coordinates (yaw 0)."""
+    r, c = np.nonzero(A == OCC)
+    x0, y0 = origin[0] + c * res, origin[1] + (h - 1 - r) * res
+    return shapely.union_all(shapely.box(x0, y0, x0 + res, y0 + res))
+
+
+@pytest.mark.parametrize("inflate", [0.0, 0.15])
+def test_simplified_map_keeps_out_of_occupied_pixels(tmp_path, inflate):
+    """The default one-cell simplification only shrinks the free space: none of it lies in
+    an occupied pixel, and a robot radius keeps all of its clearance (a QA sweep: a round
+    pillar of 15 px, whose plain simplification left 0.113 m of the 0.15 m asked, and the
+    optimal route passed that close)."""
+    n = 100
+    A = np.full((n, n), FREE, np.uint8)
+    A[:2], A[-2:], A[:, :2], A[:, -2:] = OCC, OCC, OCC, OCC
+    yy, xx = np.mgrid[:n, :n]
+    A[(yy - 50) ** 2 + (xx - 50) ** 2 < 15**2] = OCC
+    dom = read_ros_map(write_map(tmp_path, A), inflate=inflate).to_shapely()
+    occupied = _occupied_cells(A, h=n)
+    assert dom.intersection(occupied).area < 1e-12
+    edge = shapely.points(shapely.get_coordinates(shapely.segmentize(dom.boundary, RES / 20)))
+    assert shapely.distance(occupied, edge).min() >= inflate - 1e-9
+    # ... and it did simplify: the pillar's staircase is not kept cell by cell.
+    exact = read_ros_map(write_map(tmp_path, A), inflate=inflate, simplify=0).to_shapely()
+    assert shapely.get_num_coordinates(dom) < shapely.get_num_coordinates(exact)

@@ -1218,7 +1218,8 @@ class Domain:
         return hash(tuple(L.tobytes() for L in self.loops))
 
     @classmethod
-    def from_shapely(cls, geom: Any, *, component: Any = None, name: str | None = None) -> Domain:
+    def from_shapely(cls, geom: Any, *, component: Any = None, name: str | None = None,
+                     source: str | None = None) -> Domain:
         """Domain from a shapely Polygon or MultiPolygon.
 
         Parameters
@@ -1230,6 +1231,9 @@ class Domain:
             areas, which to take (required then): the one of largest area, or the one that
             covers the point. Every part is validated.
         name : str, optional
+        source : str, optional
+            How messages and warnings name the geometry (a file it was read from); default
+            its type.
 
         Raises
         ------
@@ -1249,7 +1253,7 @@ class Domain:
         polys = [geom] if isinstance(geom, shapely.Polygon) else list(geom.geoms)
         coords = shapely.get_coordinates
         parts = [(coords(p.exterior), [coords(r) for r in p.interiors]) for p in polys]
-        return _pick(parts, component, name, geom.geom_type)
+        return _pick(parts, component, name, source or geom.geom_type)
 
     @classmethod
     def from_geojson(

@@ -122,12 +122,14 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     neighbours are invisible at the mesh's resolution but would force tiny triangles; they are
     dropped by a topology-preserving Douglas-Peucker simplification (shapely), so holes never
     touch the outer ring or each other, and then put back where the simplified free space
-    would cover them (:func:`_free_space_only`): the meshed domain lies within the domain.
+    would cover them (:func:`divroute.simplify.restore_covered`): the meshed domain lies
+    within the domain.
     The rings keep their orientation and start vertex.
     """
     import shapely
 
     from .domain import oriented_rings
+    from .simplify import restore_covered
 
     refs = [np.asarray(L, dtype=np.float64) for L in domain.loops]
 
@@ -150,62 +152,11 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     loops = oriented_rings(XY[keep], sizes)
     if sum(map(len, loops)) == sum(map(len, refs)):
         return BoundaryLoops(tuple(loops))
-    kept = _free_space_only(refs, loops)
+    kept = restore_covered(refs, loops)
     if kept is None:
         return exact()
     return BoundaryLoops(tuple(oriented_rings(np.concatenate(kept),
                                               np.array([len(L) for L in kept]))))
-
-
-#: Rounds of :func:`_free_space_only` before it gives up and keeps every vertex.
-_SHRINK_ROUNDS = 8
-
-
-def _free_space_only(refs, loops):
-    """The simplified ``loops`` with the dropped vertices of ``refs`` put back wherever the
-    simplified free space would cover them (a chord cutting across an obstacle's convex
-    corner), until none is covered: then the meshed free space lies within the domain (up
-    to rounding), and a path in the mesh never enters an obstacle.  Chords that cut into
-    free space (across a corner of the free space) stay: they only shrink it by the
-    simplification's tolerance.  None when that does not settle in `_SHRINK_ROUNDS` rounds
-    or the result is not a valid polygon (the caller then meshes the exact rings).
-
-    Measured (a QA sweep, a 100 m square with 1,200 obstacles at k = 20k): the plain
-    simplification let 8-10 % of mesh, descent and graph routes into obstacles, by up to
-    8.8 mm; with the vertices put back, none.
-    """
-    import shapely
-
-    masks = []
-    for R, L in zip(refs, loops, strict=True):
-        # The simplification keeps a subset of the vertices (a ring's are distinct): find
-        # them in R by their exact coordinates.
-        key = np.ascontiguousarray(R).view(np.dtype((np.void, 16))).ravel()
-        order = np.argsort(key)
-        ranked = key[order]
-        want = np.ascontiguousarray(L).view(np.dtype((np.void, 16))).ravel()
-        at = np.minimum(np.searchsorted(ranked, want), len(R) - 1)
-        if not (ranked[at] == want).all():
-            return None
-        hit = np.zeros(len(R), dtype=bool)
-        hit[order[at]] = True
-        masks.append(hit)
-    for _ in range(_SHRINK_ROUNDS):
-        polygon = shapely.Polygon(refs[0][masks[0]], [R[m] for R, m in zip(refs[1:], masks[1:],
-                                                                          strict=True)])
-        shapely.prepare(polygon)
-        changed = False
-        for R, m in zip(refs, masks, strict=True):
-            out = np.flatnonzero(~m)
-            if not len(out):
-                continue
-            covered = shapely.contains_xy(polygon, R[out, 0], R[out, 1])
-            if covered.any():
-                m[out[covered]] = True
-                changed = True
-        if not changed:
-            return [R[m] for R, m in zip(refs, masks, strict=True)] if polygon.is_valid else None
-    return None
 
 
 class cached_per_mesh:  # noqa: N801 - a decorator, named like functools.cached_property

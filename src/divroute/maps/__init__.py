@@ -23,6 +23,7 @@ import shapely
 from .._validate import check_path, is_real
 from ..domain import LARGEST_NOTED, Domain
 from ..errors import InvalidDomainError, ModelFileError, ParameterError
+from ..simplify import simplify_inside
 from .raster import CORNER_CUT, free_space, grid_to_domain, inflate_parts
 
 ROS_SUFFIXES = (".yaml", ".yml")
@@ -32,21 +33,26 @@ MAP_SUFFIXES = ROS_SUFFIXES + MOVINGAI_SUFFIXES
 SUFFIXES = MAP_SUFFIXES + POLYGON_SUFFIXES
 
 
-def _shrink(dom: Domain, inflate: float, simplify: float, component: Any, source: str
-            ) -> Domain:
-    """A polygon domain with its obstacles grown by ``inflate`` and simplified."""
+def _shrink(dom: Domain, inflate: float, simplify: float, min_hole_area: float,
+            component: Any, source: str) -> Domain:
+    """A polygon domain without its obstacles below ``min_hole_area``, the others grown by
+    ``inflate``, then simplified (only shrinking the free space)."""
     geom = dom.to_shapely()
+    if min_hole_area > 0:
+        holes = [h for h in geom.interiors if shapely.Polygon(h).area >= min_hole_area]
+        geom = shapely.Polygon(geom.exterior, holes)
     if inflate > 0:
         parts = inflate_parts([geom], inflate, source=source)
         geom = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
-    if simplify > 0:
-        geom = shapely.simplify(geom, simplify, preserve_topology=True)
+    geom = simplify_inside(geom, simplify)  # within the given free space
     multi = isinstance(geom, shapely.MultiPolygon)
     try:
         return Domain.from_shapely(geom, component=(component if multi else None),
-                                   name=dom.name)
+                                   name=dom.name, source=source)
     except InvalidDomainError as err:
-        raise InvalidDomainError(f"{source}: {err}") from None
+        text = str(err)
+        raise InvalidDomainError(text if text.startswith(source) else f"{source}: {text}"
+                                 ) from None
 
 
 def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
@@ -64,8 +70,8 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
         Douglas-Peucker tolerance in world units. Default: one cell for ROS maps, exact (0)
         for Moving AI maps and polygon files.
     min_hole_area : float, optional
-        Obstacles of smaller area are dropped (grids only). Default: 4 cells for ROS maps,
-        0 for Moving AI maps.
+        Obstacles of smaller area that stand free in the free space are dropped. Default:
+        4 cells for ROS maps, 0 for Moving AI maps and polygon files.
     component : None, "largest" or (x, y)
         The free component to keep: the largest (None, the default, warns when it drops
         others of at least 5 % of its area, :func:`divroute.domain.warn_dropped`; "largest"
@@ -110,8 +116,9 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     if suffix in POLYGON_SUFFIXES:
         choice = LARGEST_NOTED if component is None else component
         dom = Domain.from_file(p, component=choice, name=name)
-        if inflate or simplify:
-            dom = _shrink(dom, float(inflate), float(simplify or 0.0), choice, str(p))
+        if inflate or simplify or min_hole_area:
+            dom = _shrink(dom, float(inflate), float(simplify or 0.0),
+                          float(min_hole_area or 0.0), choice, str(p))
         return dom
     raise ModelFileError(f"{p}: unsupported map suffix {p.suffix!r} (use "
                          f"{', '.join(SUFFIXES)})")

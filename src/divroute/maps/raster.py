@@ -14,8 +14,11 @@ Rules (deterministic, shared by the ROS and Moving AI readers):
 4. *Robot radius.* ``inflate = R > 0`` grows every obstacle, the map's border included, by
    R (free space shrinks by R, mitred corners).
 5. *One component.* The free component of largest area, or the one containing a point.
-6. *Simplification.* Douglas-Peucker with ``simplify`` as tolerance, keeping the topology
-   (0 = exact; collinear vertices are always dropped).
+6. *Simplification.* Douglas-Peucker with ``simplify`` as tolerance, keeping the topology,
+   that only shrinks the free space (:func:`divroute.simplify.simplify_inside`: no free
+   point lies in a blocked cell, and a robot radius keeps its clearance; a diagonal
+   staircase becomes the line through its blocked corners); 0 = exact, and collinear
+   vertices are always dropped.
 7. *World coordinates.* Cell ``(r, c)`` (row r of the grid as stored, column c) covers
    ``x in [x0 + c h, x0 + (c + 1) h]`` and, with ``y_down=True``, ``y in [y0 + r h,
    y0 + (r + 1) h]``; with ``y_down=False`` (images, whose first row is the top) ``y in
@@ -36,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import is_real
 from ..domain import Domain, warn_dropped
 from ..errors import InvalidDomainError, ParameterError
+from ..simplify import simplify_inside
 
 #: Half-diagonal, in cells, of the diamond removed at a corner where free cells meet.
 CORNER_CUT = 0.1
@@ -355,10 +359,7 @@ def inflate_parts(parts: list[shapely.Polygon], inflate: float, *, source: str =
 
 def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: str) -> Domain:
     """Rule 6, then the Domain (its validation errors prefixed by ``source``)."""
-    if simplify > 0:
-        poly = shapely.simplify(poly, simplify, preserve_topology=True)
-        poly = _polygons(shapely.make_valid(poly)) if not poly.is_valid else [poly]
-        poly = max(poly, key=lambda p: p.area)
+    poly = simplify_inside(poly, simplify)  # within the free cells: no route enters one
     try:
         return Domain.from_shapely(poly, name=name)
     except InvalidDomainError as err:
