@@ -169,12 +169,18 @@ def coarse_triangulation(source, *, departure: float | None = None) -> NavMesh:
     idx = np.arange(n)
     nxt = idx + 1
     nxt[start[1:] - 1] = start[:-1]  # each ring closes on its first vertex
+    # Triangle's exact predicates multiply up to four coordinates: beyond about 1e77 that
+    # overflows (its "Internal error in finddirection()"), so it gets the loops scaled by a
+    # power of two to a largest coordinate in [0.5, 1), which is exact and so changes none
+    # of its decisions; its vertices are these, scaled back (exact again).
+    shift = -math.frexp(float(np.abs(V).max()))[1]
+    Vs = np.ldexp(V, shift)
     try:
-        result = tr.triangulate({"vertices": V, "segments": np.stack([idx, nxt], axis=1)}, "p")
+        result = tr.triangulate({"vertices": Vs, "segments": np.stack([idx, nxt], axis=1)}, "p")
     except RuntimeError as exc:  # Triangle's own refusal of degenerate input
         raise InvalidDomainError(f"the loops are not a valid domain (Triangle: {exc})") from None
     out = np.asarray(result["vertices"], dtype=np.float64)
-    if out.shape != V.shape or not np.array_equal(out, V):
+    if out.shape != V.shape or not np.array_equal(out, Vs):
         raise InvalidDomainError(
             f"the loops cross or repeat a vertex: Triangle returned {len(out)} vertices for "
             f"{n} loop vertices")

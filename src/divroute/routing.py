@@ -450,6 +450,22 @@ def mesh_geodesic(mesh, a: int, b: int) -> NDArray[np.int64]:
     return np.asarray(path[::-1], dtype=np.int64)
 
 
+def _check_own_vertices(points, vert, mesh) -> None:
+    """Sites whose geodesics would start at one mesh vertex are refused, naming them: the
+    graph cannot tell them apart (it failed later with 'not joined by the graph')."""
+    u, first, inv = np.unique(vert, return_index=True, return_inverse=True)
+    if len(u) == len(vert):
+        return
+    b = int(np.flatnonzero(first[inv.ravel()] != np.arange(len(vert)))[0])
+    a = int(first[inv.ravel()[b]])
+    spacing = mesh.info.get("spacing")
+    near = f" (the mesh's spacing is about {spacing:.3g})" if spacing else ""
+    raise ParameterError(
+        f"sites {a} {point_text(*points[a])} and {b} {point_text(*points[b])}, "
+        f"{float(np.hypot(*(points[a] - points[b]))):.3g} apart, fall on the same mesh vertex"
+        f"{near}: give sites farther apart, or build a finer mesh (more vertices)")
+
+
 def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps",
                     seed: int = 0, coordinates_at,
                     segment_lengths=None, initial: str = "voronoi") -> SiteGraph:
@@ -491,6 +507,7 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         tri, W = mesh.locate(points)
         # The nearest interior corner of each site's triangle carries its geodesics.
         vert = mesh.nearest_interior_corner(tri, W)
+        _check_own_vertices(points, vert, mesh)
     C = np.maximum(C, np.finfo(np.float32).tiny)
 
     from .graphroute import vertex_catchment, voronoi_edges

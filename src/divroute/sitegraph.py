@@ -539,6 +539,15 @@ def delaunay_edges(points: NDArray[np.float64], inside) -> NDArray[np.int64]:
 
     if len(points) == 2:
         E = np.array([[0, 1]])
+    elif len(points) == 3:  # Qhull (joggled) needs 4 points: the triangle, or the path
+        a, b, c = np.asarray(points, dtype=np.float64)
+        cross = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])
+        scale = float(np.ptp(points, axis=0).max())
+        if abs(cross) > 1e-12 * scale * scale:
+            E = np.array([[0, 1], [0, 2], [1, 2]])
+        else:  # collinear: consecutive along the line
+            order = np.argsort((np.asarray(points) - a) @ (c - a if np.any(c != a) else b - a))
+            E = np.sort(np.array([[order[0], order[1]], [order[1], order[2]]]), axis=1)
     else:
         # Qhull's joggle is relative to the coordinates' magnitude: far from the origin (offset
         # 1e8 or more) it fails, so triangulate the points moved to the unit box.
