@@ -558,7 +558,7 @@ def test_bad_pairs_fail_before_any_build(case, suite, tmp_path):
         lines = [x.replace("\t24\t24\t", "\t24\t32\t", 1) for x in
                  (suite / "random0.map.scen").read_text().splitlines()[1:]]
         write_scen(tmp_path / "a.map.scen", lines)
-        kind, match = InvalidDomainError, r"a\.map\.scen: scenario on line 2 is for a 24x32 map"
+        kind, match = InvalidDomainError, r"a\.map\.scen:2: the scenario is for a 24x32 map"
     elif case == "scen first":
         inputs, kind, match = [suite / "random0.map.scen", m], ParameterError, "must follow"
     elif case == "npz":

@@ -975,7 +975,7 @@ CLI_FAILURES = [
     (["scen", "{maps}/open.map", "{maps}/v2.scen"], "unsupported scenario version '2'"),
     (["scen", "{maps}/open.map", "{maps}/fields.scen"], "expected 9 tab-separated fields"),
     (["scen", "{maps}/open.map", "{maps}/wrongsize.scen"],
-     "scenario on line 2 is for a 8x8 map (width x height), but"),
+     "wrongsize.scen:2: the scenario is for a 8x8 map (width x height), but"),
     (["scen", "{tmp}/missing.map", "{maps}/ok.scen"], "map file not found"),
     (["scen", "{maps}/short.map", "{maps}/ok.scen"], "end of file after 1 grid rows"),
     (["scen", "{maps}/ok.wkt", "{maps}/ok.scen"],

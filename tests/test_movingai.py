@@ -383,6 +383,9 @@ def test_check_scenarios_fit(tmp_path, arena):
         path = write_scen(tmp_path / "b.scen", "arena.map", (32, 32), [(0, start, goal, 1.0)])
         with pytest.raises(InvalidDomainError, match=f"line 2: {what}, blocked in"):
             check_scenarios_fit(read_scenarios(path), grid)
+        # Given the file's name, messages start path:line: (the command line gives it).
+        with pytest.raises(InvalidDomainError, match=f"^{path}:2: {what}, blocked in"):
+            check_scenarios_fit(read_scenarios(path), grid, str(path))
 
 
 # -- running scenarios ----------------------------------------------------------------------

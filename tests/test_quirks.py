@@ -623,3 +623,129 @@ def test_a_mesh_far_larger_than_asked_warns_and_a_geometry_in_memory_takes_a_com
     assert small.domain.area == 4.0
     with pytest.raises(Exception, match="inflate apply only to map files"):
         divroute.build(two, vertices=2000, map_options={"inflate": 0.1})
+
+
+# -- a fifth sweep: files as they circulate -------------------------------------------------
+
+def _ros_files(tmp_path, header: bytes, A=None):
+    from PIL import Image
+
+    A = np.full((20, 30), 254, np.uint8) if A is None else A
+    A[:2], A[-2:], A[:, :2], A[:, -2:] = 0, 0, 0, 0
+    Image.fromarray(A).save(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_bytes(header)
+    return tmp_path / "m.yaml"
+
+
+def test_ros_yaml_with_tabs_reads_as_map_server_does(tmp_path):
+    """Tabs after a colon, before a comment and in a flow list (YAML 1.2 and yaml-cpp take
+    them; PyYAML refused the file)."""
+    tabs = _ros_files(tmp_path, b"image:\tm.pgm\nresolution: 0.1\t# metres per pixel\n"
+                      b"origin: [1.0,\t2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\n"
+                      b"free_thresh: 0.196\n")
+    dom = read_ros_map(tabs)
+    assert dom.bounds == pytest.approx((1.2, 2.2, 3.8, 3.8))
+
+
+def test_ros_yaml_repeating_a_key_is_refused(tmp_path):
+    """PyYAML keeps the last of two 'resolution:' lines silently (the map came out twice as
+    large); YAML forbids it, and the message names both lines."""
+    dup = _ros_files(tmp_path, b"image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 0\n"
+                     b"occupied_thresh: 0.65\nfree_thresh: 0.196\nresolution: 0.2\n")
+    with pytest.raises(InvalidDomainError, match=r"line 7, column 1: the key 'resolution' "
+                                                 r"repeats the one on line 2"):
+        read_ros_map(dup)
+
+
+def test_ros_grey_lookup_matches_the_pixel_formula():
+    """Large grey images are classified through a table of their values: the same classes
+    as the per-pixel formula, which small images (and each chunk here) still take."""
+    from divroute.maps.ros import classify_pixels
+
+    rng = np.random.default_rng(5)
+    for dtype, top in ((np.uint8, 256), (np.uint16, 65536)):
+        A = rng.integers(0, top, size=(300, 400), dtype=dtype)
+        for opts in ({}, {"negate": True}, {"mode": "scale"}, {"mode": "raw"},
+                     {"occupied_thresh": 0.5, "free_thresh": 0.4}):
+            big = classify_pixels(A, **opts)
+            small = [classify_pixels(A[:, c:c + 1], **opts) for c in range(0, 400, 1)]
+            for k in range(3):
+                assert np.array_equal(big[k], np.hstack([s[k] for s in small]))
+
+
+def test_ros_image_beyond_the_limit_is_refused_before_decoding(tmp_path, monkeypatch):
+    """Pillow's decompression-bomb guard is lifted for map images (a 13,500 px square was
+    refused), and divroute's own limit names the size."""
+    from PIL import Image
+
+    from divroute.maps import ros
+
+    path = _ros_files(tmp_path, b"image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n"
+                      b"negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    before = Image.MAX_IMAGE_PIXELS
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 100)  # Pillow would refuse 600 pixels
+    assert read_ros_map(path).area == pytest.approx(26 * 16 * 0.01)
+    assert Image.MAX_IMAGE_PIXELS == 100  # restored
+    monkeypatch.setattr(ros, "MAX_PIXELS", 599)
+    with pytest.raises(InvalidDomainError, match=r"30 x 20 pixels, more than divroute reads"):
+        read_ros_map(path)
+    assert before is not None
+
+
+def test_pairs_file_with_bom_and_header(tmp_path):
+    from divroute.cli import read_pairs
+
+    path = tmp_path / "pairs.csv"
+    path.write_bytes("\ufeffx0,y0,x1,y1\n1,2,3,4\n# c\n5 6 7 8\n".encode())
+    assert list(read_pairs(path)) == [((1, 2), (3, 4)), ((5, 6), (7, 8))]
+    path.write_text("1,2,3,4\nx0,y0,x1,y1\n")  # a header is only the first line
+    with pytest.raises(Exception, match=r"pairs.csv:2: expected four numbers"):
+        read_pairs(path)
+
+
+@pytest.mark.parametrize("text", ["SRID=4326;POLYGON ((0 0, 4 0, 4 4, 0 4, 0 0))",
+                                  "POLYGON ((0 0, 4 0, 4 4, 0 4, 0 0));",
+                                  "srid=3857; POLYGON ((0 0, 4 0, 4 4, 0 4, 0 0)) ;\n"])
+def test_ewkt_and_sql_semicolons(tmp_path, text):
+    from divroute.maps import read_domain, resolve_domain
+
+    assert resolve_domain(text).area == 16
+    (tmp_path / "d.wkt").write_text(text)
+    assert read_domain(tmp_path / "d.wkt").area == 16
+
+
+def test_movingai_type_value_is_case_insensitive(tmp_path):
+    (tmp_path / "m.map").write_text(PLAIN.replace("type octile", "Type Octile"))
+    assert read_movingai_map(tmp_path / "m.map").area == read_movingai_map(
+        _write(tmp_path / "n.map", PLAIN)).area
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_polygon_file_min_hole_area_and_warning_source(tmp_path):
+    """--min-hole-area drops small obstacles of polygon files too (it was ignored), and a
+    warning about dropped free areas names the file (it said 'MultiPolygon')."""
+    from divroute.errors import DivrouteWarning
+    from divroute.maps import read_domain
+
+    rooms = {"type": "Polygon", "coordinates": [
+        [[0, 0], [10, 0], [10, 6], [0, 6], [0, 0]],
+        [[1, 1], [2, 1], [2, 2], [1, 2], [1, 1]],      # 1 m^2
+        [[4, 1], [6, 1], [6, 3], [4, 3], [4, 1]]]}     # 4 m^2
+    path = tmp_path / "rooms.geojson"
+    path.write_text(json.dumps(rooms))
+    assert len(read_domain(path).holes) == 2
+    assert len(read_domain(path, min_hole_area=2).holes) == 1
+    assert len(read_domain(path, min_hole_area=5).holes) == 0
+    narrow = {"type": "Polygon", "coordinates": [
+        [[0, 0], [10, 0], [10, 4], [0, 4], [0, 0]],
+        [[4.8, -0.0], [5.2, 0], [5.2, 3.9], [4.8, 3.9], [4.8, 0]]]}
+    narrow["coordinates"][1] = [[4.8, 0.5], [5.2, 0.5], [5.2, 4.0 - 0.2], [4.8, 3.8], [4.8, 0.5]]
+    narrow["coordinates"][0] = [[0, 0], [10, 0], [10, 4], [0, 4], [0, 0]]
+    path = tmp_path / "narrow.geojson"
+    path.write_text(json.dumps(narrow))
+    with pytest.warns(DivrouteWarning, match=r"^.*narrow\.geojson: kept the largest of 2"):
+        read_domain(path, inflate=0.3)

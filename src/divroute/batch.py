@@ -177,7 +177,6 @@ def pair_maps(inputs: Iterable[str | os.PathLike[str]], *,
         Text after the last scenario of a ``.scen`` file, as
         :func:`divroute.maps.movingai.read_scenarios`.
     """
-    from .errors import InvalidDomainError
     from .maps.movingai import check_scenarios_fit, read_movingai_grid, read_scenarios
 
     sd = None
@@ -198,10 +197,7 @@ def pair_maps(inputs: Iterable[str | os.PathLike[str]], *,
         s = (scen if scen is not None else _scen_for(map_path, sd)).resolve()
         scenarios = read_scenarios(s)
         grid = read_movingai_grid(m, water=water)
-        try:
-            check_scenarios_fit(scenarios, grid)
-        except InvalidDomainError as err:
-            raise InvalidDomainError(f"{s}: {err}") from None
+        check_scenarios_fit(scenarios, grid, str(s))
         digest = hashlib.sha256(m.read_bytes() + b"\0" + s.read_bytes()).hexdigest()
         pairs.append(ScenPair(m.name, m, s, len(scenarios), digest))
     if not pairs:

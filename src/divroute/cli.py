@@ -542,22 +542,37 @@ class Pairs(list):
     where: list
 
 
+def _is_name(token: str) -> bool:
+    """A header's column name: starts with a letter and is no number ('inf', 'nan' are)."""
+    try:
+        float(token)
+    except ValueError:
+        return token[:1].isalpha()
+    return False
+
+
 def read_pairs(path) -> Pairs:
     """Routes from a text file: one ``x0 y0 x1 y1`` per line (spaces or commas); blank lines
-    and ``#`` comments are skipped."""
+    and ``#`` comments are skipped, and so are a byte order mark and a first line of four
+    names (a CSV header such as ``x0,y0,x1,y1``)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise ModelFileError(f"{p}: pairs file not found") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ModelFileError(f"{p}: cannot read the pairs file ({err})") from None
     pairs = Pairs()
     pairs.where = []
+    header = True  # until the first line with content
     for no, line in enumerate(text.splitlines(), 1):
         body = line.split("#", 1)[0].replace(",", " ").split()
         if not body:
             continue
+        if header:
+            header = False
+            if len(body) == 4 and all(_is_name(t) for t in body):
+                continue
         try:
             v = [float(t) for t in body]
         except ValueError:
@@ -804,7 +819,7 @@ def cmd_scen(args) -> int:
                                 else f"--method is {args.method}"))
     elif suffix == ".map":
         grid = read_movingai_grid(map_path, water=build_options["water"])
-        check_scenarios_fit(scenarios, grid)
+        check_scenarios_fit(scenarios, grid, str(scen_path))
         # One planner per component that holds a start, the vertices and sites shared by area
         # (a map's free space is often several islands or closed rooms).
         planner = map_planners(grid, scenarios, method=args.method,

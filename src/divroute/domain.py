@@ -87,11 +87,19 @@ _WKT_RE = re.compile(r"\s*(?:" + "|".join(_WKT_TYPES) + r")\s*(?:ZM|Z|M)?\s*"
                      r"(?:\(|EMPTY\b)", re.IGNORECASE)
 
 
+_EWKT_SRID = re.compile(r"^\s*SRID\s*=\s*-?\d+\s*;", re.IGNORECASE)
+
+
+def _is_wkt(text: str) -> bool:
+    """Whether text starts like WKT (or PostGIS's EWKT, "SRID=...;" first)."""
+    return bool(_WKT_RE.match(_EWKT_SRID.sub("", text, count=1)))
+
+
 def is_geometry_text(text: str) -> bool:
     """Whether a string is WKT or GeoJSON text rather than a name or path: WKT by
     :data:`_WKT_RE`, GeoJSON when it starts with ``{`` or ``[``; but never the name of an
     existing file (``polygon.geojson``, ``{map}.map``: files, as on the command line)."""
-    if not (_WKT_RE.match(text) or text.lstrip()[:1] in ("{", "[")):
+    if not (_is_wkt(text) or text.lstrip()[:1] in ("{", "[")):
         return False
     if "\n" in text or len(text) > 4096:
         return True
@@ -1289,6 +1297,9 @@ class Domain:
             raise InvalidDomainError(f"expected WKT text (str), got {type(text).__name__}")
         if not text.strip():
             raise InvalidDomainError("WKT text is empty")
+        # As files circulate: PostGIS's EWKT puts "SRID=4326;" before the geometry (the
+        # coordinates are taken as they are), and SQL dumps end a statement with ";".
+        text = _EWKT_SRID.sub("", text, count=1).rstrip().removesuffix(";")
         try:
             with np.errstate(all="ignore"):  # NaN coordinates: reported by Domain instead
                 geom = shapely.from_wkt(text)
@@ -1599,7 +1610,7 @@ def as_domain(obj: Any, *, component: Any = None, name: str | None = None) -> Do
         if not obj.strip():
             raise InvalidDomainError("cannot make a Domain from an empty string")
         if is_geometry_text(obj):
-            if _WKT_RE.match(obj):
+            if _is_wkt(obj):
                 return Domain.from_wkt(obj, component=component, name=name)
             return Domain.from_geojson(obj, component=component, name=name)
     if isinstance(obj, (str, os.PathLike)):

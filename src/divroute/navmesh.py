@@ -105,6 +105,11 @@ class NavMesh(Mesh):
                 f"holes={len(self.loop_vertices) - 1})")
 
 
+#: The smallest nonzero coordinate, relative to the largest, that Triangle gets: products of
+#: four coordinate differences must stay far above float64's smallest normal number.
+_SMALLEST = 1e-70
+
+
 def coarse_triangulation(source, *, departure: float | None = None) -> NavMesh:
     """The constrained Delaunay triangulation of a domain's loops, without Steiner points.
 
@@ -175,6 +180,12 @@ def coarse_triangulation(source, *, departure: float | None = None) -> NavMesh:
     # of its decisions; its vertices are these, scaled back (exact again).
     shift = -math.frexp(float(np.abs(V).max()))[1]
     Vs = np.ldexp(V, shift)
+    small = np.abs(Vs)[Vs != 0]
+    if small.size and small.min() < _SMALLEST:  # its products would underflow: it crashes
+        raise InvalidDomainError(
+            f"the loops are not a valid domain for Triangle: their coordinates span "
+            f"{math.log10(1 / small.min()):.0f} orders of magnitude (at most "
+            f"{math.log10(1 / _SMALLEST):.0f})")
     try:
         result = tr.triangulate({"vertices": Vs, "segments": np.stack([idx, nxt], axis=1)}, "p")
     except RuntimeError as exc:  # Triangle's own refusal of degenerate input

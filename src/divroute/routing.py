@@ -451,8 +451,9 @@ def mesh_geodesic(mesh, a: int, b: int) -> NDArray[np.int64]:
 
 
 def _check_own_vertices(points, vert, mesh) -> None:
-    """Sites whose geodesics would start at one mesh vertex are refused, naming them: the
-    graph cannot tell them apart (it failed later with 'not joined by the graph')."""
+    """Where the graph could not join its sites: sites whose geodesics start at one mesh
+    vertex are named (the geodesic Voronoi graph gives one of them no cell; the error said
+    'not joined by the graph' in a connected domain)."""
     u, first, inv = np.unique(vert, return_index=True, return_inverse=True)
     if len(u) == len(vert):
         return
@@ -507,7 +508,6 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         tri, W = mesh.locate(points)
         # The nearest interior corner of each site's triangle carries its geodesics.
         vert = mesh.nearest_interior_corner(tri, W)
-        _check_own_vertices(points, vert, mesh)
     C = np.maximum(C, np.finfo(np.float32).tiny)
 
     from .graphroute import vertex_catchment, voronoi_edges
@@ -545,9 +545,13 @@ def make_site_graph(mesh, domain, coordinates, div, sites, *, method: str = "fps
         return [pulled(np.concatenate([points[[a]], mesh.vertices[path], points[[b]]]))
                 for (a, b), path in zip(pairs, mesh_geodesics(mesh, vert, pairs))]
 
-    g = build_site_graph(points, C, div, inside=sees, geodesics=geodesics,
-                         initial=voronoi, vertices=vert,
-                         segment_lengths=segment_lengths)
+    try:
+        g = build_site_graph(points, C, div, inside=sees, geodesics=geodesics,
+                             initial=voronoi, vertices=vert,
+                             segment_lengths=segment_lengths)
+    except NoPathError:
+        _check_own_vertices(points, vert, mesh)  # the likely cause, named
+        raise
     g.catchment = catch
     g.stats["voronoi_seconds"] = voronoi_seconds
     return g

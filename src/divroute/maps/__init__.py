@@ -120,8 +120,12 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
             dom = _shrink(dom, float(inflate), float(simplify or 0.0),
                           float(min_hole_area or 0.0), choice, str(p))
         return dom
+    from .ros import IMAGE_SUFFIXES
+
+    hint = (": a ROS map is read from its .yaml file, which names this image"
+            if suffix in IMAGE_SUFFIXES else "")
     raise ModelFileError(f"{p}: unsupported map suffix {p.suffix!r} (use "
-                         f"{', '.join(SUFFIXES)})")
+                         f"{', '.join(SUFFIXES)}){hint}")
 
 
 def resolve_domain(domain, **map_options):

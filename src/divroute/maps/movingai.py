@@ -190,7 +190,7 @@ def _parse_header(p: Path, lines: list[bytes]) -> tuple[int, int, int]:
         if key in seen:
             raise InvalidDomainError(
                 f"{p}:{lineno}: duplicate '{key}' line (first on line {seen[key][1]})")
-        if key == "type" and value != "octile":
+        if key == "type" and value.lower() != "octile":
             raise InvalidDomainError(
                 f"{p}:{lineno}: unknown map type {value!r} (only 'octile' is supported)")
         seen[key] = (value if key == "type" else _positive_int(p, lineno, key, value), lineno)
@@ -508,13 +508,16 @@ def _problem_after(p: Path, lines: list[bytes], texts: list[str], start: int) ->
     return False
 
 
-def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid) -> None:
+def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
+                        source: str | None = None) -> None:
     """Raise unless every scenario fits the grid: same size, start and goal cells free.
 
     Parameters
     ----------
     scenarios : iterable of Scenario
     grid : MovingAIGrid
+    source : str, optional
+        The scenario file's path: messages then start ``path:line:``.
 
     Raises
     ------
@@ -524,15 +527,17 @@ def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid) -> No
         in ``grid`` (with its terrain letter).
     """
     for s in scenarios:
+        at = f"{source}:{s.line}" if source else f"scenario on line {s.line}"
         if (s.width, s.height) != (grid.width, grid.height):
             raise InvalidDomainError(
-                f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x height), "
-                f"but {grid.path} is {grid.width}x{grid.height}")
+                f"{at + ': the scenario' if source else at} is for a {s.width}x{s.height} "
+                f"map (width x height), but {grid.path} is {grid.width}x{grid.height}")
         for what, (x, y) in (("start", s.start_cell), ("goal", s.goal_cell)):
             if not grid.free[y, x]:
+                letter = grid.letter(x, y)
+                hint = " (water; --water passable counts it free)" if letter == "W" else ""
                 raise InvalidDomainError(
-                    f"scenario on line {s.line}: {what} cell ({x}, {y}) is "
-                    f"{grid.letter(x, y)!r}, blocked in {grid.path}")
+                    f"{at}: {what} cell ({x}, {y}) is {letter!r}, blocked in {grid.path}{hint}")
 
 
 def octile_graph(free: ArrayLike):

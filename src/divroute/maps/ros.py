@@ -26,8 +26,11 @@ wrong type or out of range, an undecodable or unsupported image, no free space) 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import threading
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,7 +55,7 @@ REQUIRED_KEYS = ("image", "resolution", "origin", "occupied_thresh", "free_thres
 #: Default ``min_hole_area`` in cells: obstacles of 1-3 cells are specks, 2 x 2 is kept
 #: (raster compares in cell units, where areas are exact).
 _SPECK = 4.0
-_IMAGE_SUFFIXES = (".pgm", ".pbm", ".ppm", ".png", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff")
+IMAGE_SUFFIXES = (".pgm", ".pbm", ".ppm", ".png", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff")
 _TO_RGB = ("CMYK", "YCbCr", "LAB", "HSV", "RGBX")  # colour spaces Pillow converts exactly enough
 _UNPREMULTIPLY = {"La": "LA", "RGBa": "RGBA"}
 
@@ -169,6 +172,14 @@ def classify_pixels(
     check_bool(negate, "negate")
     occ, fre = _check_thresholds(occupied_thresh, free_thresh, ParameterError, "")
     full = float(np.iinfo(A.dtype).max)
+    if A.shape[2] == 1 and A.size > full + 1:
+        # Grey: every pixel value classified once, then looked up (1 byte per pixel and
+        # class; the float64 work below took about 35 bytes per pixel of a large map).
+        values = np.arange(int(full) + 1, dtype=A.dtype).reshape(-1, 1, 1)
+        lut = classify_pixels(values, mode=m, negate=negate, occupied_thresh=occupied_thresh,
+                              free_thresh=free_thresh)
+        free, occupied = lut[0][:, 0][A[:, :, 0]], lut[1][:, 0][A[:, :, 0]]
+        return free, occupied, ~(free | occupied)
     X = A.astype(np.float64) * (255.0 / full) if full != 255.0 else A.astype(np.float64)
     C = X.shape[2]
     alpha = X[:, :, -1] if C in (2, 4) else None
@@ -373,6 +384,26 @@ def _yaml_path(path: Any) -> Path:
     return Path(path)
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a mapping that repeats a key (YAML forbids it; PyYAML
+    keeps the last value silently, so a second ``resolution:`` rescaled the map)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node)
+                except TypeError:  # an unhashable key: PyYAML's own error follows
+                    break
+                if first is not key_node:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"the key {key!r} repeats the one on line "
+                        f"{first.start_mark.line + 1}", key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
+
+
 def _load_yaml(src: Path) -> dict[str, Any]:
     """The YAML file's mapping, or ModelFileError / InvalidDomainError saying what is wrong."""
     if not src.exists():
@@ -385,10 +416,17 @@ def _load_yaml(src: Path) -> dict[str, Any]:
         raise ModelFileError(f"{src}: cannot read the ROS map YAML file ({err.strerror})"
                              ) from None
     hint = ""
-    if src.suffix.lower() in _IMAGE_SUFFIXES:
+    if src.suffix.lower() in IMAGE_SUFFIXES:
         hint = " (pass the map's .yaml file, not its image)"
     try:
-        meta = yaml.safe_load(raw)
+        try:
+            meta = yaml.load(raw, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader
+        except yaml.MarkedYAMLError:
+            # PyYAML refuses a tab where YAML 1.2 and map_server's yaml-cpp take it (after a
+            # key's colon, before a comment, between flow items): read it as a space there.
+            if b"\t" not in raw:
+                raise
+            meta = yaml.load(raw.replace(b"\t", b" "), Loader=_StrictLoader)  # noqa: S506
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -514,6 +552,25 @@ def _check_thresholds(occupied: Any, free: Any, exc: type[Exception], prefix: st
 # --- the image -----------------------------------------------------------------------
 
 
+#: The most pixels a map image may have (a 40,000 x 40,000 map: 2 km square at 5 cm).
+MAX_PIXELS = 1_600_000_000
+
+_PILLOW_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _pillow_unlimited(Image):
+    """Pillow's MAX_IMAGE_PIXELS lifted while a map image opens (the check runs in
+    ``Image.open``), under a lock so that two readers restore it in turn."""
+    with _PILLOW_LOCK:
+        before = Image.MAX_IMAGE_PIXELS
+        Image.MAX_IMAGE_PIXELS = None
+        try:
+            yield
+        finally:
+            Image.MAX_IMAGE_PIXELS = before
+
+
 def _read_pixels(image: Path, src: Path) -> NDArray[Any]:
     """The image as an (H, W, C) uint8 / uint16 array (C: 1 grey, 2 + alpha, 3 RGB, 4 RGBA)."""
     from PIL import Image  # Pillow is only needed when a map is read
@@ -523,10 +580,22 @@ def _read_pixels(image: Path, src: Path) -> NDArray[Any]:
     if not image.is_file():
         raise ModelFileError(f"{src}: map image {image} is not a regular file")
     try:
-        with Image.open(image) as im:
-            im.seek(0)
-            im.load()
-            A = _pixels_of(im)
+        with warnings.catch_warnings():
+            # A map image is the user's own data, not an upload: Pillow's guard against
+            # decompression bombs (a warning past 89 M pixels, an error past 179 M) would
+            # refuse a 675 m square at 5 cm.  Its limit is lifted for this read only; what
+            # divroute can take is checked (MAX_PIXELS) before the image is decoded.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with _pillow_unlimited(Image):
+                opened = Image.open(image)
+            with opened as im:
+                if im.size[0] * im.size[1] > MAX_PIXELS:
+                    raise InvalidDomainError(
+                        f"{im.size[0]} x {im.size[1]} pixels, more than divroute reads "
+                        f"({MAX_PIXELS:,}); crop or downsample it")
+                im.seek(0)
+                im.load()
+                A = _pixels_of(im)
     except DivrouteError as err:
         raise InvalidDomainError(f"{src}: map image {image}: {err}") from None
     except PermissionError as err:
