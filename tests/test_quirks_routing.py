@@ -64,3 +64,54 @@ def test_routes_at_extreme_scales(scale):
         r = p.route((0.1 * scale, 0.5 * scale), (0.9 * scale, 0.5 * scale), method=method)
         assert r.reached
         assert r.length / scale == pytest.approx(want.length, rel=1e-9)
+
+
+def _two_holes(gap):
+    def rect(x0, y0, x1, y1):
+        return [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+
+    return divroute.Domain(rect(0, 0, 1, 1), [rect(0.2, 0.2, 0.5, 0.8),
+                                             rect(0.5 + gap, 0.2, 0.8, 0.8)])
+
+
+def test_a_gap_far_below_the_spacing_is_refused_before_meshing():
+    """Holes 1e-7 apart ran Triangle for over 4 minutes at vertices=5000 (a QA sweep): the
+    estimate from the narrowest gap refuses it up front, naming the gap and where."""
+    import time
+
+    from divroute.errors import ResourceLimitError
+
+    t = time.perf_counter()
+    with pytest.raises(ResourceLimitError, match=r"the free space narrows to 1e-07 at "
+                       r"\(0\.5, 0\.[2-8]\d*\) \(between hole 0 and hole 1\).*needs about "
+                       r"[\d,]+ vertices .*vertices=2,000 asked; refused above 200,000"):
+        divroute.build(_two_holes(1e-7), vertices=2000)
+    assert time.perf_counter() - t < 10
+
+
+def test_narrow_gap_estimate_against_triangle():
+    """The estimate is within a factor of 3 of what Triangle makes where a gap forces the
+    mesh (gap 3e-4 at vertices=2000: about 7x the target), and adds nothing to a domain
+    with no gap below the spacing."""
+    from divroute import mesh as mesh_module
+    from divroute.errors import DivrouteWarning
+
+    with pytest.warns(DivrouteWarning, match="features narrower than its spacing"):
+        p = divroute.build(_two_holes(3e-4), vertices=2000, coords=8)
+
+    def estimate(dom, k):
+        h = mesh_module.mesh_spacing(dom.area, k)
+        loops = mesh_module.simplified_loops(dom, h)
+        Qs, _ = mesh_module._resample_loops(loops.loops, h, [np.zeros(0)] * len(loops.loops))
+        sizes = np.array([len(q) for q in Qs])
+        ends = np.cumsum(sizes)
+        nxt = np.arange(ends[-1]) + 1
+        nxt[ends - 1] = ends - sizes
+        return mesh_module.narrow_gap_estimate(np.concatenate(Qs), nxt,
+                                     np.repeat(np.arange(len(Qs)), sizes), h)
+
+    extra, gap, _, _ = estimate(_two_holes(3e-4), 2000)
+    assert gap == pytest.approx(3e-4)
+    assert (2000 + extra) / 3 < p.n_vertices < 3 * (2000 + extra)
+    assert p.n_vertices > 4 * 2000  # the gap did force the mesh
+    assert estimate(_two_holes(0.05), 2000)[0] == 0

@@ -739,6 +739,84 @@ def _dedupe_sorted(s, total, eps):
     return s
 
 
+#: A mesh that narrow gaps would make larger than this many times the vertices asked is
+#: refused before Triangle runs (:func:`narrow_gap_estimate`), as is one beyond MAX_VERTICES.
+NARROW_FACTOR = 100
+
+
+def narrow_gap_estimate(V, nxt, ring, h):
+    """Where the boundary comes closer to itself than the spacing ``h``: (estimated vertices
+    that the quality refinement adds, the narrowest gap, the vertex at it, the vertex or
+    segment start across it).
+
+    A quality mesh (bounded angles) has triangles no larger than the local feature size, so
+    a gap of width g between walls of length L takes about L / g triangles across it: here
+    each boundary vertex i (resampled at h) whose distance g_i to a part of the boundary
+    that is not its own neighbourhood is below h counts 2 (h / g_i - 1).  Measured against
+    Triangle (two holes g apart, sides of 0.6 in a unit square, target 5,000): g = 1e-5
+    made 245k vertices, 1e-6 2.0M (estimates 240k and 2.4M); 1e-7 ran for over 4 minutes.
+
+    Strategy: a k-d tree's pairs of vertices within h (the ring neighbours among them are
+    skipped), then the distance from each vertex to the segments that start or end at its
+    partner; all vectorised."""
+    from scipy.spatial import cKDTree
+
+    n = len(V)
+    prv = np.empty(n, dtype=np.int64)
+    prv[nxt] = np.arange(n)
+    pairs = cKDTree(V).query_pairs(h, output_type="ndarray")
+    if not len(pairs):
+        return 0.0, h, -1, -1
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    # Each partner's two segments: (j, nxt j) and (prv j, j), as start indices.
+    i, seg = np.concatenate([i, i]), np.concatenate([j, prv[j]])
+    # Not a segment of i's own neighbourhood (two vertices along its ring either way): at a
+    # corner those come close without narrowing anything.
+    near = np.zeros(len(i), dtype=bool)
+    back, ahead = i.copy(), i.copy()
+    for _ in range(3):
+        near |= (seg == back) | (seg == ahead)
+        back, ahead = prv[back], nxt[ahead]
+    i, seg = i[~near], seg[~near]
+    if not len(i):
+        return 0.0, h, -1, -1
+    A, B, P = V[seg], V[nxt[seg]], V[i]
+    d = B - A
+    t = np.clip(np.einsum("ij,ij->i", P - A, d) / np.maximum(np.einsum("ij,ij->i", d, d),
+                                                              1e-300), 0.0, 1.0)
+    dist = np.hypot(*(P - A - t[:, None] * d).T)
+    lfs = np.full(n, h)
+    np.minimum.at(lfs, i, dist)
+    extra = 2.0 * float(np.sum(np.maximum(h / np.maximum(lfs, 1e-300 * h) - 1.0, 0.0)))
+    k = int(np.argmin(dist))
+    return extra, float(dist[k]), int(i[k]), int(seg[k])
+
+
+def _check_narrow_gaps(Vin, nxt, ring, h, vertices, centre, scale) -> None:
+    """ResourceLimitError, naming the gap, where :func:`narrow_gap_estimate` says the mesh
+    would exceed NARROW_FACTOR times the vertices asked or MAX_VERTICES."""
+    extra, gap, a, b = narrow_gap_estimate(Vin, nxt, ring, h)
+    estimate = vertices + extra
+    limit = min(NARROW_FACTOR * vertices, MAX_VERTICES)
+    if estimate <= limit:
+        return
+    from .errors import ResourceLimitError
+
+    def name(r):
+        return "the outer ring" if r == 0 else f"hole {r - 1}"
+
+    where = Vin[a] * scale + centre
+    between = (f"between {name(ring[a])} and {name(ring[b])}" if ring[a] != ring[b]
+               else f"within {name(ring[a])}")
+    raise ResourceLimitError(
+        f"the free space narrows to {gap * scale:.3g} at {point_text(*where)} ({between}), "
+        f"{h / gap:,.0f} times below the mesh's spacing {h * scale:.3g}: a quality mesh "
+        f"needs about {estimate:,.0f} vertices to resolve it (vertices={vertices:,} asked; "
+        f"refused above {limit:,}). Widen or close the gap (or simplify the map), or ask "
+        f"for more vertices")
+
+
 def triangulate(
     domain,
     vertices: int = 200_000,
@@ -836,6 +914,7 @@ def triangulate(
             f"the boundary alone needs {nin:,} mesh vertices, more than vertices={vertices:,}; "
             "ask for more vertices or simplify the domain"
         )
+    _check_narrow_gaps(Vin, nxt, loop_in, spacing / scale, vertices, centre, scale)
     holes = _hole_points(domain, loops, centre, scale)
     # Markers: input vertex i and its outgoing segment carry i + 2 (0 and 1 are Triangle's).
     markers = np.arange(nin) + 2
