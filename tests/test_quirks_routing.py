@@ -115,3 +115,35 @@ def test_narrow_gap_estimate_against_triangle():
     assert (2000 + extra) / 3 < p.n_vertices < 3 * (2000 + extra)
     assert p.n_vertices > 4 * 2000  # the gap did force the mesh
     assert estimate(_two_holes(0.05), 2000)[0] == 0
+
+
+@pytest.fixture(scope="module")
+def notched():
+    """A unit square whose bottom edge has two V notches 4e-5 wide and 5e-5 deep: pockets
+    narrower than the mesher's simplification (1 % of the spacing, 1.3e-4 here)."""
+    outer = [(0, 0)]
+    for x in (0.2, 0.5):
+        outer += [(x - 2e-5, 0), (x, -5e-5), (x + 2e-5, 0)]
+    outer += [(1, 0), (1, 1), (0, 1)]
+    poly = shapely.Polygon(outer)
+    return poly, divroute.build(poly, vertices=4000, sites=30)
+
+
+@pytest.mark.parametrize("a, b", [((0.5, -2e-5), (0.2, -4e-5)),   # pocket to pocket
+                                  ((0.5, -2e-5), (0.45, 0.9)),    # pocket to open floor
+                                  ((0.45, 0.9), (0.2, -4e-5))])
+def test_routes_leave_pockets_through_their_mouths(notched, a, b):
+    """Routes from points in such pockets went straight through the pockets' walls, outside
+    the domain, with reached=True and shorter than optimal (a QA sweep): paths are now
+    pulled taut in the domain's rings, and a route from the sliver first goes to where the
+    mesh located the point."""
+    poly, p = notched
+    room = poly.buffer(1e-12)
+    best = p.route(a, b, method="optimal").length
+    for method in ("mesh", "descent", "graph", "astar"):
+        r = p.route(a, b, method=method)
+        assert r.reached
+        assert room.covers(shapely.LineString(r.points)), method
+        assert room.covers(shapely.LineString(r.raw_points)), method
+        assert r.length >= best * (1 - 1e-9), method
+        assert r.length == pytest.approx(best, rel=1e-6), method  # one way round here

@@ -89,10 +89,10 @@ def test_seconds_include_location_and_checks_for_every_method(planner, monkeypat
     locate = divroute.mesh.Mesh.locate_checked
     calls = []
 
-    def slow_locate(mesh, points):
+    def slow_locate(mesh, points, **kw):
         calls.append(1)
         time.sleep(0.02)
-        return locate(mesh, points)
+        return locate(mesh, points, **kw)
 
     monkeypatch.setattr(divroute.mesh.Mesh, "locate_checked", slow_locate)
     located = set()

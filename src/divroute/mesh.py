@@ -345,15 +345,19 @@ class Mesh:
         bary = self.barycentric(Q, tri)
         return tri, bary
 
-    def locate_checked(self, P: NDArray[np.float64]
-                       ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    def locate_checked(self, P: NDArray[np.float64], *, sliver: bool = False):
         """:meth:`locate` of a contiguous (N, 2) float64 array of finite points (a route's
         checked start and goal), with the same results and none of the argument checks:
-        a few microseconds where every point lies in a triangle."""
+        a few microseconds where every point lies in a triangle.  With ``sliver``, also
+        which points lie in no triangle (in the domain's thin sliver outside the meshed
+        boundary, located by :meth:`locate`'s snap): (tri, weights, outside)."""
         tri = self.locator.find(P)
-        if tri.min(initial=0) < 0:
-            return self.locate(P)
-        return tri, _clipped_weights(self.vertices, self.triangles, tri, P)
+        outside = tri < 0
+        if outside.any():
+            tri, W = self.locate(P)
+        else:
+            W = _clipped_weights(self.vertices, self.triangles, tri, P)
+        return (tri, W, outside) if sliver else (tri, W)
 
     def find_triangles(self, points: ArrayLike, snap: float
                        ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:

@@ -541,11 +541,23 @@ class Planner:
         return leaving_segment(self.navmesh(), points) < 0
 
     def navmesh(self):
-        """The coarse triangulation of the mesh's loops (no Steiner points) that paths are
-        pulled taut in (:mod:`divroute.taut`); built once, in milliseconds."""
+        """The coarse triangulation of the domain's rings (no Steiner points) that paths are
+        pulled taut and checked in (:mod:`divroute.taut`); built once, in milliseconds.
+
+        It allows the mesh's departure from the domain (1 % of its spacing, the mesher's
+        simplification).  The domain's rings, not the mesh's: a pocket of the boundary
+        narrower than that simplification is cut off from the mesh, and a route from a
+        point in it, pulled taut in the mesh's rings, ran straight through the pocket's
+        walls (a QA sweep: mesh, descent and A* routes outside the domain, shorter than
+        ``optimal``)."""
+        from .mesh import SIMPLIFY_FRACTION
         from .navmesh import coarse_triangulation
 
-        return self.engine("navmesh", lambda: coarse_triangulation(self.mesh))
+        def make():
+            departure = SIMPLIFY_FRACTION * float(self.mesh.info.get("spacing", 0.0))
+            return coarse_triangulation(self.domain, departure=departure)
+
+        return self.engine("navmesh", make)
 
     def route(self, start, goal, *, method: str = "mesh", divergence=None, taut: bool = True,
               **options):
@@ -619,10 +631,37 @@ class Planner:
             q = Query.locate(self.mesh, self.coordinates, start, goal, div, ends=ends)
             result = strategy.solve(self, q, ws, opts)
             result.method = method
+            if strategy.tautens and result.reached and any(q.in_sliver):
+                self._through_sliver(q, result)
             if result.reached:
                 self._check_and_pull(nav, result, taut)
         result.seconds = time.perf_counter() - t0 - prepared
         return result
+
+    def _through_sliver(self, q, result) -> None:
+        """A route from (or to) a point of the domain's thin sliver outside the meshed
+        boundary (a pocket narrower than the mesher's simplification) goes first to where
+        the mesh located it, on the mesh's boundary, so that its first leg does not cut
+        through the pocket's walls; pulled taut in the domain's rings it then leaves the
+        pocket through its mouth (a QA sweep: mesh routes ran outside the domain there,
+        shorter than ``optimal``)."""
+        P = result.points
+        if len(P) < 2:
+            return
+        head, tail = P[:1], P[-1:]
+        if q.in_sliver[0]:
+            on = self.mesh.onto_triangle(q.start_tri, q.start)
+            if not (np.array_equal(on, P[0]) or np.array_equal(on, P[1])):
+                head = np.concatenate([head, on[None]])
+        if q.in_sliver[1]:
+            on = self.mesh.onto_triangle(q.goal_tri, q.goal)
+            if not (np.array_equal(on, P[-1]) or np.array_equal(on, P[-2])):
+                tail = np.concatenate([on[None], tail])
+        if len(head) + len(tail) > 2:
+            from .path import polyline_length
+
+            result.points = np.concatenate([head, P[1:-1], tail])
+            result.length = polyline_length(result.points)
 
     @staticmethod
     def _check_and_pull(nav, result, taut: bool) -> None:

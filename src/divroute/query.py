@@ -38,7 +38,7 @@ class Query:
     """
 
     __slots__ = ("start", "goal", "divergence", "mesh", "coordinates", "_located", "_target",
-                 "_ends")
+                 "_ends", "_sliver")
 
     def __init__(self, mesh, coordinates, start, goal, divergence: Divergence, *,
                  target=None) -> None:
@@ -50,6 +50,7 @@ class Query:
         self._located = None
         self._target = None if target is None else np.asarray(target, np.float64)
         self._ends = None
+        self._sliver = None
 
     @classmethod
     def locate(cls, mesh, coordinates, start, goal, divergence: Divergence, *,
@@ -67,6 +68,7 @@ class Query:
                   target=target)
         q._located = self._located
         q._ends = self._ends
+        q._sliver = self._sliver
         return q
 
     @property
@@ -84,9 +86,18 @@ class Query:
 
     def _where(self):
         if self._located is None:
-            tri, W = self.mesh.locate_checked(self.ends)
+            tri, W, outside = self.mesh.locate_checked(self.ends, sliver=True)
             self._located = (int(tri[0]), int(tri[1]), W[0], W[1])
+            self._sliver = outside
         return self._located
+
+    @property
+    def in_sliver(self) -> tuple[bool, bool]:
+        """Whether the start, and the goal, lie in the domain's thin sliver outside the
+        meshed boundary (False where they have not been located: a compiled route that
+        locates them itself finds them in triangles, or has the query locate them)."""
+        s = self._sliver
+        return (False, False) if s is None else (bool(s[0]), bool(s[1]))
 
     @property
     def start_tri(self) -> int:
