@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _grids import perfect_maze
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from divroute import batch
@@ -53,24 +54,7 @@ def random_map(rng, size=24, fraction=0.18):
     return free
 
 
-def maze_map(rng, size=24):
-    c = (size - 1) // 2
-    free = np.zeros((size, size), dtype=bool)
-    free[1:2 * c:2, 1:2 * c:2] = True
-    seen = np.zeros((c, c), dtype=bool)
-    stack, seen[0, 0] = [(0, 0)], True
-    while stack:
-        i, j = stack[-1]
-        nb = [(i + a, j + b) for a, b in ((0, 1), (1, 0), (0, -1), (-1, 0))
-              if 0 <= i + a < c and 0 <= j + b < c and not seen[i + a, j + b]]
-        if not nb:
-            stack.pop()
-            continue
-        a, b = nb[rng.integers(len(nb))]
-        seen[a, b] = True
-        free[1 + i + a, 1 + j + b] = True  # the wall between the two cells
-        stack.append((a, b))
-    return free
+maze_map = perfect_maze
 
 
 def rooms_map(rng, size=24, room=10):

@@ -3,33 +3,10 @@
 import numpy as np
 import pytest
 import shapely
+from _grids import perfect_maze
 
 from divroute.maps.raster import _polygons, free_space
 from divroute.simplify import restore_covered, ring_arrays, simplify_inside
-
-
-def _maze(n, seed):
-    """A perfect maze of 1-cell corridors on an n x n grid (n odd), by randomised DFS."""
-    rng = np.random.default_rng(seed)
-    G = np.zeros((n, n), dtype=bool)
-    m = (n - 1) // 2
-    seen = np.zeros((m, m), dtype=bool)
-    stack = [(0, 0)]
-    seen[0, 0] = True
-    G[1, 1] = True
-    while stack:
-        r, c = stack[-1]
-        nxt = [(r + dr, c + dc) for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
-               if 0 <= r + dr < m and 0 <= c + dc < m and not seen[r + dr, c + dc]]
-        if not nxt:
-            stack.pop()
-            continue
-        r2, c2 = nxt[rng.integers(len(nxt))]
-        seen[r2, c2] = True
-        G[2 * r2 + 1, 2 * c2 + 1] = True
-        G[r + r2 + 1, c + c2 + 1] = True
-        stack.append((r2, c2))
-    return G
 
 
 def _free_spaces():
@@ -40,7 +17,8 @@ def _free_spaces():
         G = np.random.default_rng(seed).random((40, 40)) > 0.25
         out += [p for p in _polygons(free_space(G)) if p.area >= 20]
     for seed in range(4):
-        out.append(max(_polygons(free_space(_maze(41, seed))), key=lambda p: p.area))
+        maze = perfect_maze(np.random.default_rng(seed), 41)
+        out.append(max(_polygons(free_space(maze)), key=lambda p: p.area))
     return out
 
 
