@@ -749,3 +749,57 @@ def test_polygon_file_min_hole_area_and_warning_source(tmp_path):
     path.write_text(json.dumps(narrow))
     with pytest.warns(DivrouteWarning, match=r"^.*narrow\.geojson: kept the largest of 2"):
         read_domain(path, inflate=0.3)
+
+
+def test_ros_maze_reads_with_the_default_simplification(tmp_path):
+    """A maze of 1-pixel corridors off the origin: a simplified chord came within rounding
+    of another ring's corner, and the domain refused the outline (a verification sweep);
+    such chords are made exact again."""
+    from PIL import Image
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _grids import perfect_maze
+
+    free = perfect_maze(np.random.default_rng(0), 41)
+    Image.fromarray(np.where(free, 254, 0).astype(np.uint8)).save(tmp_path / "maze.pgm")
+    (tmp_path / "maze.yaml").write_text("image: maze.pgm\nresolution: 0.05\n"
+                                        "origin: [-10.0, -10.0, 0.0]\nnegate: 0\n"
+                                        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    dom = read_ros_map(tmp_path / "maze.yaml")
+    exact = read_ros_map(tmp_path / "maze.yaml", simplify=0)
+    assert exact.to_shapely().buffer(1e-9).covers(dom.to_shapely())
+    assert dom.area > 0.9 * exact.area
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_random_grids_read_simplified_and_inside(yaw):
+    """Random 50 x 50 grids at 20 % blocked, ROS-like (5 cm, off the origin, one-cell
+    simplification): every one reads, with the same holes as the exact outline, inside it
+    (1 in 24 was refused, as rings within rounding of each other)."""
+    from divroute.maps.raster import grid_to_domain
+
+    h = 0.05
+    for seed in range(12):
+        G = np.random.default_rng(seed).random((50, 50)) > 0.2
+        opts = dict(cell=h, origin=(-10.0, -10.0), yaw=yaw, min_hole_area=4 * h * h,
+                    component="largest")
+        dom = grid_to_domain(G, simplify=h, **opts)
+        exact = grid_to_domain(G, **opts)
+        assert exact.to_shapely().buffer(1e-9).covers(dom.to_shapely())
+
+
+def test_inflated_rotated_exact_outline_reads():
+    """The buffer of a rotated outline left vertices a rounding apart ('vertex 58 repeats
+    vertex 57'); those are dropped, inward only."""
+    from divroute.maps.raster import grid_to_domain
+
+    G = np.random.default_rng(0).random((50, 50)) > 0.15
+    dom = grid_to_domain(G, cell=0.05, origin=(-1.3, 2.7), yaw=0.3, simplify=0.0,
+                         inflate=0.065, component="largest")
+    assert dom.area > 0
+
+
+def test_pairs_header_quoted():
+    from divroute.cli import _is_name
+
+    assert _is_name('"x0"') and _is_name("'y1'") and not _is_name('"1.5"')

@@ -147,3 +147,29 @@ def test_routes_leave_pockets_through_their_mouths(notched, a, b):
         assert room.covers(shapely.LineString(r.raw_points)), method
         assert r.length >= best * (1 - 1e-9), method
         assert r.length == pytest.approx(best, rel=1e-6), method  # one way round here
+
+
+# -- regressions a verification sweep found in this session's changes ----------------------
+
+def test_thin_walls_are_not_narrow_free_space():
+    """A wall 1e-6 thick brings its two faces close across the obstacle, where Triangle puts
+    no vertex: not refused (the narrow-gap estimate counts gaps across free space only)."""
+    wall = [(0.5, 0.1), (0.5 + 1e-6, 0.1), (0.5 + 1e-6, 0.9), (0.5, 0.9)]
+    p = divroute.build(divroute.Domain([(0, 0), (1, 0), (1, 1), (0, 1)], [wall]),
+                       vertices=3000)
+    assert p.n_vertices < 3 * 3000
+    assert p.route((0.25, 0.5), (0.75, 0.5), method="mesh").reached
+
+
+def test_corner_contacts_are_not_long_passages():
+    """A checkerboard of squares touching at corners (the domain joins them at each
+    contact): the mesh grades away from each contact point, and is built (Triangle: about
+    5x the target), not refused as a passage 1.5e-4 wide."""
+    squares = [shapely.box(x, y, x + 1, y + 1) for x in range(5, 25) for y in range(5, 25)
+               if (x + y) % 2 == 0 and x % 4 < 2]
+    poly = shapely.box(0, 0, 30, 30).difference(shapely.union_all(squares))
+    from divroute.errors import DivrouteWarning
+
+    with pytest.warns(DivrouteWarning, match="features narrower than its spacing"):
+        p = divroute.build(poly, vertices=2000, coords=8)
+    assert p.n_vertices < 20 * 2000

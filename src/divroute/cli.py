@@ -543,7 +543,9 @@ class Pairs(list):
 
 
 def _is_name(token: str) -> bool:
-    """A header's column name: starts with a letter and is no number ('inf', 'nan' are)."""
+    """A header's column name, maybe quoted (R's write.csv quotes them): starts with a
+    letter and is no number ('inf', 'nan' are)."""
+    token = token.strip("\"'")
     try:
         float(token)
     except ValueError:

@@ -755,8 +755,10 @@ def narrow_gap_estimate(V, nxt, ring, h):
 
     A quality mesh (bounded angles) has triangles no larger than the local feature size, so
     a gap of width g between walls of length L takes about L / g triangles across it: here
-    each boundary vertex i (resampled at h) whose distance g_i to a part of the boundary
-    that is not its own neighbourhood is below h counts 2 (h / g_i - 1).  Measured against
+    each boundary edge counts twice the integral of ds / g(s) along it beyond its length /
+    h, g the distance across free space to a part of the boundary that is not its own
+    neighbourhood (capped at h, known at the edge's ends and taken linear between them).
+    Measured against
     Triangle (two holes g apart, sides of 0.6 in a unit square, target 5,000): g = 1e-5
     made 245k vertices, 1e-6 2.0M (estimates 240k and 2.4M); 1e-7 ran for over 4 minutes.
 
@@ -787,12 +789,32 @@ def narrow_gap_estimate(V, nxt, ring, h):
         return 0.0, h, -1, -1
     A, B, P = V[seg], V[nxt[seg]], V[i]
     d = B - A
+    # Across free space only: i on the free side of the segment (the left of a ring walked
+    # with free space on its left; an obstacle's two faces are close across the obstacle,
+    # where Triangle puts no vertex).
+    area = np.zeros(ring.max() + 1)
+    np.add.at(area, ring, V[:, 0] * V[nxt, 1] - V[nxt, 0] * V[:, 1])
+    left = np.where(np.arange(len(area)) == 0, 1.0, -1.0) * np.sign(area)
+    free = (d[:, 0] * (P[:, 1] - A[:, 1]) - d[:, 1] * (P[:, 0] - A[:, 0])) * left[ring[seg]] > 0
+    if not free.any():
+        return 0.0, h, -1, -1
+    i, seg, A, d, P = i[free], seg[free], A[free], d[free], P[free]
     t = np.clip(np.einsum("ij,ij->i", P - A, d) / np.maximum(np.einsum("ij,ij->i", d, d),
                                                               1e-300), 0.0, 1.0)
     dist = np.hypot(*(P - A - t[:, None] * d).T)
     lfs = np.full(n, h)
     np.minimum.at(lfs, i, dist)
-    extra = 2.0 * float(np.sum(np.maximum(h / np.maximum(lfs, 1e-300 * h) - 1.0, 0.0)))
+    # The triangles along an edge are about the integral of ds / width, the width taken
+    # linear between its ends' (capped at h): a passage of length L and width g gives L / g
+    # (each side), corners facing each other only a logarithm (the mesh grades away from
+    # the point, as at a point contact that the domain's rule closed).
+    a = np.maximum(lfs, 1e-300 * h)
+    b = a[nxt]
+    length = np.hypot(*(V[nxt] - V).T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        across = np.where(np.abs(b - a) > 1e-9 * np.maximum(a, b),
+                          length * np.log(b / a) / (b - a), length / a)
+    extra = 2.0 * float(np.sum(np.maximum(across - length / h, 0.0)))
     k = int(np.argmin(dist))
     return extra, float(dist[k]), int(i[k]), int(seg[k])
 

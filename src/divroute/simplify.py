@@ -29,6 +29,10 @@ from numpy.typing import NDArray
 #: Rounds of :func:`restore_covered` before it gives up (the caller keeps every vertex).
 ROUNDS = 32
 
+#: Chords closer than this fraction of the rings' extent to another chord count as meeting
+#: it (the domain refuses rings that come within about 1e-10 of it of each other).
+TOUCH = 1e-8
+
 #: Vertices within this fraction of the tolerance of the line through their neighbours are
 #: dropped after the rounds (the collinear corners of a staircase).
 COLLINEAR = 1e-6
@@ -65,6 +69,7 @@ def restore_covered(refs: list[NDArray[np.float64]], loops: list[NDArray[np.floa
     following = np.arange(len(XY)) + 1
     following[starts + sizes - 1] = starts
     edges = None  # the given edges' search tree, made when first needed
+    touch = TOUCH * float(np.ptp(XY, axis=0).max())
     searched = np.zeros(0, np.int64)  # chords (start * len(XY) + end) found crossing none
     for _ in range(ROUNDS):
         if np.bincount(rid[mask], minlength=len(refs)).min() < 3:
@@ -89,17 +94,20 @@ def restore_covered(refs: list[NDArray[np.float64]], loops: list[NDArray[np.floa
         crossing = fresh[np.unique(edges.query(lines[fresh], predicate="crosses")[0])]
         if _unskip(crossing, g, nxt, rid, starts, sizes, mask):
             continue
-        if polygon.is_valid:
-            return [R[m] for R, m in zip(refs, np.split(mask, starts[1:]), strict=True)]
-        # Chords that meet in free space (of two rings, or of one ring in a narrow passage)
-        # are made exact again too; the exact rings meet nowhere.
-        i, j = shapely.STRtree(lines).query(lines, predicate="intersects")
+        # Chords that meet, or come within rounding of each other (of two rings, or of one
+        # ring in a narrow passage: a diagonal chord through another ring's corner), are
+        # made exact again too; the exact rings keep apart.  Rounding's reach: TOUCH of the
+        # rings' extent, above the domain's own tolerance for touching rings.
+        i, j = shapely.STRtree(lines).query(lines, predicate="dwithin", distance=touch)
         keep = i < j
         i, j = i[keep], j[keep]
         neighbours = (rid[g[i]] == rid[g[j]]) & ((g[i] == nxt[j]) | (nxt[i] == g[j]))
         meeting = np.unique(np.concatenate([i[~neighbours], j[~neighbours]]))
-        if not _unskip(meeting, g, nxt, rid, starts, sizes, mask):
-            return None
+        if _unskip(meeting, g, nxt, rid, starts, sizes, mask):
+            continue
+        if polygon.is_valid:
+            return [R[m] for R, m in zip(refs, np.split(mask, starts[1:]), strict=True)]
+        return None
     return None
 
 
@@ -199,4 +207,4 @@ def _inside(poly: shapely.Polygon, tolerance: float) -> shapely.Polygon:
                     and len(lean.interiors) == len(out.interiors)) else out
 
 
-__all__ = ["COLLINEAR", "ROUNDS", "restore_covered", "ring_arrays", "simplify_inside"]
+__all__ = ["COLLINEAR", "ROUNDS", "TOUCH", "restore_covered", "ring_arrays", "simplify_inside"]

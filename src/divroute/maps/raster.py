@@ -343,7 +343,12 @@ def _world_parts(free: ArrayLike, cell: Any, origin: Any, y_down: bool, yaw: Any
     cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
              for p in _polygons(free_space(G, source=source))]
     parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
-    return inflate_parts(parts, float(inflate), source=source) if inflate > 0 else parts
+    if not inflate > 0:
+        return parts
+    # GEOS's buffer of a rotated outline leaves vertices a rounding apart, which the domain
+    # refuses as repeats: those within 1e-9 of a cell of their chord go (inward only).
+    return [simplify_inside(p, 1e-9 * h) for p in inflate_parts(parts, float(inflate),
+                                                                 source=source)]
 
 
 def inflate_parts(parts: list[shapely.Polygon], inflate: float, *, source: str = "map"
@@ -359,7 +364,15 @@ def inflate_parts(parts: list[shapely.Polygon], inflate: float, *, source: str =
 
 def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: str) -> Domain:
     """Rule 6, then the Domain (its validation errors prefixed by ``source``)."""
-    poly = simplify_inside(poly, simplify)  # within the free cells: no route enters one
+    simple = simplify_inside(poly, simplify)  # within the free cells: no route enters one
+    try:
+        return Domain.from_shapely(simple, name=name)
+    except InvalidDomainError as err:
+        if simple is poly:
+            raise InvalidDomainError(f"{source}: the free space is not a valid domain: {err}"
+                                     ) from None
+    # The simplified outline is refused where the exact one may not be (rings within the
+    # domain's tolerance of each other, after rounding): the exact outline, then.
     try:
         return Domain.from_shapely(poly, name=name)
     except InvalidDomainError as err:
