@@ -173,6 +173,14 @@ def test_a_model_must_fit_the_scenarios(plain, tmp_path, capsys):
     code, _, err = run(["scen", str(other), str(good), "--quiet"], capsys)
     assert code == 1 and "spans x -2..8, y -1..5: not a model of that map" in err
     assert Path(model).exists()
+    # A model of another map that fits in the grid's box, where no scenario has its start
+    # and goal in the free space: refused before routing (it ran, every route failing,
+    # exit 0).
+    poly.write_text("POLYGON ((0 0, 4 0, 4 0.9, 0 0.9, 0 0))")
+    assert cli.main(["build", str(poly), "--vertices", "2000", "-o", str(other),
+                     "--quiet"]) == 0
+    code, _, err = run(["scen", str(other), str(good), "--quiet"], capsys)
+    assert code == 1 and "none of the 2 scenarios has its start and goal in the free" in err
 
 
 # ---- the command itself -------------------------------------------------------------------
@@ -803,3 +811,29 @@ def test_pairs_header_quoted():
     from divroute.cli import _is_name
 
     assert _is_name('"x0"') and _is_name("'y1'") and not _is_name('"1.5"')
+
+
+def test_svg_figures_rasterise_the_field(tmp_path, capsys):
+    """The field's triangles were vector shapes: an SVG of 33 MB at k = 10.7k. They are an
+    embedded image now (the isolines and paths stay vector), the file some 30x smaller."""
+    model = tmp_path / "m.npz"
+    assert cli.main(["build", "holes3", "--vertices", "3000", "-o", str(model),
+                     "--quiet"]) == 0
+    svg = tmp_path / "f.svg"
+    code, _, _ = run(["plot", str(model), "--to", "0.9", "0.9", "--from", "0.1", "0.1",
+                      "-o", str(svg)], capsys)
+    text = svg.read_text()
+    assert code == 0 and "<image" in text
+    assert text.count("<path") < 2000  # 6,000 triangles were one path each
+
+
+def test_movingai_map_takes_a_robot_radius_in_cells(plain, tmp_path):
+    """--inflate was listed for .map files but refused: it grows the obstacles by R cells."""
+    exact = read_movingai_map(plain)
+    grown = read_movingai_map(plain, inflate=0.5, component="largest")
+    assert grown.area < exact.area
+    assert exact.to_shapely().buffer(-0.5 + 1e-9, join_style="mitre").covers(
+        grown.to_shapely().buffer(-1e-9))
+    from divroute.maps import read_domain
+
+    assert read_domain(plain, inflate=0.5, component="largest").area == pytest.approx(grown.area)

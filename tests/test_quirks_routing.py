@@ -173,3 +173,13 @@ def test_corner_contacts_are_not_long_passages():
     with pytest.warns(DivrouteWarning, match="features narrower than its spacing"):
         p = divroute.build(poly, vertices=2000, coords=8)
     assert p.n_vertices < 20 * 2000
+
+
+def test_more_sites_than_vertices_refused_before_the_build():
+    import time
+
+    t = time.perf_counter()
+    with pytest.raises(ParameterError, match=r"sites: 5,000 sites exceed the mesh's "
+                                             r"3,000 vertices"):
+        divroute.build("holes3", vertices=3000, sites=5000)
+    assert time.perf_counter() - t < 1.0

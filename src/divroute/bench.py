@@ -181,7 +181,7 @@ def markdown(result):
            f"Machine: {mach['cores']} cores, Python {mach['python']}, numpy {mach['numpy']}. "
            "Same mesh, same seeded pairs for every method; medians (p95). N: distance "
            "evaluations; harmonic counts the whole potential (k) per query; optimal counts "
-           "visibility-graph nodes settled. raw: the method's own path; taut: pulled taut "
+           "Polyanya search nodes expanded. raw: the method's own path; taut: pulled taut "
            "in its homotopy class (the default; ms / query includes it). Preprocessing "
            "includes the build (mesh, factor, coordinates) each method needs.", ""]
     for d in result["domains"]:

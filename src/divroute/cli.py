@@ -474,7 +474,8 @@ def cmd_build(args) -> int:
     t = planner.timings
     print(
         f"wrote {args.output}: {planner.n_vertices:,} vertices, {planner.n_coords} coords, "
-        f"{planner.domain.n_holes} holes, {len(planner.mesh.boundary):,} boundary vertices "
+        f"{planner.domain.n_holes} hole{'' if planner.domain.n_holes == 1 else 's'}, "
+        f"{len(planner.mesh.boundary):,} boundary vertices "
         f"(factor {t.get('factor', 0):.2f} s, solve {t.get('solve', 0):.2f} s)"
     )
     return 0
@@ -739,7 +740,7 @@ def cmd_plot(args) -> int:
         paths = plot_paths(planner, tuple(args.goal), [tuple(s) for s in args.sources], ax,
                            method=args.method or "descent", divergence=args.divergence,
                            show_mesh=args.mesh, show_raw=args.raw)
-        what = f"{len(paths)} paths"
+        what = f"{len(paths)} path{'' if len(paths) == 1 else 's'}"
     if planner.params.get("y_down"):
         ax.invert_yaxis()  # a Moving AI map, drawn as its file reads
     save_figure(fig, args.output)
@@ -859,6 +860,18 @@ def _check_model_fits(planner, path, scenarios) -> None:
                 f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x "
                 f"height), but the domain of {path} spans x {x0:g}..{x1:g}, y {y0:g}..{y1:g}: "
                 "not a model of that map (run the .map itself: divroute scen MAP.map SCEN)")
+    if size is None and scenarios:
+        # A model of another map may fit in the grid's box: where no scenario has both ends
+        # in its free space, every route would fail.
+        import numpy as np
+
+        ends = np.array([[s.start, s.goal] for s in scenarios], dtype=np.float64)
+        inside = planner.domain.contains(ends.reshape(-1, 2)).reshape(-1, 2).all(axis=1)
+        if not inside.any():
+            raise ParameterError(
+                f"none of the {len(scenarios)} scenarios has its start and goal in the free "
+                f"space of {path}: not a model of their map (run the .map itself: divroute "
+                "scen MAP.map SCEN)")
 
 
 def cmd_bench(args) -> int:

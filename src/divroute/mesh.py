@@ -825,7 +825,9 @@ def _check_narrow_gaps(Vin, nxt, ring, h, vertices, centre, scale) -> None:
     extra, gap, a, b = narrow_gap_estimate(Vin, nxt, ring, h)
     estimate = vertices + extra
     limit = min(NARROW_FACTOR * vertices, MAX_VERTICES)
-    if estimate <= limit:
+    # Refused where the gaps dominate: a mesh asked at MAX_VERTICES is not refused for the
+    # few vertices its corners add.
+    if estimate <= limit or extra <= vertices:
         return
     from .errors import ResourceLimitError
 

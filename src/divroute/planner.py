@@ -191,6 +191,11 @@ def build(
     if not MIN_VERTICES <= vertices <= MAX_VERTICES:
         raise ParameterError(f"vertices must be between {MIN_VERTICES} and {MAX_VERTICES:,}, "
                              f"got {vertices:,}")
+    if (not auto and isinstance(sites, (int, np.integer)) and not isinstance(sites, bool)
+            and sites >= vertices):
+        # Sites are interior mesh vertices: found only after the whole build before.
+        raise ParameterError(f"sites: {int(sites):,} sites exceed the mesh's {vertices:,} "
+                             "vertices (its interior mesh vertices are fewer; vertices=...)")
     check_seed(seed)
     div = get_divergence(divergence)
     t_start = time.perf_counter()
@@ -239,7 +244,9 @@ def build(
     neg_edges, _ = negative_cotangent_weights(mesh.vertices, mesh.triangles)
     mesh.info["negative_cotangent_weights"] = int(len(neg_edges))
     if len(neg_edges):
-        prog.message(f"note: {len(neg_edges)} mesh edges have negative cotangent weights")
+        prog.message(f"note: {len(neg_edges)} mesh edges have negative cotangent weights "
+                     "(Triangle left an obtuse angle opposite them, next to the boundary); a "
+                     "mesh with more vertices usually has none")
     G = basis_values(part, mesh.loop_vertices, mesh.loop_arclength, basis, width)
     block = 16  # the CHOLMOD solves measured fastest in blocks of 8-16 columns
     with prog.loop("solving for coordinates", part.n, unit="coord") as advance:

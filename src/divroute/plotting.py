@@ -58,6 +58,7 @@ def plot_mesh(mesh, ax=None, *, color="0.6", linewidth=0.2, **kwargs):
     """The triangle mesh's edges."""
     ax = _axis(ax)
     V, F = mesh.vertices, mesh.triangles
+    kwargs.setdefault("rasterized", True)  # vector output: an image, not 600k strokes
     return ax.triplot(V[:, 0], V[:, 1], F, color=color, linewidth=linewidth, **kwargs)
 
 
@@ -85,6 +86,9 @@ def plot_field(mesh, values, ax=None, *, isolines: int = 20, cmap="viridis",
     elif scale == "log":
         pos = v[v > 0]
         v = np.log10(np.clip(v, pos.min() if len(pos) else 1e-300, None))
+    # Rasterised in vector output (SVG, PDF): the triangles as shapes made an SVG of 67 MB
+    # at k = 21k; the isolines stay vector.
+    kwargs.setdefault("rasterized", True)
     art = ax.tripcolor(V[:, 0], V[:, 1], F, v, shading="gouraud", cmap=cmap, **kwargs)
     if isolines:
         ax.tricontour(V[:, 0], V[:, 1], F, v, levels=isolines, colors="white",
@@ -228,6 +232,7 @@ def plot_local_voronoi(planner, site: int, ax=None, *, color=CELL_COLOR, **kwarg
     ax = _axis(ax)
     inside = local_voronoi_cell(planner, site).astype(float)
     V, F = planner.mesh.vertices, planner.mesh.triangles
+    kwargs.setdefault("rasterized", True)
     art = ax.tripcolor(V[:, 0], V[:, 1], F, inside, cmap=ListedColormap(["none", color]),
                        vmin=0, vmax=1, shading="flat", zorder=2, **kwargs)
     plot_points(planner.graph.points[site], ax, color=TARGET_COLOR, size=50, zorder=8)

@@ -65,7 +65,8 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     ----------
     path : file path
     inflate : float
-        Robot radius in world units: obstacles (and walls) grow by it.
+        Robot radius in world units (cells for Moving AI maps): obstacles (and walls) grow
+        by it.
     simplify : float, optional
         Douglas-Peucker tolerance in world units. Default: one cell for ROS maps, exact (0)
         for Moving AI maps and polygon files.
@@ -107,12 +108,9 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     if suffix in MOVINGAI_SUFFIXES:
         from .movingai import read_movingai_map
 
-        if inflate:
-            raise ParameterError("inflate applies to metric maps (ROS, polygons); a Moving "
-                                 "AI map's cells are its units")
         return read_movingai_map(p, water=water, simplify=simplify or 0.0,
                                  min_hole_area=min_hole_area or 0.0, component=component,
-                                 name=name)
+                                 name=name, inflate=float(inflate))
     if suffix in POLYGON_SUFFIXES:
         choice = LARGEST_NOTED if component is None else component
         dom = Domain.from_file(p, component=choice, name=name)

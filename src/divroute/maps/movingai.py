@@ -295,6 +295,7 @@ def read_movingai_map(
     min_hole_area: float = 0.0,
     component: Any = None,
     name: str | None = None,
+    inflate: float = 0.0,
 ) -> Domain:
     """Read a Moving AI ``.map`` file as a polygon domain.
 
@@ -314,6 +315,8 @@ def read_movingai_map(
         least 5 % of its area (:func:`divroute.domain.warn_dropped`).
     name : str, optional
         The domain's name; by default the file's stem.
+    inflate : float
+        Robot radius in cells: every obstacle, the map's edge included, grows by it.
 
     Returns
     -------
@@ -332,7 +335,8 @@ def read_movingai_map(
         raise InvalidDomainError(f"{grid.path}: the map has no passable cell")
     return grid_to_domain(grid.free, cell=1.0, origin=(0.0, 0.0), y_down=True,
                           simplify=simplify, min_hole_area=min_hole_area, component=component,
-                          name=grid.path.stem if name is None else name, source=str(grid.path))
+                          inflate=inflate, name=grid.path.stem if name is None else name,
+                          source=str(grid.path))
 
 
 def scenario_domains(grid: MovingAIGrid, scenarios: Sequence[Scenario], *,
