@@ -837,3 +837,9 @@ def test_movingai_map_takes_a_robot_radius_in_cells(plain, tmp_path):
     from divroute.maps import read_domain
 
     assert read_domain(plain, inflate=0.5, component="largest").area == pytest.approx(grown.area)
+
+
+def test_free_point_on_a_gallery_domain_names_its_flag(tmp_path, capsys):
+    code, _, err = run(["build", "office", "--free-point", "1", "1", "-o",
+                        str(tmp_path / "z.npz")], capsys)
+    assert code == 2 and "--free-point applies only to map files" in err  # not --component

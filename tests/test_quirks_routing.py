@@ -183,3 +183,20 @@ def test_more_sites_than_vertices_refused_before_the_build():
                                              r"3,000 vertices"):
         divroute.build("holes3", vertices=3000, sites=5000)
     assert time.perf_counter() - t < 1.0
+
+
+def test_a_point_in_a_slit_narrower_than_the_simplification_routes():
+    """A slit 1e-5 wide and 0.006 deep (spacing 0.019): the mesher's simplification made it
+    a sliver of tiny triangles, the median boundary edge (and with it how far a point may
+    be snapped) collapsed to 2.9e-7, and a start in the slit was 'outside the domain' for
+    every mesh method (a QA sweep)."""
+    w = 1e-5
+    poly = shapely.Polygon([(0, 0), (1, 0), (1, 1), (0.5 + w / 2, 1), (0.5 + w / 2, 1.006),
+                            (0.5 - w / 2, 1.006), (0.5 - w / 2, 1), (0, 1)])
+    p = divroute.build(poly, vertices=5000, coords=8)
+    start, goal = (0.5, 1.004), (0.1, 0.1)
+    best = p.route(start, goal, method="optimal").length
+    for method in ("mesh", "descent", "astar"):
+        r = p.route(start, goal, method=method)
+        assert r.reached and poly.buffer(1e-12).covers(shapely.LineString(r.points))
+        assert r.length == pytest.approx(best, rel=1e-9)

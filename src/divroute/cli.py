@@ -142,7 +142,9 @@ def _parser() -> argparse.ArgumentParser:
         metavar="L",
         help="with --partition edges: split edges longer than L",
     )
-    b.add_argument("--basis", choices=BASES, default="box")
+    b.add_argument("--basis", choices=BASES, default="box",
+                   help="boundary basis of each coordinate (default box: the segment's "
+                   "indicator, as in the paper)")
     b.add_argument(
         "--width", type=float, default=None, help="basis width in segment lengths (tent, gaussian)"
     )
@@ -152,7 +154,8 @@ def _parser() -> argparse.ArgumentParser:
         default="kl",
         help="default divergence of queries (default kl)",
     )
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--seed", type=int, default=0,
+                   help="seed of the random choices (sites with --site-method random)")
     b.add_argument("--sites", type=int, default=None, metavar="M",
                    help="also build the greedy routing graph on M sites")
     b.add_argument("--site-method", choices=SITE_METHODS, default=None,
@@ -203,7 +206,7 @@ def _parser() -> argparse.ArgumentParser:
         help="list the built-in domains",
         epilog="examples:\n  divroute gallery\n  divroute gallery --json\n",
     )
-    g.add_argument("--json", action="store_true")
+    g.add_argument("--json", action="store_true", help="machine-readable output")
     g.set_defaults(func=cmd_gallery)
 
     r = sub.add_parser("route", parents=[common], formatter_class=_formatter,
@@ -228,7 +231,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="a file of routes, one 'x0 y0 x1 y1' per line")
     r.add_argument("-o", "--output", default=None, metavar="FILE",
                    help="write the result here (atomically) instead of printing it")
-    r.add_argument("--method", choices=ROUTE_METHODS, default="mesh")
+    r.add_argument("--method", choices=ROUTE_METHODS, default="mesh",
+                   help="route method (default mesh)")
     r.add_argument("--divergence", choices=DIVERGENCES, default=None,
                    help="override the model's divergence")
     r.add_argument("--raw", action="store_true",
@@ -275,7 +279,7 @@ def _parser() -> argparse.ArgumentParser:
                            exits 1, listing the violating pairs, if property (7) fails
                            """))
     c.add_argument("model", metavar="MODEL")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--json", action="store_true", help="machine-readable output")
     c.set_defaults(func=cmd_check)
 
     e = sub.add_parser("export", parents=[common], formatter_class=_formatter,
@@ -315,11 +319,14 @@ def _parser() -> argparse.ArgumentParser:
     sc.add_argument("inputs", nargs="*", metavar="MAP",
                     help="Moving AI .map files, directories of them or globs; or one .map or "
                     "model .npz followed by its .scen file")
-    sc.add_argument("--method", choices=ROUTE_METHODS, default="graph")
+    sc.add_argument("--method", choices=ROUTE_METHODS, default="graph",
+                    help="route method (default graph)")
     sc.add_argument("--divergence", choices=DIVERGENCES, default=None)
     sc.add_argument("--vertices", type=int, default=None, metavar="K",
                     help="mesh size when building from a .map (default 100000)")
-    sc.add_argument("--coords", type=int, default=None, metavar="N")
+    sc.add_argument("--coords", type=int, default=None, metavar="N",
+                    help="reduced coordinates of the models built from .map files "
+                    "(default: the library's)")
     sc.add_argument("--sites", type=int, default=None, metavar="M",
                     help="routing-graph sites when building, for --method graph (default 400)")
     sc.add_argument("--water", choices=WATER_RULES, default=None,
@@ -353,9 +360,11 @@ def _parser() -> argparse.ArgumentParser:
                             """))
     bn.add_argument("which", choices=["compare"], help="the benchmark")
     bn.add_argument("--quick", action="store_true", help="a small mesh, seconds")
-    bn.add_argument("--vertices", type=int, default=200_000, metavar="K")
-    bn.add_argument("--pairs", type=int, default=200)
-    bn.add_argument("--out", default="divroute-bench", help="results folder")
+    bn.add_argument("--vertices", type=int, default=200_000, metavar="K",
+                    help="mesh vertices of each domain (default 200,000)")
+    bn.add_argument("--pairs", type=int, default=200, help="seeded route pairs (default 200)")
+    bn.add_argument("--out", default="divroute-bench",
+                    help="results folder (default ./divroute-bench)")
     bn.set_defaults(func=cmd_bench)
 
     d = sub.add_parser(
@@ -371,7 +380,8 @@ def _parser() -> argparse.ArgumentParser:
                            """),
     )
     d.add_argument("--domain", default=None, help="gallery name (default: office)")
-    d.add_argument("--vertices", type=int, default=200_000, metavar="K")
+    d.add_argument("--vertices", type=int, default=200_000, metavar="K",
+                   help="mesh vertices (default 200,000)")
     d.add_argument("--coords", type=int, default=None, metavar="N",
                    help="reduced coordinates (default 30)")
     d.add_argument("--sites", type=int, default=400, metavar="M",
@@ -434,7 +444,8 @@ def _check_map_options(args) -> dict:
         if key in opts and suffix not in suffixes and args.domain not in gallery.names():
             raise UsageError(f"--{key} applies only to {kind}, not to {args.domain}")
     if opts and args.domain in gallery.names():
-        flags = ", ".join("--" + k.replace("_", "-") for k in opts)
+        flags = ", ".join("--free-point" if k == "component" else "--" + k.replace("_", "-")
+                          for k in opts)
         raise UsageError(f"{flags} {'applies' if len(opts) == 1 else 'apply'} only to "
                          f"map files, not to the gallery domain {args.domain!r}")
     return opts

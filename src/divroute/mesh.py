@@ -308,11 +308,14 @@ class Mesh:
     @cached_per_mesh
     def snap_distance(self) -> float:
         """How far outside its boundary a point may be and still be located: 5 % of the median
-        boundary edge, above the 1 % of the spacing by which the meshed boundary may depart
-        from the domain's (``SIMPLIFY_FRACTION``)."""
+        boundary edge, and at least twice the 1 % of the spacing by which the meshed boundary
+        may depart from the domain's (``SIMPLIFY_FRACTION``): where a narrow slit of the
+        domain became a sliver of tiny triangles, the median edge collapsed (a QA sweep: to
+        2.9e-7 at a spacing of 0.0186), and points in the slit were 'outside'."""
         E = self.topology.boundary_edges
         lengths = np.linalg.norm(self.vertices[E[:, 0]] - self.vertices[E[:, 1]], axis=1)
-        return 0.05 * float(np.median(lengths))
+        floor = 2.0 * SIMPLIFY_FRACTION * float(self.info.get("spacing", 0.0))
+        return max(0.05 * float(np.median(lengths)), floor)
 
     def locate(self, points: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Containing triangle and barycentric weights of many points at once.
