@@ -498,3 +498,26 @@ def test_route_of_a_model_that_fails_while_preparing(disk_model, capsys, monkeyp
     assert code != 0 and "Traceback" not in err + out
     assert re.search(r"disk\.npz: corrupt model \(ValueError while preparing it: an edge in "
                      r"three triangles\)", err)
+
+
+def test_interrupted_demo_leaves_the_previous_set(tmp_path, capsys, monkeypatch):
+    """The set is written apart and moved into place at the end: a run stopped midway (a
+    QA sweep: Ctrl-C after the first figure) leaves the previous run's files, not a mix."""
+    import divroute.plotting
+    from divroute.demo import run_demo
+
+    out = tmp_path / "d"
+    assert run(["demo", "--vertices", "2000", "--sites", "30", "--out", str(out), "--quiet"],
+               capsys)[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    save = divroute.plotting.save_figure
+
+    def stop_at_paths(fig, path, *a, **kw):
+        if str(path).endswith("paths.png"):
+            raise KeyboardInterrupt
+        return save(fig, path, *a, **kw)
+
+    monkeypatch.setattr(divroute.plotting, "save_figure", stop_at_paths)
+    with pytest.raises(KeyboardInterrupt):
+        run_demo("holes3", out, vertices=2500, sites=30)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no stage left either

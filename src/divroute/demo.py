@@ -3,6 +3,7 @@ graph, and write the figures, the model and a short report (``divroute demo``)."
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from . import gallery
@@ -32,6 +33,25 @@ def run_demo(domain=None, out="divroute-demo", *, vertices=200_000, coords=None,
         raise ParameterError(f"cannot write to {out}: it is a file, not a folder")
     planner = build(name, vertices=vertices, coords=coords, sites=sites, progress=progress)
     out.mkdir(parents=True, exist_ok=True)
+    # The set is written into a folder of its own inside ``out`` and moved into place at
+    # the end, file by file (renames): an interrupted run leaves the previous set whole,
+    # not a mix of two runs (a QA sweep: a new field.png beside the old report).
+    import shutil
+    import tempfile
+
+    stage = Path(tempfile.mkdtemp(prefix=".divroute-demo-", dir=out))
+    try:
+        names, paths, check = _write_set(planner, name, stage)
+        for filename in names:
+            os.replace(stage / filename, out / filename)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return planner, [out / f for f in names], paths, check
+
+
+def _write_set(planner, name, out):
+    """The demo's figures, model and report into the folder ``out``: (their names, the
+    paths, the check)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -91,5 +111,5 @@ def run_demo(domain=None, out="divroute-demo", *, vertices=200_000, coords=None,
               "![tree](tree.png)", ""]
     report = out / "report.md"
     atomic_write(report, lambda fh: fh.write("\n".join(lines).encode()))
-    written = [*figures, report, out / "model.npz"]
-    return planner, written, list(paths) + mesh_paths + graph_paths, check
+    names = [f.name for f in figures] + ["report.md", "model.npz"]
+    return names, list(paths) + mesh_paths + graph_paths, check
