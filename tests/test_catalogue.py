@@ -893,7 +893,7 @@ CLI_FAILURES = [
     (["build", "disk", "-o", "{tmp}/x.npz", "--vertices", "1000", "--basis", "tent", "--width",
       "-1"], "basis width must be a positive number, got -1.0"),
     (["build", "disk", "-o", "{tmp}/x.npz", "--vertices", "1000", "--partition", "edges",
-      "--max-segment-length", "0"], "max_segment_length must be > 0"),
+      "--max-segment-length", "0"], "--max-segment-length must be > 0"),
     (["build", "disk", "-o", "{dir}"], "cannot write {dir}: it is a directory"),
     (["build", "{maps}/bowtie.wkt", "-o", "{tmp}/x.npz"], "bowtie.wkt: outer ring self-intersects"),
     (["build", "{maps}/garbage.geojson", "-o", "{tmp}/x.npz"], "GeoJSON text is not valid JSON"),

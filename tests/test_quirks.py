@@ -843,3 +843,15 @@ def test_free_point_on_a_gallery_domain_names_its_flag(tmp_path, capsys):
     code, _, err = run(["build", "office", "--free-point", "1", "1", "-o",
                         str(tmp_path / "z.npz")], capsys)
     assert code == 2 and "--free-point applies only to map files" in err  # not --component
+
+
+@pytest.mark.parametrize("args, said", [
+    (["--max-segment-length", "2"],
+     "--max-segment-length applies to --partition edges only, got --partition auto"),
+    (["--width", "0.5"], "(give --basis tent or gaussian, or no --width)"),
+])
+def test_cli_messages_name_flags_not_parameters(tmp_path, capsys, args, said):
+    """The library's messages said max_segment_length, partition='edges', basis='tent';
+    the command line shows its own flags."""
+    code, _, err = run(["build", "office", "-o", str(tmp_path / "q.npz"), *args], capsys)
+    assert code == 1 and said in err

@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import textwrap
 import time
@@ -1000,6 +1001,26 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"divroute: warning: {message}", file=sys.stderr if file is None else file)
 
 
+#: The library's spellings of options in its messages, and the command line's.
+_CLI_TERMS = (
+    (re.compile(r"\bmax_segment_length\b"), "--max-segment-length"),
+    (re.compile(r"\bpartition=(?:'([a-z]+)'|([a-z]+))"), r"--partition \1\2"),
+    (re.compile(r"\bbasis=(?:'([a-z]+)'|([a-z]+))"), r"--basis \1\2"),
+    (re.compile(r"'gaussian', or no width\)"), "gaussian, or no --width)"),
+    (re.compile(r"^width applies"), "--width applies"),
+    (re.compile(r"rebuild it with build_graph\(m, divergence=\.\.\.\)"),
+     "rebuild it: divroute build ... --sites M --divergence NAME"),
+)
+
+
+def in_cli_terms(message: str) -> str:
+    """A library message with its option spellings (``max_segment_length``,
+    ``partition='edges'``, ``build_graph(...)``) as the command line's flags."""
+    for pattern, repl in _CLI_TERMS:
+        message = pattern.sub(repl, message)
+    return message
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -1031,7 +1052,7 @@ def _run(args) -> int:
     except DivrouteError as exc:
         if args.debug:
             raise
-        print(f"divroute: error: {exc}", file=sys.stderr)
+        print(f"divroute: error: {in_cli_terms(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("divroute: interrupted", file=sys.stderr)
