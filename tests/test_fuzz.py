@@ -49,9 +49,17 @@ _NAMES = itertools.count()
 
 
 def attempt(fn, *args, **kwargs):
-    """Call a reader: its result, or None when it raised a DivrouteError (documented)."""
+    """Call a reader: its result, or None when it raised a DivrouteError (documented).  Its
+    DivrouteWarnings (a dropped free area, a simplification that could drop nothing) are
+    documented behaviour too."""
+    import warnings
+
+    from divroute.errors import DivrouteWarning
+
     try:
-        return fn(*args, **kwargs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DivrouteWarning)
+            return fn(*args, **kwargs)
     except DivrouteError as err:
         assert str(err).strip(), f"{type(err).__name__} without a message"
         return None

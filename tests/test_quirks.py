@@ -855,3 +855,20 @@ def test_cli_messages_name_flags_not_parameters(tmp_path, capsys, args, said):
     the command line shows its own flags."""
     code, _, err = run(["build", "office", "-o", str(tmp_path / "q.npz"), *args], capsys)
     assert code == 1 and said in err
+
+
+def test_simplify_that_cannot_shrink_says_so(tmp_path):
+    """A polygon file's --simplify only drops vertices whose removal shrinks the free space:
+    on convex obstacles it drops none, and says so (a QA sweep saw it do nothing quietly)."""
+    from divroute.errors import DivrouteWarning
+    from divroute.maps import read_domain
+
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    disc = [[5 + np.cos(t), 5 + np.sin(t)] for t in a]
+    path = tmp_path / "disc.geojson"
+    path.write_text(json.dumps({"type": "Polygon", "coordinates": [
+        [[0, 0], [10, 0], [10, 10], [0, 10], [0, 0]], disc + [disc[0]]]}))
+    with pytest.warns(DivrouteWarning, match=r"simplify=0.3 kept 18 of 18 vertices.*convex "
+                                             r"obstacles keep their corners"):
+        dom = read_domain(path, simplify=0.3)
+    assert len(dom.holes[0]) == 12

@@ -15,14 +15,16 @@ Grids become polygons by the rules of :mod:`divroute.maps.raster`.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import shapely
 
 from .._validate import check_path, is_real
 from ..domain import LARGEST_NOTED, Domain
-from ..errors import InvalidDomainError, ModelFileError, ParameterError
+from ..errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
 from ..simplify import simplify_inside
 from .raster import CORNER_CUT, free_space, grid_to_domain, inflate_parts
 
@@ -44,7 +46,23 @@ def _shrink(dom: Domain, inflate: float, simplify: float, min_hole_area: float,
     if inflate > 0:
         parts = inflate_parts([geom], inflate, source=source)
         geom = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
+    before = shapely.get_num_coordinates(geom)
+    # What a plain, ring by ring simplification would keep (milliseconds): the warning below
+    # is for files where it would drop vertices and the one within the free space cannot.
+    plain = 0
+    if simplify > 0:
+        rings = shapely.get_rings(geom)
+        kept = shapely.get_num_coordinates(shapely.simplify(rings, simplify,
+                                                            preserve_topology=False))
+        # A ring it would collapse stays whole (as simplify_inside keeps it).
+        plain = int(np.where(kept < 4, shapely.get_num_coordinates(rings), kept).sum())
     geom = simplify_inside(geom, simplify)  # within the given free space
+    if (simplify > 0 and plain < 0.9 * before
+            and shapely.get_num_coordinates(geom) > 0.9 * before):
+        warnings.warn(f"{source}: simplify={simplify:g} kept {shapely.get_num_coordinates(geom):,}"
+                      f" of {before:,} vertices: a vertex goes only where that shrinks the free "
+                      "space, so convex obstacles keep their corners", DivrouteWarning,
+                      stacklevel=3)
     multi = isinstance(geom, shapely.MultiPolygon)
     try:
         return Domain.from_shapely(geom, component=(component if multi else None),
