@@ -15,27 +15,14 @@ from . import RouteMethod, register
 OPTIMAL_LIMIT = 2 * 2**30
 
 
-def _same_rings(model) -> bool:
-    """Whether the mesh's loops are the domain's rings bit for bit (the planner's navmesh is
-    then the exact domain's triangulation)."""
-    import numpy as np
-
-    loops = getattr(model.mesh, "loops", None)
-    if loops is None:
-        return False
-    D, L = model.domain.loops, loops.loops
-    return len(D) == len(L) and all(a.shape == b.shape and np.array_equal(a, b)
-                                    for a, b in zip(D, L))
-
-
 def exact_engine(model):
-    """The model's :class:`~divroute.baselines.polyanya.Polyanya` engine, built once: on the
-    planner's navmesh where the mesh's loops are the domain's rings, else on a triangulation
-    of the domain's own rings."""
+    """The model's :class:`~divroute.baselines.polyanya.Polyanya` engine, built once on the
+    planner's navmesh: the triangulation of the domain's own rings, which the tautening
+    shares (the departure it allows is the tautening's, and Polyanya has its own
+    tolerance)."""
     from ..baselines.polyanya import Polyanya
 
-    return model.engine("polyanya", lambda: Polyanya(
-        model.navmesh() if _same_rings(model) else model.domain))
+    return model.engine("polyanya", lambda: Polyanya(model.navmesh()))
 
 
 @dataclasses.dataclass(frozen=True)
