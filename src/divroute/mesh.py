@@ -129,34 +129,33 @@ def simplified_loops(domain, spacing: float) -> BoundaryLoops:
     import shapely
 
     from .domain import oriented_rings
-    from .simplify import restore_covered
+    from .simplify import restore_covered, ring_arrays
 
     refs = [np.asarray(L, dtype=np.float64) for L in domain.loops]
 
     def exact():
         return BoundaryLoops(tuple(np.ascontiguousarray(L) for L in refs))
 
+    def oriented(rings):
+        return oriented_rings(np.concatenate(rings), np.array([len(L) for L in rings]))
+
     poly = domain.to_shapely()
     simple = shapely.simplify(poly, SIMPLIFY_FRACTION * spacing, preserve_topology=True)
     if simple.geom_type != "Polygon" or simple.is_empty or not simple.is_valid:
         return exact()
-    rings = shapely.get_rings(simple)  # the exterior, then the interiors in order
+    rings = ring_arrays(simple)  # the exterior, then the interiors in order
     if len(rings) != len(refs):
         return exact()
-    XY, ring_of = shapely.get_coordinates(rings, return_index=True)
-    keep = np.r_[ring_of[1:] == ring_of[:-1], False]  # not each ring's repeated first vertex
     # The simplification keeps a subset of each ring's vertices, so oriented as the domain's
     # loops (outer counter-clockwise, holes clockwise, each from its smallest vertex) a ring
     # starts at its loop's start vertex where that survived.
-    sizes = np.bincount(ring_of[keep], minlength=len(rings))
-    loops = oriented_rings(XY[keep], sizes)
+    loops = oriented(rings)
     if sum(map(len, loops)) == sum(map(len, refs)):
         return BoundaryLoops(tuple(loops))
     kept = restore_covered(refs, loops)
     if kept is None:
         return exact()
-    return BoundaryLoops(tuple(oriented_rings(np.concatenate(kept),
-                                              np.array([len(L) for L in kept]))))
+    return BoundaryLoops(tuple(oriented(kept)))
 
 
 class cached_per_mesh:  # noqa: N801 - a decorator, named like functools.cached_property

@@ -181,18 +181,30 @@ def simplify_inside(geom: Any, tolerance: float) -> Any:
     return _inside(geom, tolerance)
 
 
-def _inside(poly: shapely.Polygon, tolerance: float) -> shapely.Polygon:
-    # Strategy: each ring by itself (GEOS's Douglas-Peucker, vectorised: 12 ms for the
-    # 18,000 rings of a 512 x 512 map at 20 % random obstacles, where the topology-preserving
-    # simplification of the polygon took 9 s), then restore_covered, which also makes exact
-    # again the chords that cross another ring or chord.  A ring left with fewer than 3
-    # vertices keeps them all.
-    rings = shapely.get_rings(poly)
-    simple = shapely.simplify(rings, tolerance, preserve_topology=False)
+def _ring_dp(poly: shapely.Polygon, tolerance: float):
+    """(refs, loops): the polygon's rings (:func:`ring_arrays`) and each simplified by itself
+    (GEOS's Douglas-Peucker, vectorised: 12 ms for the 18,000 rings of a 512 x 512 map at
+    20 % random obstacles, where the topology-preserving simplification of the polygon took
+    9 s); a ring left with fewer than 3 vertices keeps them all."""
+    simple = shapely.simplify(shapely.get_rings(poly), tolerance, preserve_topology=False)
     refs = ring_arrays(poly)
     pieces = np.split(shapely.get_coordinates(simple),
                       np.cumsum(shapely.get_num_coordinates(simple))[:-1])
-    loops = [P[:-1] if len(P) >= 4 else R for P, R in zip(pieces, refs, strict=True)]
+    return refs, [P[:-1] if len(P) >= 4 else R for P, R in zip(pieces, refs, strict=True)]
+
+
+def plain_kept(geom: Any, tolerance: float) -> int:
+    """The coordinates (each ring's closing one included, as shapely counts them) that the
+    ring by ring simplification keeps before any vertex is put back: what a plain
+    simplification would leave, for comparison with :func:`simplify_inside`'s."""
+    polys = geom.geoms if isinstance(geom, shapely.MultiPolygon) else [geom]
+    return sum(len(L) + 1 for p in polys for L in _ring_dp(p, tolerance)[1])
+
+
+def _inside(poly: shapely.Polygon, tolerance: float) -> shapely.Polygon:
+    # Strategy: each ring by itself (_ring_dp), then restore_covered, which also makes exact
+    # again the chords that cross another ring or chord.
+    refs, loops = _ring_dp(poly, tolerance)
     if sum(map(len, loops)) == sum(map(len, refs)):
         return poly  # nothing dropped
     kept = restore_covered(refs, loops)
@@ -207,4 +219,5 @@ def _inside(poly: shapely.Polygon, tolerance: float) -> shapely.Polygon:
                     and len(lean.interiors) == len(out.interiors)) else out
 
 
-__all__ = ["COLLINEAR", "ROUNDS", "TOUCH", "restore_covered", "ring_arrays", "simplify_inside"]
+__all__ = ["COLLINEAR", "ROUNDS", "TOUCH", "plain_kept", "restore_covered", "ring_arrays",
+           "simplify_inside"]

@@ -19,14 +19,13 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import shapely
 
 from .._validate import check_path, is_real
 from ..domain import LARGEST_NOTED, Domain
 from ..errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
-from ..simplify import simplify_inside
-from .raster import CORNER_CUT, free_space, grid_to_domain, inflate_parts
+from ..simplify import plain_kept, simplify_inside
+from .raster import CORNER_CUT, fill_small_holes, free_space, grid_to_domain, inflate_parts
 
 ROS_SUFFIXES = (".yaml", ".yml")
 MOVINGAI_SUFFIXES = (".map",)
@@ -40,22 +39,14 @@ def _shrink(dom: Domain, inflate: float, simplify: float, min_hole_area: float,
     """A polygon domain without its obstacles below ``min_hole_area``, the others grown by
     ``inflate``, then simplified (only shrinking the free space)."""
     geom = dom.to_shapely()
-    if min_hole_area > 0:
-        holes = [h for h in geom.interiors if shapely.Polygon(h).area >= min_hole_area]
-        geom = shapely.Polygon(geom.exterior, holes)
+    geom = fill_small_holes(geom, min_hole_area)
     if inflate > 0:
         parts = inflate_parts([geom], inflate, source=source)
         geom = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
     before = shapely.get_num_coordinates(geom)
-    # What a plain, ring by ring simplification would keep (milliseconds): the warning below
-    # is for files where it would drop vertices and the one within the free space cannot.
-    plain = 0
-    if simplify > 0:
-        rings = shapely.get_rings(geom)
-        kept = shapely.get_num_coordinates(shapely.simplify(rings, simplify,
-                                                            preserve_topology=False))
-        # A ring it would collapse stays whole (as simplify_inside keeps it).
-        plain = int(np.where(kept < 4, shapely.get_num_coordinates(rings), kept).sum())
+    # What a plain simplification would keep (milliseconds): the warning below is for files
+    # where it would drop vertices and the one within the free space cannot.
+    plain = plain_kept(geom, simplify) if simplify > 0 else 0
     geom = simplify_inside(geom, simplify)  # within the given free space
     if (simplify > 0 and plain < 0.9 * before
             and shapely.get_num_coordinates(geom) > 0.9 * before):

@@ -191,15 +191,16 @@ def _polygons(geom: shapely.Geometry) -> list[shapely.Polygon]:
             and not g.is_empty]
 
 
-def _fill_small_holes(poly: shapely.Polygon, min_cells: float) -> shapely.Polygon:
-    """Fill the holes below ``min_cells`` (in cell units, where cell areas are exact; the
-    relative slack keeps a hole of exactly the threshold whatever its position)."""
-    if min_cells <= 0:
+def fill_small_holes(poly: shapely.Polygon, min_area: float) -> shapely.Polygon:
+    """Fill the holes below ``min_area`` (the grids call it in cell units, where cell areas
+    are exact; the relative slack keeps a hole of exactly the threshold whatever its
+    position)."""
+    if min_area <= 0:
         return poly
     holes = np.asarray(poly.interiors, dtype=object)
     if not len(holes):
         return poly
-    keep = shapely.area(shapely.polygons(holes)) >= min_cells * (1 - 1e-9)
+    keep = shapely.area(shapely.polygons(holes)) >= min_area * (1 - 1e-9)
     return shapely.Polygon(poly.exterior, list(holes[keep]))
 
 
@@ -340,15 +341,10 @@ def _world_parts(free: ArrayLike, cell: Any, origin: Any, y_down: bool, yaw: Any
     """Rules 1-4 and 7: the free components in world coordinates, obstacles grown."""
     G = _as_grid(free, source)
     h, o = _check_options(cell, origin, yaw, simplify, min_hole_area, inflate, source)
-    cells = [_fill_small_holes(p, float(min_hole_area) / h**2)
+    cells = [fill_small_holes(p, float(min_hole_area) / h**2)
              for p in _polygons(free_space(G, source=source))]
     parts = [_to_world(p, G.shape[0], h, o, y_down, float(yaw)) for p in cells]
-    if not inflate > 0:
-        return parts
-    # GEOS's buffer of a rotated outline leaves vertices a rounding apart, which the domain
-    # refuses as repeats: those within 1e-9 of a cell of their chord go (inward only).
-    return [simplify_inside(p, 1e-9 * h) for p in inflate_parts(parts, float(inflate),
-                                                                 source=source)]
+    return inflate_parts(parts, float(inflate), source=source) if inflate > 0 else parts
 
 
 def inflate_parts(parts: list[shapely.Polygon], inflate: float, *, source: str = "map"
@@ -359,7 +355,10 @@ def inflate_parts(parts: list[shapely.Polygon], inflate: float, *, source: str =
     if not grown:
         raise InvalidDomainError(f"{source}: no free space is left after inflating the "
                                  f"obstacles by {inflate:g} (robot radius)")
-    return grown
+    # GEOS's buffer (of a rotated outline, say) leaves vertices a rounding apart, which the
+    # domain refuses as repeats: those within 1e-9 of the radius of their chord go (inward
+    # only).
+    return [simplify_inside(p, 1e-9 * inflate) for p in grown]
 
 
 def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: str) -> Domain:
@@ -380,5 +379,5 @@ def _finish(poly: shapely.Polygon, simplify: float, name: str | None, source: st
                                  ) from None
 
 
-__all__ = ["CORNER_CUT", "check_component", "free_space", "grid_to_domain", "grid_to_domains",
-           "inflate_parts"]
+__all__ = ["CORNER_CUT", "check_component", "fill_small_holes", "free_space", "grid_to_domain",
+           "grid_to_domains", "inflate_parts"]
