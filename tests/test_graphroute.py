@@ -142,3 +142,42 @@ def test_the_kernel_locates_or_hands_back():
     far = np.array([a, [1e6, 1e6]])
     assert gr._route_ends(loc, G, far, -1, gr._NO_WEIGHTS, -1, gr._NO_WEIGHTS, out,
                           sites)[0] == 1
+
+
+def test_the_pull_in_the_same_call_equals_the_taut_of_the_route(planner, monkeypatch):
+    """A taut graph route is pulled in the compiled call that routes
+    (_route_ends_taut): bit for bit divroute.taut.taut of the raw route, with no second
+    pull; where the call leaves the pull to the facade (here forced), the facade's pull gives
+    the same path."""
+    import divroute.planner as planner_module
+    from divroute.taut import taut
+
+    p = planner
+    nav = p.navmesh()
+    pulls = []
+    real = planner_module.pull_taut
+    monkeypatch.setattr(planner_module, "pull_taut",
+                        lambda *a: pulls.append(1) or real(*a))
+    pts = gallery.points_inside(p.domain, 2 * PAIRS, seed=22)
+    routes = []
+    for a, b in zip(pts[:PAIRS], pts[PAIRS:]):
+        r = p.route(a, b, method="graph")
+        P, info = taut(nav, r.raw_points)
+        np.testing.assert_array_equal(r.points, P)
+        assert r.length == info["length"] and r.raw_points is not r.points
+        routes.append(r)
+    assert not pulls
+    fused = gr._route_ends_taut
+
+    def declined(*args):
+        *head, ok, T, length = fused(*args)
+        return (*head, False, T, length)
+
+    monkeypatch.setattr(gr, "_route_ends_taut", declined)
+    for (a, b), r in zip(zip(pts[:PAIRS], pts[PAIRS:]), routes):
+        s = p.route(a, b, method="graph")
+        np.testing.assert_array_equal(s.points, r.points)
+        np.testing.assert_array_equal(s.raw_points, r.raw_points)
+        assert (s.length, s.raw_length, s.hops, s.evaluated) == (
+            r.length, r.raw_length, r.hops, r.evaluated)
+    assert len(pulls) == PAIRS

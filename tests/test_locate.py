@@ -251,3 +251,38 @@ def test_locator_of_huge_coordinates_neither_overflows_nor_hangs():
     for big in (1e160, 1e308):  # squares overflow; 2e308 is not even a float
         with pytest.raises(ParameterError, match="span less than 1e"):
             Locator.from_triangles(np.array([[-big, 0.0], [big, 0.0], [0.0, big]]), F, 0.0)
+
+
+@pytest.mark.parametrize("name", gallery.names())
+def test_surely_inside_never_vouches_for_a_point_the_polygon_does_not_contain(name):
+    """The route's fast inside test (NavMesh.surely_inside, on the navmesh of the domain's
+    own rings) says True only for points shapely's exact test puts strictly inside: on
+    hard points (vertices, edges, a rounding error off them, outside, in holes), points
+    1e-13 of the extent inside boundary edges, and exactly on them; and it does vouch for
+    nearly every point well inside, which is what makes it worth having."""
+    dom = gallery.get(name)
+    nav = coarse_triangulation(dom)
+    poly = dom.to_shapely()
+    rng = np.random.default_rng(3)
+    P = hard_points(nav, 6000, rng)
+    V = nav.vertices
+    extent = float(np.ptp(V, axis=0).max())
+    B = nav.topology.boundary_edges[rng.integers(0, len(nav.topology.boundary_edges), 600)]
+    a, b = V[B[:, 0]], V[B[:, 1]]
+    d = b - a
+    inward = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+    mid = a + rng.uniform(0, 1, (len(B), 1)) * d
+    P = np.concatenate([P, mid, a, mid + inward * 1e-13 * extent,
+                        mid + inward * rng.uniform(-1e-11, 1e-11, (len(B), 1)) * extent])
+    sure = np.array([nav.surely_inside(p) for p in P])
+    contained = shapely.contains_xy(poly, P[:, 0], P[:, 1])
+    assert not (sure & ~contained).any(), P[sure & ~contained][:5]
+    # Random points (on no edge of the navmesh) 1e-6 of the extent or more inside.
+    U = rng.uniform(V.min(axis=0), V.max(axis=0), (3000, 2))
+    deep = shapely.contains_xy(poly, U[:, 0], U[:, 1]) & (
+        shapely.distance(poly.boundary, shapely.points(U)) > 1e-6 * extent)
+    assert np.mean([nav.surely_inside(u) for u in U[deep]]) > 0.99 and deep.sum() > 1000
+    # Both points at once: True only when both are.
+    i, o = np.flatnonzero(sure)[0], np.flatnonzero(~contained)[0]
+    assert nav.surely_inside(P[[i, i]]) and not nav.surely_inside(P[[i, o]])
+    assert not nav.surely_inside(np.array([[np.nan, 0.0], P[i]]))

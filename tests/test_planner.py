@@ -233,6 +233,33 @@ def test_as_point_fast_path_equals_the_plain_conversion(p):
     assert got.base is None and got.flags.owndata  # never a view of the caller's array
 
 
+
+_ENDS = [(1.5, -2.25), [1.5, -2.25], (np.float64(1.5), -2.25), np.array([1.5, -2.25]), (1, 2),
+         [np.float32(1.5), 2.0], (1e308, 1e308), (-1e308, 1e308), (np.inf, 0.0), (0.0, np.nan),
+         np.array([np.nan, 1.0]), np.array([1, 2]), np.array([1.5, 2.5], np.float32), (True, 1.0),
+         ("1", 2.0), (1.0,), (1.0, 2.0, 3.0), np.zeros((1, 2)), 10**400, None, (10**400, 0)]
+
+
+@pytest.mark.parametrize("b", range(len(_ENDS)))
+@pytest.mark.parametrize("a", range(len(_ENDS)))
+def test_as_ends_equals_as_point_twice(a, b):
+    """The route's check of both ends at once (tuples of floats, rows of float64 arrays:
+    the fast paths) gives exactly as_point's two points, or its error, start's first."""
+    from divroute._validate import as_ends, as_point
+
+    start, goal = _ENDS[a], _ENDS[b]
+    try:
+        want = np.stack([as_point(start, "start"), as_point(goal, "goal")])
+    except divroute.DivrouteError as exc:
+        with pytest.raises(type(exc)) as got:
+            as_ends(start, goal)
+        assert str(got.value) == str(exc)
+    else:
+        got = as_ends(start, goal)
+        assert got.dtype == np.float64 and got.shape == (2, 2) and got.flags.c_contiguous
+        np.testing.assert_array_equal(got, want)
+        assert got.base is None  # never a view of the caller's arrays
+
 _BLAS_CHILD = r"""
 import sys
 import numpy as np

@@ -108,17 +108,19 @@ def test_seconds_include_location_and_checks_for_every_method(planner, monkeypat
     assert located == set(names()) - {"optimal", "graph"}
     import divroute.graphroute as graphroute
 
-    fused = graphroute._route_ends
+    # The compiled call that routes (and, for a taut route, pulls taut) is timed too.
+    def slowed(fused):
+        def slow_route(*args):
+            calls.append(1)
+            time.sleep(0.02)
+            return fused(*args)
+        return slow_route
 
-    def slow_route(*args):
-        calls.append(1)
-        time.sleep(0.02)
-        return fused(*args)
-
-    monkeypatch.setattr(graphroute, "_route_ends", slow_route)
-    before = len(calls)
-    r = planner.route((0.5, 0.5), (11.0, 8.0), method="graph")
-    assert len(calls) == before + 1 and r.seconds >= 0.02
+    for kernel, taut in (("_route_ends_taut", True), ("_route_ends", False)):
+        monkeypatch.setattr(graphroute, kernel, slowed(getattr(graphroute, kernel)))
+        before = len(calls)
+        r = planner.route((0.5, 0.5), (11.0, 8.0), method="graph", taut=taut)
+        assert len(calls) == before + 1 and r.seconds >= 0.02
 
 
 def test_preparation_is_not_query_time(planner, temporary_method):

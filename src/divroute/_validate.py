@@ -90,6 +90,32 @@ _FLOATS = (float, np.float64)
 _PAIRS = (tuple, list)
 
 
+def as_ends(start, goal) -> np.ndarray:
+    """Two (x, y) points as one contiguous (2, 2) float64 array, each checked as
+    :func:`as_point` checks it (and named "start" and "goal" in its messages)."""
+    ts, tg = type(start), type(goal)
+    if ts is tg is np.ndarray:
+        if (start.shape == goal.shape == (2,) and start.dtype == goal.dtype == np.float64):
+            ends = np.empty((2, 2))  # rows of arrays, in 0.8 us
+            ends[0] = start
+            ends[1] = goal
+            fin = math.isfinite
+            if fin(ends[0, 0]) and fin(ends[0, 1]) and fin(ends[1, 0]) and fin(ends[1, 1]):
+                return ends
+    elif ts in _PAIRS and tg in _PAIRS and len(start) == 2 and len(goal) == 2:
+        x0, y0 = start
+        x1, y1 = goal
+        fin = math.isfinite
+        if (type(x0) in _FLOATS and type(y0) in _FLOATS and type(x1) in _FLOATS
+                and type(y1) in _FLOATS and fin(x0) and fin(y0) and fin(x1) and fin(y1)):
+            return np.array(((x0, y0), (x1, y1)))  # tuples of floats, in 0.9 us
+    # The rest point by point, with their messages.
+    ends = np.empty((2, 2))
+    ends[0] = as_point(start, "start")
+    ends[1] = as_point(goal, "goal")
+    return ends
+
+
 def as_point(p, what: str) -> np.ndarray:
     """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'.
 

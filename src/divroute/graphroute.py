@@ -39,6 +39,7 @@ from .locate import _find_one
 from .mesh import _clipped_weights
 from .path import _length
 from .routing import _next_hop
+from .taut import _kernel_arrays, _pull
 
 
 @dataclass(frozen=True, eq=False)
@@ -316,11 +317,31 @@ def _buffers(graph, mesh, ws):
     return make() if ws is None else ws.cached(("graph-route", id(graph), size, graph.m), make)
 
 
-def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
-    """(points, sites, entry site, exit site, length, evaluated) of the graph route for query
-    q, or None when the catchment misses an end (see :func:`_route`), in one compiled call
-    (:func:`_route_ends`) that also locates the ends where q has not (where an end lies in
-    no triangle, q locates it, and a second call routes).
+@njit
+def _route_ends_taut(loc, G, ends, st, sw, gt, gw, out, sites, K):
+    """:func:`_route_ends`, then the route pulled taut through the navmesh in the same call
+    (:func:`divroute.taut._pull`, K its arrays: the route's check that it stays inside,
+    :meth:`divroute.planner.Planner.route`): _route_ends's results, then whether the pull
+    went through (the route starts in a navmesh triangle and no segment leaves the domain),
+    the taut points and their length.  Where it did not, the caller pulls the raw route
+    itself (:func:`divroute.taut.taut`: from the boundary, or naming the segment)."""
+    status, P, hops, length, evaluated, a, b = _route_ends(loc, G, ends, st, sw, gt, gw, out,
+                                                           sites)
+    if status != 0 or len(P) < 2:
+        return status, P, hops, length, evaluated, a, b, False, P, length
+    t0, bad, _, T, taut_length, _, _, _, _ = _pull(K, P, -1, True)
+    return (status, P, hops, length, evaluated, a, b, t0 >= 0 and bad == -1, T,
+            taut_length)
+
+
+def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None, nav=None):
+    """(points, sites, entry site, exit site, length, evaluated, taut) of the graph route
+    for query q, or None when the catchment misses an end (see :func:`_route`), in one
+    compiled call (:func:`_route_ends`) that also locates the ends where q has not (where an
+    end lies in no triangle, q locates it, and a second call routes).  Given the navmesh
+    ``nav``, the same call pulls the route taut (:func:`_route_ends_taut`): ``taut`` is then
+    (points, length), or None where the pull is left to the caller (an end in the sliver,
+    or a pull that does not go through); without ``nav`` it is None.
 
     Raises
     ------
@@ -332,8 +353,15 @@ def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
          graph.edge_index, graph.edges, graph.R, poly, off)
     loc = mesh.locator.kernel_args
     st, gt, sw, gw = q.location or (-1, -1, _NO_WEIGHTS, _NO_WEIGHTS)
-    status, P, hops, length, evaluated, a, b = _route_ends(loc, G, q.ends, st, sw, gt, gw,
-                                                           out, sites)
+    pulled = None
+    if nav is not None and not any(q.in_sliver):
+        status, P, hops, length, evaluated, a, b, ok, T, taut_length = _route_ends_taut(
+            loc, G, q.ends, st, sw, gt, gw, out, sites, _kernel_arrays(nav))
+        if ok:
+            pulled = (T, taut_length)
+    else:
+        status, P, hops, length, evaluated, a, b = _route_ends(loc, G, q.ends, st, sw, gt, gw,
+                                                               out, sites)
     if status == 1:  # an end in the boundary sliver: located by the mesh, which snaps it
         status, P, hops, length, evaluated, a, b = _route_ends(
             loc, G, q.ends, q.start_tri, q.start_weights, q.goal_tri, q.goal_weights, out,
@@ -342,4 +370,4 @@ def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None):
         raise NoPathError(f"greedy routing is stuck on the way from site {a} to site {b}")
     if status < 0:
         return None
-    return P, hops, a, b, length, evaluated
+    return P, hops, a, b, length, evaluated, pulled

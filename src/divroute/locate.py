@@ -281,6 +281,37 @@ def _find_one(V, F, x0, y0, inv_h, nx, ny, ptr, tri, x, y, tol):
     return near
 
 
+#: How far inside a triangle's rounded edge lines a point must lie for
+#: :func:`_surely_inside` to vouch for it, in units of the coordinates' magnitude: far above
+#: the rounding of the lines (a few units of float64's 2.2e-16, :func:`_line`), so a point
+#: that passes lies strictly inside the triangle in exact arithmetic.
+SURE_MARGIN = 1e-12
+
+
+@njit
+def _surely_inside(G, x0, y0, inv_h, nx, ny, ptr, tri, P, margin):
+    """Whether every point of P (N, 2) lies in some triangle with all three signed distances
+    to its edge lines ``G`` (:func:`edge_lines`) above ``margin`` (then strictly inside it,
+    rounding and all); False as soon as one does not, or is not finite.  A conservative
+    test: a point near an edge, inside or not, is left to an exact one."""
+    for n in range(P.shape[0]):
+        x, y = P[n, 0], P[n, 1]
+        if not (abs(x) < np.inf and abs(y) < np.inf):
+            return False
+        c = _cell(y, y0, inv_h, ny) * nx + _cell(x, x0, inv_h, nx)
+        found = False
+        for k in range(ptr[c], ptr[c + 1]):
+            t = tri[k]
+            if (G[t, 0, 0] * x + G[t, 0, 1] * y + G[t, 0, 2] > margin
+                    and G[t, 1, 0] * x + G[t, 1, 1] * y + G[t, 1, 2] > margin
+                    and G[t, 2, 0] * x + G[t, 2, 1] * y + G[t, 2, 2] > margin):
+                found = True
+                break
+        if not found:
+            return False
+    return True
+
+
 @njit
 def _find_many(V, F, x0, y0, inv_h, nx, ny, ptr, tri, P, tol):
     """The rule for each point; a batch of ``_SORTED_BATCH`` points or more is taken row of

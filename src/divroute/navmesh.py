@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidDomainError, ParameterError
-from .locate import edge_lines
+from .locate import SURE_MARGIN, _surely_inside, edge_lines
 from .mesh import SIMPLIFY_FRACTION, BoundaryLoops, Mesh
 
 
@@ -95,6 +95,23 @@ class NavMesh(Mesh):
         tolerance, by the distances of :attr:`edge_lines`), or -1 when none does (numba,
         about 1 us)."""
         return self.locator.triangle_at(x, y)
+
+    @cached_property
+    def inside_args(self) -> tuple:
+        """(edge lines, x0, y0, inv_h, nx, ny, ptr, tri, margin): what
+        :func:`divroute.locate._surely_inside` takes besides the points, made once; the
+        margin is :data:`divroute.locate.SURE_MARGIN` times the largest coordinate
+        magnitude."""
+        scale = float(np.abs(self.vertices).max(initial=0.0))
+        return (self.edge_lines, *self.grid, SURE_MARGIN * max(scale, 1e-300))
+
+    def surely_inside(self, points) -> bool:
+        """Whether every point (N, 2) lies strictly inside a triangle by a margin far above
+        rounding (:func:`divroute.locate._surely_inside`), so strictly inside the union of
+        the triangles: the domain, for a navmesh of its own rings.  False says only that
+        an exact test must decide (a point near an edge, or outside)."""
+        P = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        return bool(_surely_inside(*self.inside_args[:-1], P, self.inside_args[-1]))
 
     @property
     def departure(self) -> float:

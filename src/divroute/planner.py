@@ -11,6 +11,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import (
+    as_ends,
     as_point,
     check_bool,
     check_choice,
@@ -30,6 +31,7 @@ from .errors import (
     ParameterError,
 )
 from .laplacian import negative_cotangent_weights
+from .locate import _surely_inside
 from .maps import resolve_domain
 from .mesh import (
     GUARD_FRACTION,
@@ -291,6 +293,20 @@ def _check_sites_early(sites, dom) -> None:
         check_site_count(sites)
     else:
         check_sites(sites, dom)
+
+
+def _get_method(name):
+    """divroute.methods.get_method, imported on first use (the methods import this module's
+    neighbours), then kept."""
+    global _GET_METHOD
+    if _GET_METHOD is None:
+        from .methods import get_method
+
+        _GET_METHOD = get_method
+    return _GET_METHOD(name)
+
+
+_GET_METHOD = None
 
 
 class Planner:
@@ -601,30 +617,30 @@ class Planner:
         OutsideDomainError
             If a point is outside the domain, in a hole or on the boundary.
         """
-        from .methods import get_method
-
-        strategy = get_method(method)
+        strategy = _get_method(method)
         opts = strategy.options(options)
         taut = check_bool(taut, "taut") and strategy.tautens
         t0 = time.perf_counter()
         ws = self.workspace()
         polygon = ws.cached(_READY, self._prepare_thread)
+        nav = self._engines.peek("navmesh") or self.navmesh()
         ready = time.perf_counter() - t0  # this thread's first query builds its caches
-        ends = np.empty((2, 2))
-        ends[0] = start = as_point(start, "start")
-        ends[1] = goal = as_point(goal, "goal")
-        # Finite already (as_point): the polygon test alone, the message from check_inside
-        # (the ufunc itself: the polygon is prepared, which shapely.contains_xy ensures).
-        inside = shapely.lib.contains_xy(polygon, ends[:, 0], ends[:, 1])
-        if not (inside[0] and inside[1]):
-            self.check_inside(ends, what=("start", "goal"))
+        ends = as_ends(start, goal)
+        start, goal = ends[0], ends[1]
+        # Finite already (as_ends).  Strictly inside a triangle of the navmesh of the
+        # domain's rings, by far more than rounding: inside (compiled, 1 us); else the exact
+        # polygon test decides (the ufunc itself: the polygon is prepared, which
+        # shapely.contains_xy ensures), the message from check_inside.
+        if not _surely_inside(*nav.inside_args[:-1], ends, nav.inside_args[-1]):
+            inside = shapely.lib.contains_xy(polygon, ends[:, 0], ends[:, 1])
+            if not (inside[0] and inside[1]):
+                self.check_inside(ends, what=("start", "goal"))
         # Checked for every method, used by those with uses_divergence (a service's page sends
         # its standing divergence with every route, whatever the method).
         div = self._div(divergence)
         strategy.check(self, div)
         t1 = time.perf_counter()
         strategy.prepare(self, opts, div)
-        nav = self._engines.peek("navmesh") or self.navmesh()
         prepared = time.perf_counter() - t1
         if prepared > 1e-3:
             self.timings.setdefault(f"prepare_{method}", prepared)
@@ -636,12 +652,16 @@ class Planner:
                                 stuck=0, seconds=0.0, reached=True, method=method)
         else:
             q = Query.locate(self.mesh, self.coordinates, start, goal, div, ends=ends)
-            result = strategy.solve(self, q, ws, opts)
+            if taut:
+                result, pulled = strategy.solve_taut(self, q, ws, opts, nav)
+            else:
+                result, pulled = strategy.solve(self, q, ws, opts), False
             result.method = method
-            if strategy.tautens and result.reached and any(q.in_sliver):
-                self._through_sliver(q, result)
-            if result.reached:
-                self._check_and_pull(nav, result, taut)
+            if not pulled:
+                if strategy.tautens and result.reached and any(q.in_sliver):
+                    self._through_sliver(q, result)
+                if result.reached:
+                    self._check_and_pull(nav, result, taut)
         result.seconds = time.perf_counter() - t0 - prepared
         return result
 

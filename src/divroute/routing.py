@@ -676,7 +676,7 @@ def _graphroute():
 _GRAPHROUTE = None
 
 
-def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
+def route_points(graph: SiteGraph, mesh, q, ws=None, nav=None) -> PathResult:
     """Start -> its site -> greedy route -> the goal's site -> goal, for query q
     (:class:`divroute.query.Query`).  A graph whose sites are mesh vertices enters and
     leaves through its catchment (:mod:`divroute.graphroute`: along mesh edges to the site
@@ -684,18 +684,29 @@ def route_points(graph: SiteGraph, mesh, q, ws=None) -> PathResult:
     visibility test.  Otherwise a point enters through the nearest of its 16 nearest sites
     that it sees (the mesh walk's :func:`divroute.walk.segments_inside`), or, seeing none,
     through the nearest site along the mesh's shortest path.  ``ws`` is the thread's
-    workspace (output buffers); ``seconds`` is left to the caller's clock."""
+    workspace (output buffers); ``seconds`` is left to the caller's clock.
+
+    Given the navmesh ``nav``, a route through the catchment is also pulled taut in the
+    same compiled call where it can be (:func:`divroute.graphroute._route_ends_taut`): its
+    ``points`` and ``length`` are then the taut path's, the route's own in ``raw_points``
+    and ``raw_length`` (``raw_points is not points`` says which)."""
     gr = _graphroute()
     catch = gr.catchment_of(graph, mesh)
-    found = None if catch is None else gr.route_through_catchment(graph, mesh, catch, q, ws)
+    found = (None if catch is None
+             else gr.route_through_catchment(graph, mesh, catch, q, ws, nav))
+    pulled = None
     if found is not None:  # in one compiled call, the length and count too
-        pts, sites, s0, s1, length, evaluated = found
+        pts, sites, s0, s1, length, evaluated, pulled = found
     else:
         pts, sites, s0, s1 = _route_by_sight(graph, mesh, q)
         length = polyline_length(pts)
         evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
-    return PathResult(pts, length, len(sites) - 1, evaluated, 0, 0.0, True, "graph", sites,
-                      info={"entry_site": s0, "exit_site": s1})
+    info = {"entry_site": s0, "exit_site": s1}
+    if pulled is None:
+        return PathResult(pts, length, len(sites) - 1, evaluated, 0, 0.0, True, "graph",
+                          sites, info=info)
+    return PathResult(pulled[0], pulled[1], len(sites) - 1, evaluated, 0, 0.0, True, "graph",
+                      sites, info=info, raw_points=pts, raw_length=length)
 
 
 def _route_by_sight(graph: SiteGraph, mesh, q):

@@ -6,7 +6,8 @@ its own fields, ``prepare(model, opts, divergence)`` that builds what the method
 per model (idempotent; the facade times it as preprocessing, not as query time),
 ``solve(model, q, ws, opts)`` that returns the raw path of one
 :class:`~divroute.query.Query` using the calling thread's
-:class:`~divroute.query.Workspace`, and ``evaluated_vertices`` for figures.
+:class:`~divroute.query.Workspace` (``solve_taut``, where the method can pull its path taut
+in the same pass), and ``evaluated_vertices`` for figures.
 
 Everything shared by all methods -- checking and locating the points, the clock, checking
 that the path stays inside, the result's method name -- is done once around ``solve`` by
@@ -69,6 +70,13 @@ class RouteMethod:
 
     def solve(self, model, q, ws, opts):
         raise NotImplementedError
+
+    def solve_taut(self, model, q, ws, opts, nav):
+        """``solve``, with the path pulled taut through the navmesh ``nav`` in the same pass
+        where the method can (a compiled route that hands its path straight to the pull):
+        (result, pulled).  Where ``pulled`` is False the facade checks and pulls the raw
+        path itself, as it does after ``solve``."""
+        return self.solve(model, q, ws, opts), False
 
     def evaluated_vertices(self, model, ws, result) -> np.ndarray | None:
         """The mesh vertices (or sites) whose distance the latest query in this thread

@@ -39,6 +39,10 @@ class GraphRouting(RouteMethod):
     def solve(self, model, q, ws, opts):
         return _route_points()(model.graph, model.mesh, q, ws)
 
+    def solve_taut(self, model, q, ws, opts, nav):
+        r = _route_points()(model.graph, model.mesh, q, ws, nav)
+        return r, r.raw_points is not r.points
+
     def evaluated_vertices(self, model, ws, result):
         g = model.graph
         hops = result.vertices
