@@ -9,6 +9,7 @@ import io
 import json
 import logging
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -16,6 +17,7 @@ import sys
 import textwrap
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -772,6 +774,27 @@ def test_cli_old_single_map_form_still_gives_the_bucket_report(suite, capsys):
 
 
 @needs_cli
+def test_cli_scenarios_of_another_map_on_a_model_get_the_warning(suite, tmp_path, capsys):
+    """A model built from a .map remembers the map's file name: scenarios run on the model
+    that name another map get the same warning as on the .map itself (printed, not fatal)."""
+    import divroute
+    from divroute.cli import main
+
+    m = tmp_path / "b.map"
+    m.write_bytes((suite / "maze1.map").read_bytes())
+    model = tmp_path / "b.npz"
+    divroute.build(str(m), vertices=3000, coords=12).save(model)
+    assert divroute.load(model).params["map_file"] == "b.map"
+    capsys.readouterr()
+    assert main(["scen", str(model), str(suite / "maze1.map.scen"), "-q"]) == 0
+    out, err = capsys.readouterr()
+    assert "| **total** | 10 |" in out
+    assert re.fullmatch(r"divroute: warning: the scenarios for .*b\.npz: 10 of 10 scenarios "
+                        r"name map 'maze1\.map' \(line 2: 'maze1\.map'\), not b\.map: were "
+                        r"they made for another map of the same size\?\n", err), err
+
+
+@needs_cli
 @pytest.mark.parametrize("index", range(10))
 def test_cli_bad_runs_exit_1_in_one_line_with_no_output(index, suite, tmp_path, capsys,
                                                         monkeypatch):
@@ -816,3 +839,30 @@ def test_cli_ctrl_c_says_resume_continues(pairs, suite, tmp_path, capsys, monkey
     monkeypatch.setattr(batch, "run_map", real)
     assert main(["scen", str(suite), "--out", str(out), "--resume", *CLI_BUILD]) == 0
     assert len(content(out)) == total(pairs)
+
+
+def test_a_scenario_file_of_another_map_gets_a_warning(suite, tmp_path):
+    """Suites hold many maps of one size: scenarios naming another map (directories and
+    case aside) run, with a warning that names both; a scenario file named for its map
+    runs without one. The message for a missing scenario file says which file is missing."""
+    m = tmp_path / "a.map"
+    m.write_bytes((suite / "random0.map").read_bytes())
+    lines = (suite / "random0.map.scen").read_text().splitlines()[1:]
+    write_scen(tmp_path / "a.map.scen", lines)  # they name random0.map
+    with pytest.warns(DivrouteWarning, match=r"a\.map\.scen: 10 of 10 scenarios name map "
+                                             r"'random0\.map' \(line 2: 'random0\.map'\), "
+                                             r"not a\.map"):
+        assert pair_maps([m])[0].scenarios == 10
+    write_scen(tmp_path / "a.map.scen", [x.replace("random0.map", "maps/dao/A.MAP")
+                                         for x in lines])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert pair_maps([m])[0].scenarios == 10
+    (tmp_path / "a.map.scen").unlink()
+    with pytest.raises(ModelFileError, match=r"a\.map: no scenario file \(.*a\.map\.scen does "
+                                             r"not exist\)$"):
+        pair_maps([m])
+    (tmp_path / "s").mkdir()
+    with pytest.raises(ModelFileError, match=r"no scenario file \(neither .*s/a\.map\.scen nor "
+                                             r".*a\.map\.scen exists\)$"):
+        pair_maps([m], scen_dir=tmp_path / "s")

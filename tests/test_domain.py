@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -13,7 +14,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from divroute.domain import Domain, as_domain
-from divroute.errors import InvalidDomainError, ModelFileError, ParameterError
+from divroute.errors import (
+    DivrouteWarning,
+    InvalidDomainError,
+    ModelFileError,
+    ParameterError,
+)
 
 SQUARE = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]
 HOLE_A = [(1.0, 1.0), (2.0, 1.0), (2.0, 2.0), (1.0, 2.0)]  # CCW on purpose
@@ -176,7 +182,8 @@ def test_pickle_and_deepcopy(square_with_holes):
             r"^hole 1 contains hole 0$",
         ),
         (SQUARE, [HOLE_A, [(1, 1), (2, 2), (1, 2)]], r"hole 0 contains hole 1 \(touching at"),
-        (SQUARE, [HOLE_A, [(2, 1), (3, 1), (3, 2), (2, 2)]], r"holes 0 and 1 touch at \(2, "),
+        (SQUARE, [HOLE_A, [(2, 1), (3, 1), (3, 2), (2, 2)]],
+         r"holes 0 and 1 share an edge, from \(2, 2\) to \(2, 1\); "),
     ],
 )
 def test_invalid_geometry(outer, holes, match):
@@ -449,8 +456,45 @@ def test_geojson_with_altitude_and_feature_collection():
             },
         ],
     }
-    d = Domain.from_geojson(fc)
+    with pytest.warns(DivrouteWarning, match=r"1 feature not read \(Point; the first is "
+                                             r"feature 0\): only polygons make the domain"):
+        d = Domain.from_geojson(fc)
     assert d.name == "tri" and d.area == pytest.approx(0.5)
+
+
+def test_geojson_lines_are_refused_as_walls_that_block_nothing():
+    """A FeatureCollection's lines would be walls if read: refused, naming them (read as
+    nothing, a route went straight through them); a GeometryCollection and a feature
+    without geometry are not read, with the Point's warning."""
+    floor = {"type": "Feature", "properties": {},
+             "geometry": shapely.geometry.mapping(shapely.box(0, 0, 20, 10))}
+    wall = {"type": "Feature", "properties": {},
+            "geometry": {"type": "LineString", "coordinates": [[10, 0], [10, 8]]}}
+    walls = {"type": "Feature", "properties": {},
+             "geometry": {"type": "MultiLineString", "coordinates": [[[5, 10], [5, 2]]]}}
+    with pytest.raises(InvalidDomainError, match=r"has 2 line features \(LineString: feature "
+                                                 r"1, 2\): divroute reads free space"):
+        Domain.from_geojson({"type": "FeatureCollection", "features": [floor, wall, walls]})
+    other = [{"type": "Feature", "properties": {}, "geometry": None},
+             {"type": "Feature", "properties": {},
+              "geometry": {"type": "GeometryCollection", "geometries": []}}]
+    with pytest.warns(DivrouteWarning, match=r"2 features not read \(GeometryCollection, "
+                                             r"None; the first is feature 1\)"):
+        d = Domain.from_geojson({"type": "FeatureCollection", "features": [floor, *other]})
+    assert d.area == 200.0
+
+
+def test_geojson_in_degrees_gets_a_warning_and_metres_do_not():
+    def square(x, y, side):
+        return {"type": "Polygon", "coordinates": [[[x, y], [x + side, y], [x + side, y + side],
+                                                    [x, y + side], [x, y]]]}
+
+    with pytest.warns(DivrouteWarning, match=r"longitude/latitude \(x 2\.34\.\.2\.36"):
+        Domain.from_geojson(square(2.34, 48.85, 0.02))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for x, y, side in ((0, 0, 20), (100, 50, 20), (0, 0, 0.5), (2.34, 48.85, 2.0)):
+            Domain.from_geojson(square(x, y, side))  # metres (or a continent): no warning
 
 
 def test_feature_collection_with_several_polygons_needs_component():

@@ -259,12 +259,15 @@ INVALID = [
     ("self-crossing hole", SQUARE, [[(1, 1), (3, 3), (3, 1), (1, 3)]],
      r"^hole 0 self-intersects at \(2, 2\)"),
     ("hole sharing an edge with the outer ring", SQUARE, [[(0, 1), (1, 1), (1, 2), (0, 2)]],
-     r"^hole 0 touches the outer ring at \(0, 1\)$"),
+     r"^hole 0 shares an edge with the outer ring, from \(0, 2\) to \(0, 1\); rings may "
+     r"touch only at isolated points: a hole on the outer ring is a notch in it: cut it out "
+     r"of the outer ring \(shapely: outer.difference\(hole\)\)$"),
     ("hole sharing part of an edge", SQUARE, [[(0, 1), (1, 1.5), (0, 2)]],
-     r"^hole 0 touches the outer ring at \(0, 1\)$"),
+     r"^hole 0 shares an edge with the outer ring, from \(0, 2\) to \(0, 1\); "),
     ("holes sharing an edge", SQUARE,
      [[(1, 1), (2, 1), (2, 2), (1, 2)], [(2, 1), (3, 1), (3, 2), (2, 2)]],
-     r"^holes 0 and 1 touch at \(2, 2\)$"),
+     r"^holes 0 and 1 share an edge, from \(2, 2\) to \(2, 1\); rings may touch only at "
+     r"isolated points: merge them into one hole \(shapely: union\)$"),
     ("lobes side by side (outer ring pinched into two)", [(0, 0), (2, 0), (1, 1), (2, 2), (0, 2),
                                                           (1, 1)], [],
      r"^outer ring: vertex 5 \(1, 1\) repeats vertex 2$"),

@@ -133,8 +133,9 @@ def _scen_for(map_path: Path, scen_dir: Path | None) -> Path:
     for c in tried:
         if c.is_file():
             return c
-    raise ModelFileError(f"{map_path}: no scenario file ({' nor '.join(map(str, tried))} "
-                         f"exists)")
+    which = (f"neither {tried[0]} nor {tried[1]} exists" if len(tried) > 1
+             else f"{tried[0]} does not exist")
+    raise ModelFileError(f"{map_path}: no scenario file ({which})")
 
 
 def pair_maps(inputs: Iterable[str | os.PathLike[str]], *,

@@ -884,6 +884,10 @@ def _check_model_fits(planner, path, scenarios) -> None:
                 f"none of the {len(scenarios)} scenarios has its start and goal in the free "
                 f"space of {path}: not a model of their map (run the .map itself: divroute "
                 "scen MAP.map SCEN)")
+    if planner.params.get("map_file"):  # built from a .map: the scenarios should name it
+        from .maps.movingai import warn_other_map
+
+        warn_other_map(scenarios, planner.params["map_file"], f"the scenarios for {path}")
 
 
 def cmd_bench(args) -> int:

@@ -570,6 +570,19 @@ def _contact_error(L: _Loops, rings: list[Any], pairs: set[tuple[int, int]]) -> 
         at += f" (gap {gaps[k]:.3g} <= tolerance {float(L.tol[0]):.3g})"
     p, q = shapely.Polygon(loops[ra]), shapely.Polygon(loops[rb])
     oa, ob = int(L.origin[ra]), int(L.origin[rb])
+    # A shared edge: of a hole and the outer ring (a notch, unless the hole is all of it),
+    # or of two holes side by side (not one in the other).
+    side = (not shapely.equals(p, q)) if oa == 0 else shapely.touches(p, q)
+    shared = (_shared_stretch(loops[ra], loops[rb], float(L.tol[0]))
+              if oa != ob and side and not shapely.overlaps(p, q) else None)
+    if shared is not None:
+        who = (f"hole {ob - 1} shares an edge with the outer ring" if oa == 0
+               else f"holes {oa - 1} and {ob - 1} share an edge")
+        fix = ("a hole on the outer ring is a notch in it: cut it out of the outer ring "
+               "(shapely: outer.difference(hole))" if oa == 0
+               else "merge them into one hole (shapely: union)")
+        return InvalidDomainError(f"{who}, {shared}; rings may touch only at isolated "
+                                  f"points: {fix}")
     if oa == 0 or oa == ob:
         how = "crosses" if shapely.overlaps(p, q) else "touches"
         return _pair_phrase(L, ra, rb, rings, at, (how, how))
@@ -577,6 +590,19 @@ def _contact_error(L: _Loops, rings: list[Any], pairs: set[tuple[int, int]]) -> 
         big, small = (oa - 1, ob - 1) if shapely.contains(p, q) else (ob - 1, oa - 1)
         return InvalidDomainError(f"hole {big} contains hole {small} (touching at {at})")
     return _pair_phrase(L, ra, rb, rings, at, ("", "cross" if shapely.overlaps(p, q) else "touch"))
+
+
+def _shared_stretch(a: Any, b: Any, tol: float) -> str | None:
+    """Where two rings share a stretch of boundary longer than ``tol`` ("from (x, y) to
+    (x, y)", the longest), else None."""
+    common = shapely.intersection(shapely.LinearRing(a), shapely.LinearRing(b))
+    parts = [g for g in getattr(common, "geoms", [common])
+             if g.geom_type in ("LineString", "LinearRing") and g.length > tol]
+    if not parts:
+        return None
+    line = max(parts, key=lambda g: g.length)
+    P = shapely.get_coordinates(line)
+    return f"from {_fmt(P[0])} to {_fmt(P[-1])}"
 
 
 def _separated(L: _Loops, rings: list[Any]) -> NDArray[np.float64] | None:
@@ -1288,6 +1314,7 @@ class Domain:
         if not isinstance(obj, dict):
             raise InvalidDomainError(f"expected a GeoJSON object (dict), got {type(obj).__name__}")
         parts, name, what = _geojson_parts(obj, name)
+        _warn_if_degrees(parts)
         return _pick(parts, component, name, what)
 
     @classmethod
@@ -1389,6 +1416,33 @@ def _geometry_type(feature: Any) -> Any:
     return g.get("type") if isinstance(g, dict) else None
 
 
+#: GeoJSON geometries that would be walls if read: a map's lines are meant as obstacles.
+_LINEAR = ("LineString", "MultiLineString")
+
+
+def _check_other_features(feats: list[Any]) -> None:
+    """Refuse a FeatureCollection's line features (walls drawn as lines have no area: read
+    as nothing, routes would cross them), and warn of the other features not read
+    (points, geometry collections, features without geometry)."""
+    kinds = [_geometry_type(f) for f in feats]
+    lines = [i for i, k in enumerate(kinds) if k in _LINEAR]
+    if lines:
+        shown = ", ".join(map(str, lines[:5])) + (", ..." if len(lines) > 5 else "")
+        raise InvalidDomainError(
+            f"GeoJSON FeatureCollection has {len(lines)} line feature"
+            f"{'s' if len(lines) > 1 else ''} ({kinds[lines[0]]}: feature {shown}): divroute "
+            "reads free space and obstacles as polygons only, so walls drawn as lines would "
+            "not block anything; give them as polygons (for example shapely's "
+            "line.buffer(half the wall's thickness)), or remove them")
+    other = [i for i, k in enumerate(kinds) if k not in _POLYGONAL]
+    if other:
+        names = ", ".join(sorted({str(kinds[i]) for i in other}))
+        warnings.warn(
+            f"GeoJSON FeatureCollection: {len(other)} feature{'s' if len(other) > 1 else ''} "
+            f"not read ({names}; the first is feature {other[0]}): only polygons make the "
+            "domain", DivrouteWarning, stacklevel=4)
+
+
 def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], str | None, str]:
     """``(parts, name, kind)`` of a GeoJSON geometry, Feature or FeatureCollection."""
     typ = obj.get("type")
@@ -1400,6 +1454,7 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
             raise InvalidDomainError(
                 f"GeoJSON FeatureCollection has no polygonal feature ({found})"
             )
+        _check_other_features(feats)
         if len(polygonal) == 1:
             return _geojson_parts(polygonal[0], name)
         parts = [p for f in polygonal for p in _geojson_parts(f, name)[0]]
@@ -1428,6 +1483,30 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
             raise InvalidDomainError(f"GeoJSON {where} must be a non-empty list of rings")
         parts.append((_drop_altitude(rings[0]), [_drop_altitude(r) for r in rings[1:]]))
     return parts, name, typ
+
+
+def _warn_if_degrees(parts: list[Any]) -> None:
+    """Warn when a GeoJSON domain's coordinates look like longitude and latitude, as RFC 7946
+    has them: all within [-180, 180] x [-90, 90], the whole spanning less than a degree
+    (about 100 km) and lying more than ten times its size from (0, 0), where drawings in a
+    local frame of metres start.  divroute takes coordinates as planar lengths."""
+    try:
+        P = np.concatenate([np.asarray(outer, dtype=np.float64).reshape(-1, 2)
+                            for outer, _ in parts])
+    except (TypeError, ValueError, OverflowError):
+        return  # the Domain names what is wrong with the rings
+    if not len(P) or not np.isfinite(P).all():
+        return
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    size = float((hi - lo).max())
+    if (abs(lo[0]) <= 180 and abs(hi[0]) <= 180 and abs(lo[1]) <= 90 and abs(hi[1]) <= 90
+            and 0 < size < 1 and float(np.abs(P).min(axis=0).max()) > 10 * size):
+        warnings.warn(
+            f"GeoJSON coordinates look like longitude/latitude (x {lo[0]:.6g}..{hi[0]:.6g}, "
+            f"y {lo[1]:.6g}..{hi[1]:.6g}), as RFC 7946 has them: divroute takes coordinates "
+            "as planar lengths, so paths would be shortest in degrees and lengths given in "
+            "them; project the file to metres first (for example geopandas' to_crs, to the "
+            "local UTM zone)", DivrouteWarning, stacklevel=3)
 
 
 def _drop_altitude(ring: Any) -> Any:

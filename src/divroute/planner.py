@@ -276,6 +276,7 @@ def build(
 
         params["y_down"] = True
         params["map_size"] = list(map_size(domain))  # (width, height): scenarios must match
+        params["map_file"] = Path(domain).name  # and, by a warning, name it
     planner = Planner(dom, mesh, part, Phi, params=params, timings=timings, divergence=div)
     # The harmonic and full baselines solve with this factor too: keep it (not saved).
     planner._engines.get("solver", lambda: solver)

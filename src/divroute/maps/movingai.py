@@ -512,6 +512,26 @@ def _problem_after(p: Path, lines: list[bytes], texts: list[str], start: int) ->
     return False
 
 
+def warn_other_map(scenarios: Sequence[Scenario], map_name: str, source: str) -> None:
+    """Warn (:class:`~divroute.errors.DivrouteWarning`) when scenarios name another map
+    than ``map_name`` (file names compared, directories and case aside): a suite holds many
+    maps of one size (``random512-10-0`` to ``-9``), and a scenario file of another runs
+    without error, giving plausible numbers for the wrong map."""
+    want = map_name.lower()
+    other = [s for s in scenarios if _base_name(s.map).lower() != want]
+    if other:
+        s = other[0]
+        warnings.warn(
+            f"{source}: {len(other)} of {len(scenarios)} scenarios name map "
+            f"{_base_name(s.map)!r} (line {s.line}: {s.map!r}), not {map_name}: were they "
+            "made for another map of the same size?", DivrouteWarning, stacklevel=3)
+
+
+def _base_name(path: str) -> str:
+    """The file name of a scenario's map path, as written with / or \\ separators."""
+    return path.replace("\\", "/").rsplit("/", 1)[-1]
+
+
 def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
                         source: str | None = None) -> None:
     """Raise unless every scenario fits the grid: same size, start and goal cells free.
@@ -530,6 +550,7 @@ def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
         would scale the problem; divroute does not), or a start or goal cell that is blocked
         in ``grid`` (with its terrain letter).
     """
+    scenarios = list(scenarios)
     for s in scenarios:
         at = f"{source}:{s.line}" if source else f"scenario on line {s.line}"
         if (s.width, s.height) != (grid.width, grid.height):
@@ -542,6 +563,7 @@ def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
                 hint = " (water; --water passable counts it free)" if letter == "W" else ""
                 raise InvalidDomainError(
                     f"{at}: {what} cell ({x}, {y}) is {letter!r}, blocked in {grid.path}{hint}")
+    warn_other_map(scenarios, grid.path.name, source or "the scenarios")
 
 
 def octile_graph(free: ArrayLike):
