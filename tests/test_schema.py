@@ -430,9 +430,7 @@ def test_table_routes_between_points_stay_inside(gallery_table):
             assert poly.covers(shapely.LineString(r.points))
             assert abs(r.length - np.linalg.norm(np.diff(r.points, axis=0), axis=1).sum()) \
                 <= 1e-9 * r.length
-        else:
-            assert r.info["reason"] and "sees none of its 16 nearest sites" in r.info["reason"]
-    assert reached >= 475  # nearly every point sees a site: the test is not vacuous
+    assert reached == len(pts) // 2  # a point seeing no near site enters another way
 
 
 def _near_walls(domain, count, rng):
@@ -483,15 +481,40 @@ def test_a_point_enters_through_a_site_it_sees(walled):
     assert _inside(walled.domain).covers(shapely.LineString(r.points))
 
 
-def test_a_point_that_sees_no_site_is_not_reached(walled):
+def test_a_point_that_sees_no_site_enters_along_the_shortest_path(walled):
+    """A point that sees none of the sites enters along the exact shortest path to its
+    nearest site (and the goal leaves along one); one whose nearest sites are all behind
+    walls enters through the nearest site it sees, however far down the list."""
+    from divroute.baselines.polyanya import Polyanya
+
     bottom = [(x, y) for x in (1.0, 3.0, 5.0, 7.0, 9.0) for y in (0.5, 2.0, 4.0)]
-    table = table_from_graph(walled.build_graph(np.array(bottom, float)), walled.domain)
-    r = table.route((5.0, 8.0), (2.0, 1.0))
-    assert not r.reached and r.info["reason"].startswith("the start (5, 8) sees none of its "
-                                                         "15 nearest sites")
-    np.testing.assert_array_equal(r.points, [[5.0, 8.0]])
-    r = table.route((2.0, 1.0), (5.0, 8.0))
-    assert not r.reached and "the goal (5, 8) sees none" in r.info["reason"]
+    g = walled.build_graph(np.array(bottom, float))
+    table = table_from_graph(g, walled.domain)
+    nearest = int(np.argmin(np.linalg.norm(g.points - (5.0, 8.0), axis=1)))
+    leg = Polyanya(walled.domain).route((5.0, 8.0), g.points[nearest]).points
+    assert len(leg) > 2  # it bends round the wall: (5, 8) sees no site
+    poly = _inside(walled.domain)
+    for a, b, key in (((5.0, 8.0), (2.0, 1.0), "entry_site"),
+                      ((2.0, 1.0), (5.0, 8.0), "exit_site")):
+        r = table.route(a, b)
+        assert r.reached and r.info[key] == nearest
+        assert poly.covers(shapely.LineString(r.points))
+        np.testing.assert_array_equal(r.points[0], a)
+        np.testing.assert_array_equal(r.points[-1], b)
+        ends = r.points[:len(leg)] if key == "entry_site" else r.points[::-1][:len(leg)]
+        np.testing.assert_array_equal(ends, leg)
+        t = table.route(a, b, taut=True)
+        assert t.reached and t.length <= r.length
+    # Only the nearest site is a candidate here, and it lies behind the wall.
+    bottom = [(x, y) for x in (2.0, 5.0, 8.0) for y in (1.0, 3.0, 4.7)]
+    top = [(x, y) for x in (2.0, 5.0, 8.0) for y in (6.5, 8.5)]
+    table = table_from_graph(walled.build_graph(np.array(bottom + top, float)), walled.domain)
+    table.CANDIDATES = 1
+    assert table.visible_site((5.0, 5.25)) < 0
+    r = table.route((5.0, 5.25), (5.0, 1.2))
+    assert r.reached and tuple(table.points[r.info["entry_site"]]) == (5.0, 6.5)
+    assert len(r.points) > 2 and poly.covers(shapely.LineString(r.points))
+    assert np.array_equal(r.points[1], (5.0, 6.5))  # a straight leg to it
 
 
 @pytest.mark.parametrize(("point", "match"), [

@@ -125,9 +125,11 @@ class RoutingTable:
 
     ``route(start, goal)`` takes site indices or (x, y) points.  A point enters (and the goal
     leaves) through the nearest of its :attr:`CANDIDATES` nearest sites whose straight segment
-    to it lies inside the domain; when none does, the route returns ``reached=False`` with
-    ``info["reason"]``, never a path through a wall.  Points outside the domain raise
-    :class:`OutsideDomainError`.
+    to it lies inside the domain; seeing none of them (in a winding corridor they lie behind
+    walls), through the nearest of all the sites it sees; seeing no site at all, along the
+    shortest path to its nearest site (Polyanya on the table's domain, made on first use).
+    Never a path through a wall: ``reached=False`` with ``info["reason"]`` only where no path
+    joins them.  Points outside the domain raise :class:`OutsideDomainError`.
 
     No m x m matrix is kept: a route computes the distances ``d_f(t, .)`` of its target t
     with :class:`divroute.sitegraph.SiteDistances` (m x n work), the function that made the
@@ -167,7 +169,7 @@ class RoutingTable:
         self.distances = SiteDistances(self.divergence, self.coords, self.segment_lengths)
         self.domain = domain
         self._grown = domain.grown() if domain is not None else None
-        self._nav, self._nav_lock = None, threading.Lock()
+        self._nav, self._nav_lock, self._exact = None, threading.Lock(), None
         self._geometry = PerThread(self._prepare) if domain is not None else None
 
     @property
@@ -268,12 +270,45 @@ class RoutingTable:
                                      f"{self.domain.where_outside(P)} the domain (or in a hole)")
         return -1, P
 
+    def entry(self, p) -> tuple[int, NDArray[np.float64]]:
+        """The site point p enters through and the leg from p to it ((q, 2), from p): the
+        :meth:`visible_site` (a straight leg), else the nearest of all the sites that p
+        sees, else the shortest path inside the domain to the site nearest p (exact,
+        :class:`divroute.baselines.polyanya.Polyanya`).
+
+        Raises
+        ------
+        NoPathError
+            If no path joins p to that site (a domain of separate parts)."""
+        p = np.asarray(p, dtype=np.float64)
+        site = self.visible_site(p)
+        if site < 0 and self.m > self.CANDIDATES:
+            site = entry_site(self.points, p, lambda P, Q: self.segments_inside(p, Q),
+                              candidates=self.m)
+        if site >= 0:
+            return site, np.stack([p, self.points[site]])
+        site = int(np.argmin(np.linalg.norm(self.points - p, axis=1)))
+        return site, self.exact().route(p, self.points[site]).points
+
+    def exact(self):
+        """The exact shortest-path engine on the table's navmesh (made once, on first use:
+        the entry of a point that sees no site)."""
+        from .baselines.polyanya import Polyanya
+
+        if self._exact is None:
+            nav = self.navmesh()
+            with self._nav_lock:
+                if self._exact is None:
+                    self._exact = Polyanya(nav)
+        return self._exact
+
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k not in ("_nav", "_nav_lock")}
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_nav", "_nav_lock", "_exact")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._nav, self._nav_lock = None, threading.Lock()
+        self._nav, self._nav_lock, self._exact = None, threading.Lock(), None
 
     def navmesh(self):
         """The coarse triangulation of the table's domain (no Steiner points), made once on
@@ -295,8 +330,9 @@ class RoutingTable:
         -------
         PathResult
             ``method="table"``, ``vertices`` the sites visited.  ``reached=False`` with
-            ``info["reason"]`` when a point sees none of its nearest sites or greedy routing
-            does not arrive (a corrupt table); the points then end where the route stopped.
+            ``info["reason"]`` when no path joins a point to a site (a domain of separate
+            parts) or greedy routing does not arrive (a corrupt table); the points then end
+            where the route stopped.
 
         Raises
         ------
@@ -312,13 +348,15 @@ class RoutingTable:
         s, ps = self._end(start, "start")
         t, pg = self._end(goal, "goal")
         info = {}
+        legs = {}
         for p, what in ((ps, "start"), (pg, "goal")):
             if p is None:
                 continue
-            site = self.visible_site(p)
-            if site < 0:
-                reason = (f"the {what} {point_text(p[0], p[1])} sees none of its "
-                          f"{min(self.CANDIDATES, self.m)} nearest sites in a straight line")
+            try:
+                site, legs[what] = self.entry(p)
+            except NoPathError:
+                reason = (f"the {what} {point_text(p[0], p[1])} is joined to no site by a "
+                          "path inside the domain")
                 return self._result(ps[None] if ps is not None else self.points[[s]],
                                     np.zeros(0, np.int64), t0, False, {"reason": reason})
             info["entry_site" if what == "start" else "exit_site"] = site
@@ -329,11 +367,11 @@ class RoutingTable:
         buf = np.empty(self.m + 1, np.int64)
         n, status = _greedy_row(self.indptr, self.indices, self.order(t), s, t, buf)
         sites = buf[:n].copy()
-        parts = [ps[None]] if ps is not None else []
+        parts = [legs["start"][:-1]] if ps is not None else []
         parts.append(self.path_points(sites))
         if status == 0:
             if pg is not None:
-                parts.append(pg[None])
+                parts.append(legs["goal"][::-1][1:])
         else:
             info["reason"] = (f"greedy routing is stuck at site {int(sites[-1])} on the way to "
                               f"site {t}" if status == 1 else
