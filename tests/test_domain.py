@@ -489,11 +489,12 @@ def test_geojson_in_degrees_gets_a_warning_and_metres_do_not():
         return {"type": "Polygon", "coordinates": [[[x, y], [x + side, y], [x + side, y + side],
                                                     [x, y + side], [x, y]]]}
 
-    with pytest.warns(DivrouteWarning, match=r"longitude/latitude \(x 2\.34\.\.2\.36"):
-        Domain.from_geojson(square(2.34, 48.85, 0.02))
+    with pytest.warns(DivrouteWarning, match=r"longitude/latitude \(x 2\.34123\.\.2\.36247"):
+        Domain.from_geojson(square(2.3412345, 48.8523456, 0.0212345))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        for x, y, side in ((0, 0, 20), (100, 50, 20), (0, 0, 0.5), (2.34, 48.85, 2.0)):
+        for x, y, side in ((0, 0, 20), (100, 50, 20), (0, 0, 0.5), (2.3412345, 48.85, 2.0),
+                           (3.0, 12.0, 0.8)):
             Domain.from_geojson(square(x, y, side))  # metres (or a continent): no warning
 
 
@@ -781,7 +782,9 @@ def test_star_polygon_conversions_round_trip(data):
     P, _, _ = data
     d = Domain(P)
     assert Domain.from_wkt(d.to_wkt()) == d
-    assert Domain.from_geojson(json.dumps(d.to_geojson())) == d
+    with warnings.catch_warnings():  # a small star far from (0, 0) may look like degrees
+        warnings.filterwarnings("ignore", "GeoJSON coordinates look like", DivrouteWarning)
+        assert Domain.from_geojson(json.dumps(d.to_geojson())) == d
     assert Domain.from_shapely(d.to_shapely()) == d
 
 
@@ -803,3 +806,19 @@ def test_near_boundary_with_a_vanishing_distance_takes_the_exact_query(square_wi
     P = [(0.5, 0.5), (0.0, 2.0), (1.0, 1.5)]
     for r in (3e-19, 1e-300, 5e-324):
         np.testing.assert_array_equal(d.near_boundary(P, r), d.boundary_distance(P) < r)
+
+
+def test_shapely_rings_are_taken_where_rings_are_wanted():
+    """A hole (or the outer ring) given as a shapely LinearRing, or a Polygon without holes,
+    is its coordinates; other geometries are refused, naming what came."""
+    outer = [(0, 0), (10, 0), (10, 10), (0, 10)]
+    box = [(2, 2), (4, 2), (4, 4), (2, 4)]
+    want = Domain(outer, [box, [(6, 6), (8, 6), (8, 8)]])
+    got = Domain(shapely.LinearRing(outer),
+                 [shapely.LinearRing(box), shapely.Polygon([(6, 6), (8, 6), (8, 8)])])
+    assert got == want
+    for bad, what in ((shapely.Point(1, 1), "a Point"),
+                      (shapely.Polygon(box, [[(2.5, 2.5), (3, 2.5), (3, 3)]]),
+                       "a Polygon with holes")):
+        with pytest.raises(InvalidDomainError, match=f"hole 0 must be a ring: .*, got {what}$"):
+            Domain(outer, [bad])

@@ -535,3 +535,30 @@ def test_simplification_only_shrinks_free_space():
     m = triangulate(d, 3000)
     inside = shapely.contains_xy(d.to_shapely().buffer(1e-9), *m.vertices.T)
     assert inside.all()
+
+
+def test_a_tiny_part_far_from_the_origin_is_refused_naming_the_precision():
+    """A 2 mm star at UTM-like coordinates: back from Triangle's unit box, its smallest
+    triangles are a few float64 roundings high (the Laplacian divided by zero areas, with
+    numpy's warnings and an error about a matrix "A"). Refused before, with the magnitude and
+    the remedy; the same part at the origin builds, as does a 2 cm one far away."""
+    import warnings
+
+    import divroute
+    from divroute import Domain, InvalidDomainError
+
+    t = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    r = np.where(np.arange(20) % 2 == 0, 1.0, 0.3)
+
+    def star(x0, y0, size):
+        return Domain(np.c_[x0 + size * r * np.cos(t), y0 + size * r * np.sin(t)], [])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy RuntimeWarning on the way
+        with pytest.raises(InvalidDomainError, match=r"too small for float64 at coordinates "
+                                                     r"of magnitude 5e\+06 .*move the domain "
+                                                     r"near the origin"):
+            divroute.build(star(5e5, 5e6, 1e-3), vertices=8000, coords=8)
+        assert divroute.build(star(0.0, 0.0, 1e-3), vertices=8000, coords=8).n_vertices > 0
+        p = divroute.build(star(5e5, 5e6, 1e-2), vertices=8000, coords=8)
+        assert p.route((5e5, 5e6), (5e5 + 5e-3, 5e6)).reached

@@ -260,6 +260,20 @@ def test_as_ends_equals_as_point_twice(a, b):
         np.testing.assert_array_equal(got, want)
         assert got.base is None  # never a view of the caller's arrays
 
+
+def test_shapely_points_are_points():
+    """A shapely Point is an (x, y) point (for both ends at once too); one with a z, or
+    empty, is refused like any other wrong shape."""
+    import shapely
+
+    from divroute._validate import as_ends, as_point
+
+    np.testing.assert_array_equal(as_point(shapely.Point(1.5, -2), "start"), [1.5, -2.0])
+    np.testing.assert_array_equal(as_ends(shapely.Point(1, 2), (3.0, 4.0)), [[1, 2], [3, 4]])
+    for bad in (shapely.Point(1, 2, 3), shapely.Point()):
+        with pytest.raises(divroute.ParameterError, match="start must be an \\(x, y\\) point"):
+            as_point(bad, "start")
+
 _BLAS_CHILD = r"""
 import sys
 import numpy as np

@@ -129,6 +129,10 @@ def as_point(p, what: str) -> np.ndarray:
     elif tp is np.ndarray and p.shape == (2,) and p.dtype == np.float64:
         if math.isfinite(p[0]) and math.isfinite(p[1]):  # a row of an array, in 0.5 us
             return p.copy()
+    if type(p).__name__ == "Point" and type(p).__module__.startswith("shapely"):
+        if p.is_empty or p.has_z:
+            raise ParameterError(f"{what} must be an (x, y) point, got {p.wkt}")
+        return as_point((p.x, p.y), what)  # a shapely Point (no import of shapely here)
     try:
         raw = np.asarray(p)
     except (TypeError, ValueError) as exc:

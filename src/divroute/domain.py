@@ -125,8 +125,23 @@ def _signed_area(P: NDArray[np.float64]) -> float:
     return 0.5 * float(np.sum(Q[:, 0] * np.roll(Q[:, 1], -1) - np.roll(Q[:, 0], -1) * Q[:, 1]))
 
 
+def _ring_of_geometry(g: Any, what: str, exc: type[Exception]) -> NDArray[np.float64]:
+    """The (n, 2) coordinates of a shapely ring given where a ring is wanted."""
+    if isinstance(g, shapely.Polygon) and not len(g.interiors):
+        g = g.exterior
+    if not isinstance(g, (shapely.LinearRing, shapely.LineString)):
+        holes = " with holes" if isinstance(g, shapely.Polygon) else ""
+        raise exc(f"{what} must be a ring: a (n, 2) array of numbers, a shapely LinearRing or "
+                  f"a Polygon without holes, got a {g.geom_type}{holes}")
+    return shapely.get_coordinates(g)
+
+
 def _as_xy(obj: Any, what: str, item: str, exc: type[Exception]) -> NDArray[np.float64]:
-    """Coerce to a (n, 2) float64 array of finite numbers, or raise ``exc`` saying what came."""
+    """Coerce to a (n, 2) float64 array of finite numbers, or raise ``exc`` saying what came.
+    A shapely LinearRing or LineString gives its coordinates, a Polygon its exterior's (one
+    without holes: a ring is wanted)."""
+    if isinstance(obj, shapely.Geometry):
+        obj = _ring_of_geometry(obj, what, exc)
     try:
         raw = np.asarray(obj)
         ok = raw.dtype.kind in "iufO" and raw.ndim == 2 and raw.shape[1] == 2
@@ -1488,8 +1503,9 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
 def _warn_if_degrees(parts: list[Any]) -> None:
     """Warn when a GeoJSON domain's coordinates look like longitude and latitude, as RFC 7946
     has them: all within [-180, 180] x [-90, 90], the whole spanning less than a degree
-    (about 100 km) and lying more than ten times its size from (0, 0), where drawings in a
-    local frame of metres start.  divroute takes coordinates as planar lengths."""
+    (about 100 km), lying more than ten times its size from (0, 0), where drawings in a
+    local frame of metres start, and written with more than four decimals, as degrees are
+    (a drawing's are mostly round).  divroute takes coordinates as planar lengths."""
     try:
         P = np.concatenate([np.asarray(outer, dtype=np.float64).reshape(-1, 2)
                             for outer, _ in parts])
@@ -1499,8 +1515,10 @@ def _warn_if_degrees(parts: list[Any]) -> None:
         return
     lo, hi = P.min(axis=0), P.max(axis=0)
     size = float((hi - lo).max())
+    fine = np.abs(P * 1e4 - np.round(P * 1e4)) > 1e-6  # digits beyond the 4th decimal
     if (abs(lo[0]) <= 180 and abs(hi[0]) <= 180 and abs(lo[1]) <= 90 and abs(hi[1]) <= 90
-            and 0 < size < 1 and float(np.abs(P).min(axis=0).max()) > 10 * size):
+            and 0 < size < 1 and float(np.abs(P).min(axis=0).max()) > 10 * size
+            and fine.mean() > 0.5):
         warnings.warn(
             f"GeoJSON coordinates look like longitude/latitude (x {lo[0]:.6g}..{hi[0]:.6g}, "
             f"y {lo[1]:.6g}..{hi[1]:.6g}), as RFC 7946 has them: divroute takes coordinates "

@@ -604,7 +604,7 @@ def _resample_loop(
         corner = np.isin(s, cum[:-1])
         s = s[(near > 0.3 * spacing) | corner]
         s = np.unique(np.concatenate([s, marks]))
-    s = _dedupe_sorted(s, total, 1e-9 * total)
+    s = _dedupe_sorted(s, total, _dedupe_gap(total, float(np.abs(P).max())))
     return point_at_arclength(P, s), s
 
 
@@ -678,7 +678,10 @@ def _resample_rings(P, starts, spacing, M, mstarts):
             s = np.unique(np.concatenate((s[keep], marks)))
             size = len(s)
         # _dedupe_sorted
-        eps = 1e-9 * total
+        big = 0.0
+        for i in range(a, a + n):
+            big = max(big, abs(P[i, 0]), abs(P[i, 1]))
+        eps = _dedupe_gap(total, big)
         keep = np.ones(size, np.bool_)
         for i in range(1, size):
             keep[i] = s[i] - s[i - 1] > eps
@@ -735,6 +738,20 @@ def _nearest_mark(s, marks, period):
 def _cyclic_diff(a, b, period):
     d = np.mod(a - b, period)
     return np.where(d > period / 2, d - period, d)
+
+
+#: Boundary points closer than this many units of float64's rounding of the coordinates'
+#: magnitude are one: far from the origin (UTM's 5e6 m, where float64 resolves 1e-9 m) two
+#: points that a partition mark and a corner put nanometres apart rounded to one vertex, and
+#: the Laplacian divided by a zero area.
+MIN_GAP_ROUNDINGS = 64
+
+
+@njit
+def _dedupe_gap(total, magnitude):
+    """The arclength within which consecutive boundary points are merged: 1e-9 of the
+    loop's length, and at least MIN_GAP_ROUNDINGS roundings of the coordinates' magnitude."""
+    return max(1e-9 * total, MIN_GAP_ROUNDINGS * 2.220446049250313e-16 * magnitude)
 
 
 def _dedupe_sorted(s, total, eps):
@@ -1011,6 +1028,7 @@ def triangulate(
         P[:, 1, 1] - P[:, 0, 1]
     )
     F[d < 0] = F[d < 0][:, [0, 2, 1]]
+    _check_resolved(P, np.abs(d))
     sharp = _sharp_corners(Vin * scale + centre, Sin, min_angle)
     # Renumber the vertices along a Hilbert curve: neighbours get nearby indices, so a walk
     # over the mesh touches memory in few cache lines (see _locality_order).
@@ -1030,6 +1048,27 @@ def triangulate(
         "sharp_corners": sharp,
     }
     return Mesh(V, F, tuple(loop_vertices), tuple(loop_arcs), loops, info)
+
+
+def _check_resolved(P: NDArray[np.float64], area2: NDArray[np.float64]) -> None:
+    """Refuse a mesh with a triangle (corners P (t, 3, 2), twice its area ``area2``) whose
+    height is within a few roundings of its coordinates: back from Triangle's unit box, its
+    corners rounded to float64 near the domain's position, its angles are noise (a tiny
+    feature far from the origin)."""
+    if not len(P):
+        return
+    edges = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2).max(axis=1)
+    rounding = 2.220446049250313e-16 * np.abs(P).max(axis=(1, 2))
+    bad = ~(area2 > MIN_GAP_ROUNDINGS / 4 * rounding * edges)
+    if bad.any():
+        i = int(np.argmax(bad))
+        c = P[i].mean(axis=0)
+        raise InvalidDomainError(
+            f"the mesh's triangles near ({c[0]:.10g}, {c[1]:.10g}) are {edges[i]:.3g} across, "
+            f"too small for float64 at coordinates of magnitude {np.abs(P[i]).max():.3g} "
+            f"(it resolves {rounding[i]:.2g}): move the domain near the origin (subtract a "
+            "local origin from its coordinates, and add it back to the paths), or ask for "
+            "fewer vertices")
 
 
 def passage_chords(F, boundary, segments) -> NDArray[np.int64]:
