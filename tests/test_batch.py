@@ -858,6 +858,21 @@ def test_a_scenario_file_of_another_map_gets_a_warning(suite, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert pair_maps([m])[0].scenarios == 10
+    # A map given by a symbolic link (git-annex, DVC) is named as given, not as its target.
+    store = tmp_path / "store"
+    store.mkdir()
+    (store / "SHA256E-s600--ab12.map").write_bytes(m.read_bytes())
+    (tmp_path / "link").mkdir()
+    (tmp_path / "link" / "random0.map").symlink_to(store / "SHA256E-s600--ab12.map")
+    write_scen(tmp_path / "link" / "random0.map.scen", lines)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert pair_maps([tmp_path / "link" / "random0.map"])[0].scenarios == 10
+        # The worker's task reads the files again, quietly: the client showed the warning.
+        write_scen(tmp_path / "a.map.scen", lines)
+        rows = batch.run_map(m, tmp_path / "a.map.scen", vertices=3000, coords=12,
+                             sites=60)["rows"]
+        assert len(rows) == 10
     (tmp_path / "a.map.scen").unlink()
     with pytest.raises(ModelFileError, match=r"a\.map: no scenario file \(.*a\.map\.scen does "
                                              r"not exist\)$"):

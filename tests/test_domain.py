@@ -472,8 +472,9 @@ def test_geojson_lines_are_refused_as_walls_that_block_nothing():
             "geometry": {"type": "LineString", "coordinates": [[10, 0], [10, 8]]}}
     walls = {"type": "Feature", "properties": {},
              "geometry": {"type": "MultiLineString", "coordinates": [[[5, 10], [5, 2]]]}}
-    with pytest.raises(InvalidDomainError, match=r"has 2 line features \(LineString: feature "
-                                                 r"1, 2\): divroute reads free space"):
+    with pytest.raises(InvalidDomainError, match=r"has 2 line features \(LineString, "
+                                                 r"MultiLineString: features 1, 2\): divroute "
+                                                 r"reads free space"):
         Domain.from_geojson({"type": "FeatureCollection", "features": [floor, wall, walls]})
     other = [{"type": "Feature", "properties": {}, "geometry": None},
              {"type": "Feature", "properties": {},
@@ -817,8 +818,10 @@ def test_shapely_rings_are_taken_where_rings_are_wanted():
     got = Domain(shapely.LinearRing(outer),
                  [shapely.LinearRing(box), shapely.Polygon([(6, 6), (8, 6), (8, 8)])])
     assert got == want
+    assert Domain(outer, [shapely.LineString([*box, box[0]])]) == Domain(outer, [box])
     for bad, what in ((shapely.Point(1, 1), "a Point"),
                       (shapely.Polygon(box, [[(2.5, 2.5), (3, 2.5), (3, 3)]]),
-                       "a Polygon with holes")):
+                       "a Polygon with holes"),
+                      (shapely.LineString(box), "a LineString, not closed")):
         with pytest.raises(InvalidDomainError, match=f"hole 0 must be a ring: .*, got {what}$"):
             Domain(outer, [bad])

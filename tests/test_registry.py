@@ -284,3 +284,32 @@ def test_path_inside_is_the_routes_own_check(planner):
     r = planner.route(*across, method="mesh")
     assert r.reached and planner.path_inside(r.points) and planner.path_inside(r.raw_points)
     assert planner.path_inside([across[0]]) and not planner.path_inside([mid])
+
+
+def test_a_subclass_of_the_graph_method_keeps_its_own_solve(planner, temporary_method):
+    """The graph method pulls its route taut in the compiled call that routes; a subclass
+    that overrides ``solve`` is routed by that solve, then pulled by the facade, taut or
+    raw, and gets the same path as the method it extends."""
+    from divroute.methods.graph import GraphRouting
+
+    if planner.graph is None:
+        planner.build_graph(40)
+    calls = []
+
+    @temporary_method
+    class Logged(GraphRouting):
+        name = "logged-graph"
+
+        def solve(self, model, q, ws, opts):
+            calls.append(1)
+            r = super().solve(model, q, ws, opts)
+            r.info["note"] = "mine"
+            return r
+
+    for taut in (True, False):
+        r = planner.route((0.5, 0.5), (11.0, 8.0), method="logged-graph", taut=taut)
+        want = planner.route((0.5, 0.5), (11.0, 8.0), method="graph", taut=taut)
+        assert r.info["note"] == "mine" and r.reached
+        np.testing.assert_array_equal(r.points, want.points)
+        np.testing.assert_array_equal(r.raw_points, want.raw_points)
+    assert len(calls) == 2

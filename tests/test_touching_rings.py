@@ -264,6 +264,8 @@ INVALID = [
      r"of the outer ring \(shapely: outer.difference\(hole\)\)$"),
     ("hole sharing part of an edge", SQUARE, [[(0, 1), (1, 1.5), (0, 2)]],
      r"^hole 0 shares an edge with the outer ring, from \(0, 2\) to \(0, 1\); "),
+    ("hole outside, sharing an edge with the outer ring", [(0, 0), (4, 0), (4, 4), (0, 4)],
+     [[(4, 1), (5, 1), (5, 2), (4, 2)]], r"^hole 0 touches the outer ring at \(4, 1\)$"),
     ("holes sharing an edge", SQUARE,
      [[(1, 1), (2, 1), (2, 2), (1, 2)], [(2, 1), (3, 1), (3, 2), (2, 2)]],
      r"^holes 0 and 1 share an edge, from \(2, 2\) to \(2, 1\); rings may touch only at "

@@ -198,7 +198,7 @@ def pair_maps(inputs: Iterable[str | os.PathLike[str]], *,
         s = (scen if scen is not None else _scen_for(map_path, sd)).resolve()
         scenarios = read_scenarios(s)
         grid = read_movingai_grid(m, water=water)
-        check_scenarios_fit(scenarios, grid, str(s))
+        check_scenarios_fit(scenarios, grid, str(s), map_name=map_path.name)
         digest = hashlib.sha256(m.read_bytes() + b"\0" + s.read_bytes()).hexdigest()
         pairs.append(ScenPair(m.name, m, s, len(scenarios), digest))
     if not pairs:
@@ -307,8 +307,8 @@ def run_map(map_path: str | os.PathLike[str], scen_path: str | os.PathLike[str],
             # The client read this file first and showed its warnings there.
             warnings.simplefilter("ignore", DivrouteWarning)
             scenarios = read_scenarios(scen_path)
-        grid = read_movingai_grid(map_path, water=water)
-        check_scenarios_fit(scenarios, grid)
+            grid = read_movingai_grid(map_path, water=water)
+            check_scenarios_fit(scenarios, grid)
         if scenarios:
             planners = map_planners(grid, scenarios, method=method, vertices=vertices,
                                     coords=coords, sites=sites, source=scen_path)

@@ -834,7 +834,7 @@ def cmd_scen(args) -> int:
                                 else f"--method is {args.method}"))
     elif suffix == ".map":
         grid = read_movingai_grid(map_path, water=build_options["water"])
-        check_scenarios_fit(scenarios, grid, str(scen_path))
+        check_scenarios_fit(scenarios, grid, str(scen_path), map_name=Path(map_path).name)
         # One planner per component that holds a start, the vertices and sites shared by area
         # (a map's free space is often several islands or closed rooms).
         planner = map_planners(grid, scenarios, method=args.method,

@@ -129,10 +129,12 @@ def _ring_of_geometry(g: Any, what: str, exc: type[Exception]) -> NDArray[np.flo
     """The (n, 2) coordinates of a shapely ring given where a ring is wanted."""
     if isinstance(g, shapely.Polygon) and not len(g.interiors):
         g = g.exterior
-    if not isinstance(g, (shapely.LinearRing, shapely.LineString)):
-        holes = " with holes" if isinstance(g, shapely.Polygon) else ""
-        raise exc(f"{what} must be a ring: a (n, 2) array of numbers, a shapely LinearRing or "
-                  f"a Polygon without holes, got a {g.geom_type}{holes}")
+    closed = isinstance(g, shapely.LineString) and not g.is_empty and g.is_closed
+    if not (isinstance(g, shapely.LinearRing) or closed):
+        kind = (" with holes" if isinstance(g, shapely.Polygon) else
+                ", not closed" if isinstance(g, shapely.LineString) else "")
+        raise exc(f"{what} must be a ring: a (n, 2) array of numbers, a shapely LinearRing, a "
+                  f"closed LineString or a Polygon without holes, got a {g.geom_type}{kind}")
     return shapely.get_coordinates(g)
 
 
@@ -587,7 +589,8 @@ def _contact_error(L: _Loops, rings: list[Any], pairs: set[tuple[int, int]]) -> 
     oa, ob = int(L.origin[ra]), int(L.origin[rb])
     # A shared edge: of a hole and the outer ring (a notch, unless the hole is all of it),
     # or of two holes side by side (not one in the other).
-    side = (not shapely.equals(p, q)) if oa == 0 else shapely.touches(p, q)
+    side = (shapely.covers(p, q) and not shapely.equals(p, q)) if oa == 0 \
+        else shapely.touches(p, q)
     shared = (_shared_stretch(loops[ra], loops[rb], float(L.tol[0]))
               if oa != ob and side and not shapely.overlaps(p, q) else None)
     if shared is not None:
@@ -1443,9 +1446,11 @@ def _check_other_features(feats: list[Any]) -> None:
     lines = [i for i, k in enumerate(kinds) if k in _LINEAR]
     if lines:
         shown = ", ".join(map(str, lines[:5])) + (", ..." if len(lines) > 5 else "")
+        types = ", ".join(sorted({str(kinds[i]) for i in lines}))
         raise InvalidDomainError(
             f"GeoJSON FeatureCollection has {len(lines)} line feature"
-            f"{'s' if len(lines) > 1 else ''} ({kinds[lines[0]]}: feature {shown}): divroute "
+            f"{'s' if len(lines) > 1 else ''} ({types}: feature{'s' if len(lines) > 1 else ''} "
+            f"{shown}): divroute "
             "reads free space and obstacles as polygons only, so walls drawn as lines would "
             "not block anything; give them as polygons (for example shapely's "
             "line.buffer(half the wall's thickness)), or remove them")
@@ -1502,10 +1507,11 @@ def _geojson_parts(obj: dict[str, Any], name: str | None) -> tuple[list[Any], st
 
 def _warn_if_degrees(parts: list[Any]) -> None:
     """Warn when a GeoJSON domain's coordinates look like longitude and latitude, as RFC 7946
-    has them: all within [-180, 180] x [-90, 90], the whole spanning less than a degree
-    (about 100 km), lying more than ten times its size from (0, 0), where drawings in a
-    local frame of metres start, and written with more than four decimals, as degrees are
-    (a drawing's are mostly round).  divroute takes coordinates as planar lengths."""
+    has them: all within [-180, 180] x [-90, 90], the whole spanning between 1e-5 of a degree
+    (a metre) and a degree (about 100 km), lying more than ten times its size from (0, 0),
+    where drawings in a local frame of metres start, and written with more than four
+    decimals, as degrees are (a drawing's are mostly round).  divroute takes coordinates as
+    planar lengths."""
     try:
         P = np.concatenate([np.asarray(outer, dtype=np.float64).reshape(-1, 2)
                             for outer, _ in parts])
@@ -1517,7 +1523,7 @@ def _warn_if_degrees(parts: list[Any]) -> None:
     size = float((hi - lo).max())
     fine = np.abs(P * 1e4 - np.round(P * 1e4)) > 1e-6  # digits beyond the 4th decimal
     if (abs(lo[0]) <= 180 and abs(hi[0]) <= 180 and abs(lo[1]) <= 90 and abs(hi[1]) <= 90
-            and 0 < size < 1 and float(np.abs(P).min(axis=0).max()) > 10 * size
+            and 1e-5 < size < 1 and float(np.abs(P).min(axis=0).max()) > 10 * size
             and fine.mean() > 0.5):
         warnings.warn(
             f"GeoJSON coordinates look like longitude/latitude (x {lo[0]:.6g}..{hi[0]:.6g}, "

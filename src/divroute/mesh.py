@@ -1028,7 +1028,7 @@ def triangulate(
         P[:, 1, 1] - P[:, 0, 1]
     )
     F[d < 0] = F[d < 0][:, [0, 2, 1]]
-    _check_resolved(P, np.abs(d))
+    _check_resolved(P, d)
     sharp = _sharp_corners(Vin * scale + centre, Sin, min_angle)
     # Renumber the vertices along a Hilbert curve: neighbours get nearby indices, so a walk
     # over the mesh touches memory in few cache lines (see _locality_order).
@@ -1050,25 +1050,38 @@ def triangulate(
     return Mesh(V, F, tuple(loop_vertices), tuple(loop_arcs), loops, info)
 
 
-def _check_resolved(P: NDArray[np.float64], area2: NDArray[np.float64]) -> None:
-    """Refuse a mesh with a triangle (corners P (t, 3, 2), twice its area ``area2``) whose
-    height is within a few roundings of its coordinates: back from Triangle's unit box, its
-    corners rounded to float64 near the domain's position, its angles are noise (a tiny
-    feature far from the origin)."""
-    if not len(P):
-        return
-    edges = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2).max(axis=1)
-    rounding = 2.220446049250313e-16 * np.abs(P).max(axis=(1, 2))
-    bad = ~(area2 > MIN_GAP_ROUNDINGS / 4 * rounding * edges)
-    if bad.any():
-        i = int(np.argmax(bad))
+def _check_resolved(P: NDArray[np.float64], d: NDArray[np.float64]) -> None:
+    """Refuse a mesh with a triangle (corners P (t, 3, 2), twice its signed area ``d``)
+    whose height is within a few roundings of its coordinates: back from Triangle's unit box,
+    its corners rounded to float64 near the domain's position, its angles are noise (a tiny
+    feature far from the origin).  Compiled, one pass: about 20 ms at 400k triangles."""
+    i, edge, rounding = _unresolved(np.ascontiguousarray(P), np.ascontiguousarray(d),
+                                    MIN_GAP_ROUNDINGS / 4)
+    if i >= 0:
         c = P[i].mean(axis=0)
         raise InvalidDomainError(
-            f"the mesh's triangles near ({c[0]:.10g}, {c[1]:.10g}) are {edges[i]:.3g} across, "
+            f"the mesh's triangles near ({c[0]:.10g}, {c[1]:.10g}) are {edge:.3g} across, "
             f"too small for float64 at coordinates of magnitude {np.abs(P[i]).max():.3g} "
-            f"(it resolves {rounding[i]:.2g}): move the domain near the origin (subtract a "
-            "local origin from its coordinates, and add it back to the paths), or ask for "
-            "fewer vertices")
+            f"(it resolves {rounding:.2g}): move the domain near the origin (subtract a "
+            "local origin from its coordinates, and add it back to the paths)")
+
+
+@njit
+def _unresolved(P, d, roundings):
+    """The first triangle whose height |d| / (longest edge) is at most ``roundings`` times
+    float64's rounding of its largest coordinate, with that edge and rounding; -1 if none."""
+    for t in range(P.shape[0]):
+        big = 0.0
+        longest = 0.0
+        for i in range(3):
+            j = (i + 1) % 3
+            big = max(big, abs(P[t, i, 0]), abs(P[t, i, 1]))
+            longest = max(longest, math.hypot(P[t, j, 0] - P[t, i, 0],
+                                              P[t, j, 1] - P[t, i, 1]))
+        rounding = 2.220446049250313e-16 * big
+        if not abs(d[t]) > roundings * rounding * longest:
+            return t, longest, rounding
+    return -1, 0.0, 0.0
 
 
 def passage_chords(F, boundary, segments) -> NDArray[np.int64]:

@@ -128,8 +128,8 @@ class RoutingTable:
     to it lies inside the domain; seeing none of them (in a winding corridor they lie behind
     walls), through the nearest of all the sites it sees; seeing no site at all, along the
     shortest path to its nearest site (Polyanya on the table's domain, made on first use).
-    Never a path through a wall: ``reached=False`` with ``info["reason"]`` only where no path
-    joins them.  Points outside the domain raise :class:`OutsideDomainError`.
+    Never a path through a wall: ``reached=False`` with ``info["reason"]`` only in a corrupt
+    table.  Points outside the domain raise :class:`OutsideDomainError`.
 
     No m x m matrix is kept: a route computes the distances ``d_f(t, .)`` of its target t
     with :class:`divroute.sitegraph.SiteDistances` (m x n work), the function that made the
@@ -279,7 +279,7 @@ class RoutingTable:
         Raises
         ------
         NoPathError
-            If no path joins p to that site (a domain of separate parts)."""
+            If no path joins p to that site (a site outside the domain: a corrupt table)."""
         p = np.asarray(p, dtype=np.float64)
         site = self.visible_site(p)
         if site < 0 and self.m > self.CANDIDATES:
@@ -330,9 +330,8 @@ class RoutingTable:
         -------
         PathResult
             ``method="table"``, ``vertices`` the sites visited.  ``reached=False`` with
-            ``info["reason"]`` when no path joins a point to a site (a domain of separate
-            parts) or greedy routing does not arrive (a corrupt table); the points then end
-            where the route stopped.
+            ``info["reason"]`` when a point reaches no site or greedy routing does not arrive
+            (both only in a corrupt table); the points then end where the route stopped.
 
         Raises
         ------
@@ -354,9 +353,8 @@ class RoutingTable:
                 continue
             try:
                 site, legs[what] = self.entry(p)
-            except NoPathError:
-                reason = (f"the {what} {point_text(p[0], p[1])} is joined to no site by a "
-                          "path inside the domain")
+            except NoPathError as exc:  # a site outside the table's domain: a corrupt table
+                reason = f"the {what} {point_text(p[0], p[1])} reaches no site: {exc}"
                 return self._result(ps[None] if ps is not None else self.points[[s]],
                                     np.zeros(0, np.int64), t0, False, {"reason": reason})
             info["entry_site" if what == "start" else "exit_site"] = site

@@ -533,8 +533,9 @@ def _base_name(path: str) -> str:
 
 
 def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
-                        source: str | None = None) -> None:
-    """Raise unless every scenario fits the grid: same size, start and goal cells free.
+                        source: str | None = None, *, map_name: str | None = None) -> None:
+    """Raise unless every scenario fits the grid: same size, start and goal cells free; warn
+    when they name another map (:func:`warn_other_map`).
 
     Parameters
     ----------
@@ -542,6 +543,9 @@ def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
     grid : MovingAIGrid
     source : str, optional
         The scenario file's path: messages then start ``path:line:``.
+    map_name : str, optional
+        The map's file name as the user gave it (a symbolic link's, not its target's);
+        default the grid's.
 
     Raises
     ------
@@ -563,7 +567,7 @@ def check_scenarios_fit(scenarios: Iterable[Scenario], grid: MovingAIGrid,
                 hint = " (water; --water passable counts it free)" if letter == "W" else ""
                 raise InvalidDomainError(
                     f"{at}: {what} cell ({x}, {y}) is {letter!r}, blocked in {grid.path}{hint}")
-    warn_other_map(scenarios, grid.path.name, source or "the scenarios")
+    warn_other_map(scenarios, map_name or grid.path.name, source or "the scenarios")
 
 
 def octile_graph(free: ArrayLike):

@@ -40,6 +40,8 @@ class GraphRouting(RouteMethod):
         return _route_points()(model.graph, model.mesh, q, ws)
 
     def solve_taut(self, model, q, ws, opts, nav):
+        if type(self).solve is not GraphRouting.solve:  # a subclass's own solve: as it says
+            return super().solve_taut(model, q, ws, opts, nav)
         r = _route_points()(model.graph, model.mesh, q, ws, nav)
         return r, r.raw_points is not r.points
 
