@@ -137,6 +137,41 @@ def test_mesh_route_in_one_call_equals_its_plain_twin(planner, divergence):
         assert ws.epoch == ws_ref.epoch
 
 
+
+@pytest.mark.parametrize("divergence", ["kl", "hellinger"])
+def test_mesh_route_pulled_in_the_same_call_equals_the_walk_then_the_pull(planner, divergence):
+    """route_mesh given the navmesh pulls the walk taut in the compiled call that walks
+    (_walk_route_taut): the raw path, counts, stamps and epoch of route_mesh without it, and
+    the points of divroute.taut.taut of that raw path, bit for bit; route() takes it."""
+    from divroute.taut import taut
+
+    div = get_divergence(divergence)
+    engine = _engine(planner)
+    nav = planner.navmesh()
+    ws, ws_ref = Workspace(planner.n_vertices), Workspace(planner.n_vertices)
+    starts, goals = _pairs(planner, 40, seed=23)
+    pulled = 0
+    for s, g in zip(starts, goals):
+        q = Query.locate(planner.mesh, planner.coordinates, s, g, div)
+        r = engine.route_mesh(q, ws, nav)
+        ref = engine.route_mesh(Query.locate(planner.mesh, planner.coordinates, s, g, div),
+                                ws_ref)
+        np.testing.assert_array_equal(r.raw_points, ref.points)
+        np.testing.assert_array_equal(r.vertices, ref.vertices)
+        assert (r.raw_length, r.hops, r.evaluated, r.stuck) == (
+            ref.length, ref.hops, ref.evaluated, ref.stuck)
+        np.testing.assert_array_equal(ws.touched("mesh"), ws_ref.touched("mesh"))
+        assert ws.epoch == ws_ref.epoch
+        if r.raw_points is not r.points:
+            pulled += 1
+            P, info = taut(nav, ref.points)
+            np.testing.assert_array_equal(r.points, P)
+            assert r.length == info["length"]
+        t = planner.route(s, g, method="mesh", divergence=div)
+        np.testing.assert_array_equal(t.points, r.points)
+        np.testing.assert_array_equal(t.raw_points, r.raw_points)
+    assert pulled >= len(starts) - 2  # nearly every pull goes through in the same call
+
 def test_compiled_interior_corners_are_the_meshs():
     """The walk's own start and goal vertices (descent._interior_corners: a sort by hand)
     are Mesh.interior_corners, in the same order, for every triangle, with and without

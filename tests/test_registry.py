@@ -286,19 +286,21 @@ def test_path_inside_is_the_routes_own_check(planner):
     assert planner.path_inside([across[0]]) and not planner.path_inside([mid])
 
 
-def test_a_subclass_of_the_graph_method_keeps_its_own_solve(planner, temporary_method):
-    """The graph method pulls its route taut in the compiled call that routes; a subclass
-    that overrides ``solve`` is routed by that solve, then pulled by the facade, taut or
-    raw, and gets the same path as the method it extends."""
+@pytest.mark.parametrize("base", ["graph", "mesh"])
+def test_a_subclass_of_a_fused_method_keeps_its_own_solve(base, planner, temporary_method):
+    """The graph and mesh methods pull their route taut in the compiled call that routes; a
+    subclass that overrides ``solve`` is routed by that solve, then pulled by the facade,
+    taut or raw, and gets the same path as the method it extends."""
     from divroute.methods.graph import GraphRouting
+    from divroute.methods.walks import MeshWalk
 
     if planner.graph is None:
         planner.build_graph(40)
     calls = []
 
     @temporary_method
-    class Logged(GraphRouting):
-        name = "logged-graph"
+    class Logged({"graph": GraphRouting, "mesh": MeshWalk}[base]):
+        name = f"logged-{base}"
 
         def solve(self, model, q, ws, opts):
             calls.append(1)
@@ -307,8 +309,8 @@ def test_a_subclass_of_the_graph_method_keeps_its_own_solve(planner, temporary_m
             return r
 
     for taut in (True, False):
-        r = planner.route((0.5, 0.5), (11.0, 8.0), method="logged-graph", taut=taut)
-        want = planner.route((0.5, 0.5), (11.0, 8.0), method="graph", taut=taut)
+        r = planner.route((0.5, 0.5), (11.0, 8.0), method=f"logged-{base}", taut=taut)
+        want = planner.route((0.5, 0.5), (11.0, 8.0), method=base, taut=taut)
         assert r.info["note"] == "mine" and r.reached
         np.testing.assert_array_equal(r.points, want.points)
         np.testing.assert_array_equal(r.raw_points, want.raw_points)

@@ -124,6 +124,7 @@ from .errors import NoPathError
 from .mesh import barycentric_point as _bary
 from .path import PathResult, _length, polyline_length
 from .query import Query, Workspace
+from .taut import _kernel_arrays, _pull
 from .walk import _walk as _segment_walk
 from .walk import segment_inside
 
@@ -468,28 +469,44 @@ class MeshDescent:
             m.vertices, m.triangles, _NO_GRADIENTS, T.nbr, T.vt_ptr, T.vt_idx, T.indptr,
             T.indices, m.is_boundary))
 
-    def route_mesh(self, q: Query, ws: Workspace) -> PathResult:
+    def route_mesh(self, q: Query, ws: Workspace, nav=None) -> PathResult:
         """The greedy mesh walk for query q (``seconds`` is left to the caller's clock).
 
         Compiled in one call (:func:`_walk_route`: the walk, both legs and the length) for a
         divergence with an affine transform and a target with no zero coordinate, else the
         plain twin :meth:`route_mesh_reference`: the same path and counts (see the module
-        docstring for the last bits of two helpers' products, which may decide a leg)."""
+        docstring for the last bits of two helpers' products, which may decide a leg).
+
+        Given the navmesh ``nav`` (and ends in triangles: not in the boundary sliver), the
+        same call also pulls the path taut (:func:`_walk_route_taut`): ``points`` and
+        ``length`` are then the taut path's, the walk's in ``raw_points`` / ``raw_length``
+        (``raw_points is not points`` says the pull went through; where it did not, the
+        caller pulls)."""
         div, y = q.divergence, q.target
         if div.transform is None or (y <= 0).any():
             return self.route_mesh_reference(q, ws)
         field = self._walk_field(div, y)
         qid = ws.new_query(self.engine_name)
         start = q.start
-        P, verts, c, reached, length, ws.epoch = _walk_route(
-            self._walk_inputs(), field, float(start[0]), float(start[1]), q.start_tri,
-            np.asarray(q.goal, dtype=np.float64), q.goal_tri, float(self.mesh.tolerance),
-            ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
+        args = (self._walk_inputs(), field, float(start[0]), float(start[1]), q.start_tri,
+                np.asarray(q.goal, dtype=np.float64), q.goal_tri, float(self.mesh.tolerance),
+                ws.dist, ws.stamp, ws.seen, ws.parent, qid, ws.epoch)
+        pulled = None
+        if nav is not None and not any(q.in_sliver):
+            P, verts, c, reached, length, ws.epoch, ok, T, taut_length = _walk_route_taut(
+                *args, _kernel_arrays(nav))
+            if ok:
+                pulled = (T, taut_length)
+        else:
+            P, verts, c, reached, length, ws.epoch = _walk_route(*args)
         if not reached:
             raise NoPathError(f"no path on the mesh from {tuple(q.start)} to "
                               f"{tuple(q.goal)}: they are not connected")
-        return PathResult(P, length, len(verts) - 1, int(c[0]), int(c[1]), 0.0, True,
-                          self.engine_name, verts)
+        if pulled is None:
+            return PathResult(P, length, len(verts) - 1, int(c[0]), int(c[1]), 0.0, True,
+                              self.engine_name, verts)
+        return PathResult(pulled[0], pulled[1], len(verts) - 1, int(c[0]), int(c[1]), 0.0,
+                          True, self.engine_name, verts, raw_points=P, raw_length=length)
 
     def route_mesh_reference(self, q: Query, ws: Workspace) -> PathResult:
         """Plain twin of :meth:`route_mesh`: the walk by :meth:`walk` (compiled, or plain for
@@ -1759,6 +1776,22 @@ def _leg_corner(mesh, v, t, px, py, tol):
 
 #: The barycentric gradients' slot of a walk's mesh tuple before the descent made them.
 _NO_GRADIENTS = np.zeros((0, 3, 2))
+
+
+@njit
+def _walk_route_taut(mesh, walk_field, zx, zy, start_tri, goal, goal_tri, tol, dist, stamp,
+                     seen, parent, qid, epoch, K):
+    """:func:`_walk_route`, then its path pulled taut through the navmesh in the same call
+    (:func:`divroute.taut._pull`, K its arrays): _walk_route's results, then whether the pull
+    went through, the taut points and their length (the caller pulls where it did not)."""
+    P, verts, counters, reached, length, epoch = _walk_route(
+        mesh, walk_field, zx, zy, start_tri, goal, goal_tri, tol, dist, stamp, seen, parent,
+        qid, epoch)
+    if not reached or len(P) < 2:
+        return P, verts, counters, reached, length, epoch, False, P, length
+    t0, bad, _, T, taut_length, _, _, _, _ = _pull(K, P, -1, True)
+    return (P, verts, counters, reached, length, epoch, t0 >= 0 and bad == -1, T,
+            taut_length)
 
 
 @njit

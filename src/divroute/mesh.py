@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._jit import HAVE_NUMBA, njit
 from ._validate import point_text
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
-from .locate import Locator
+from .locate import _SORTED_BATCH, Locator, _find_one
 from .topology import Topology
 
 if TYPE_CHECKING:
@@ -353,12 +353,17 @@ class Mesh:
         a few microseconds where every point lies in a triangle.  With ``sliver``, also
         which points lie in no triangle (in the domain's thin sliver outside the meshed
         boundary, located by :meth:`locate`'s snap): (tri, weights, outside)."""
-        tri = self.locator.find(P)
-        outside = tri < 0
-        if outside.any():
+        if len(P) < _SORTED_BATCH:  # a route's two ends: one compiled call
+            tri, W, found = _find_weighted(*self.locator.kernel_args, P)
+        else:
+            tri = self.locator.find(P)
+            found = bool((tri >= 0).all())
+            W = _clipped_weights(self.vertices, self.triangles, tri, P) if found else None
+        if not found:
+            outside = tri < 0
             tri, W = self.locate(P)
         else:
-            W = _clipped_weights(self.vertices, self.triangles, tri, P)
+            outside = np.zeros(len(P), dtype=bool)
         return (tri, W, outside) if sliver else (tri, W)
 
     def find_triangles(self, points: ArrayLike, snap: float
@@ -555,6 +560,21 @@ def _clipped_weights(V, F, tri, P):
         W[i, 1] = w1 / s
         W[i, 2] = w2 / s
     return W
+
+
+@njit
+def _find_weighted(V, F, x0, y0, inv_h, nx, ny, ptr, tri, tol, P):
+    """The locator's triangle of each point of P (:func:`divroute.locate._find_one`) and,
+    where every point has one, their :func:`_clipped_weights`, in one call: (tri, W, all
+    found); W is left empty when a point has none."""
+    out = np.empty(len(P), np.int64)
+    found = True
+    for i in range(len(P)):
+        out[i] = _find_one(V, F, x0, y0, inv_h, nx, ny, ptr, tri, P[i, 0], P[i, 1], tol)
+        found = found and out[i] >= 0
+    if not found:
+        return out, np.zeros((0, 3)), False
+    return out, _clipped_weights(V, F, out, P), True
 
 
 def barycentric_point(T: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:

@@ -40,6 +40,12 @@ class MeshWalk(RouteMethod):
     def solve(self, model, q, ws, opts):
         return mesh_engine(model).route_mesh(q, ws)
 
+    def solve_taut(self, model, q, ws, opts, nav):
+        if type(self).solve is not MeshWalk.solve:  # a subclass's own solve: as it says
+            return super().solve_taut(model, q, ws, opts, nav)
+        r = mesh_engine(model).route_mesh(q, ws, nav)
+        return r, r.raw_points is not r.points
+
     def evaluated_vertices(self, model, ws, result):
         return ws.touched("mesh")
 
