@@ -106,6 +106,38 @@ def test_saved_files_get_normal_permissions(disk_planner, tmp_path):
     assert (tmp_path / "m.npz").stat().st_mode & 0o777 == 0o644
 
 
+
+def test_replacing_a_file_keeps_its_permissions_and_a_read_only_one_is_refused(
+        disk_planner, tmp_path, monkeypatch):
+    """The rename that makes a write atomic would give a replaced file new permissions, and
+    would replace a file its owner made read-only: the old mode is kept, and a file the
+    user may not write is refused, untouched (as root every file is writable, so the
+    check is faked here)."""
+    path = disk_planner.save(tmp_path / "m.npz")
+    os.chmod(path, 0o640)
+    disk_planner.save(path)
+    assert path.stat().st_mode & 0o777 == 0o640
+    before = path.read_bytes()
+    monkeypatch.setattr(modelfile.os, "access", lambda p, mode: False)
+    with pytest.raises(ModelFileError, match=r"cannot write .*m\.npz: permission denied \(it "
+                                             r"is read-only; nothing written there\)"):
+        disk_planner.save(path)
+    assert path.read_bytes() == before
+
+
+def test_a_folder_that_refuses_new_files_is_a_model_file_error(disk_planner, tmp_path,
+                                                                monkeypatch):
+    """The temporary file beside the output could not be made (a read-only or immutable
+    folder): one line naming the output, not a PermissionError about a hidden .part file."""
+    def refuse(*args, **kwargs):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(modelfile.tempfile, "mkstemp", refuse)
+    with pytest.raises(ModelFileError, match=r"cannot write .*new\.npz: Operation not "
+                                             r"permitted in .* \(nothing written there\)"):
+        disk_planner.save(tmp_path / "new.npz")
+    assert not list(tmp_path.iterdir())
+
 def test_saving_onto_a_directory_is_refused(disk_planner, tmp_path):
     (tmp_path / "d.npz").mkdir()
     with pytest.raises(ModelFileError, match="is a directory"):

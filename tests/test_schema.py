@@ -144,6 +144,34 @@ def test_a_corrupt_catchment_is_refused(small, tmp_path, member, change):
         divroute.load(bad)
 
 
+
+@pytest.mark.parametrize("member", ["graph_points", "graph_polylines"])
+def test_a_routing_graph_with_values_that_are_not_finite_is_refused(small, tmp_path, member):
+    """NaN sites loaded, passed check_greedy and exported a table that load_table refused;
+    a graph route blamed the query's own (finite) points."""
+    path = small.save(tmp_path / "m.npz")
+    bad = rewrite_member(path, tmp_path / "bad.npz", member,
+                         lambda a: np.where(np.arange(a.size).reshape(a.shape) == 3, np.nan, a))
+    with pytest.raises(ModelFileError, match=f"corrupt routing graph \\({member} holds values "
+                                             "that are not finite\\)"):
+        divroute.load(bad)
+
+
+@pytest.mark.parametrize("offset, value", [(6, 0xFF), (8, 0x01), (8, 0x20), (10, 0xFF)])
+def test_a_flipped_field_of_the_zip_directory_is_a_model_file_error(small, tmp_path, offset,
+                                                                    value):
+    """A flipped "version needed", "encrypted" or "patched" flag, or compression method in the
+    archive's central directory: zipfile raises NotImplementedError or RuntimeError, which
+    escaped as a traceback; now the file is named unreadable, for models and tables."""
+    for name, save, load in (("m", small.save, divroute.load),
+                             ("t", small.export_table, divroute.load_table)):
+        raw = bytearray(save(tmp_path / f"{name}.npz").read_bytes())
+        raw[raw.find(b"PK\x01\x02") + offset] ^= value
+        bad = tmp_path / f"{name}-bad.npz"
+        bad.write_bytes(bytes(raw))
+        with pytest.raises(ModelFileError, match=r"bad\.npz: unreadable or truncated "):
+            load(bad)
+
 def test_a_catchment_with_a_cycle_routes_by_sight(small, tmp_path):
     from divroute.query import Query
     from divroute.routing import _route_by_sight

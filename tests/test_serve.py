@@ -315,6 +315,17 @@ def bad_requests(planner):
          dict(method="POST", url=route, headers=jsonct,
               content=iter([b"{" + b" " * serve.MAX_BODY_BYTES, b"}"])),
          413, [f"limit of {serve.MAX_BODY_BYTES:,} bytes"]),
+        ("an integer of 5000 digits", dict(method="POST", url=route, headers=jsonct,
+                                           content=b'{"start": [' + b"9" * 5000 + b', 1], '
+                                                   b'"goal": [17, 9]}'),
+         400, ["malformed JSON body: an integer of more than", "digits"]),
+        ("bytes that are not UTF-8", dict(method="POST", url=route, headers=jsonct,
+                                          content=b'{"start": [1, 1], "goal": [17, 9], '
+                                                  b'"method": "\xff\xfe"}'),
+         400, ["not UTF-8 text (byte 0xff at position"]),
+        ("nested 100,000 deep", dict(method="POST", url=route, headers=jsonct,
+                                     content=b"[" * 100_000 + b"]" * 100_000),
+         400, ["malformed JSON body: nested too deeply"]),
         ("unknown path", dict(method="GET", url="/nowhere"), 404, ["Not Found"]),
         ("wrong verb", dict(method="DELETE", url="/models/office"), 405, ["Method Not Allowed"]),
     ] + [
@@ -335,6 +346,19 @@ def test_bad_requests_get_their_status_and_a_one_line_message(client, planner):
         assert resp.status_code == status, f"{what}: {resp.status_code} {resp.text[:300]}"
         check_error(resp, status, words)
     assert client.get("/health").status_code == 200
+
+
+def test_head_is_answered_as_get_without_a_body(client):
+    """Uptime monitors and curl -I send HEAD: the GET's status and headers, no body; HEAD of
+    a POST-only path is refused as GET is."""
+    for url in ("/health", "/", "/models", "/models/office", "/models/office/mesh"):
+        get, head = client.get(url), client.head(url)
+        assert head.status_code == get.status_code == 200, url
+        assert head.content == b"" and head.headers["content-type"] == \
+            get.headers["content-type"]
+        assert head.headers.get("content-length") == get.headers.get("content-length")
+    assert client.head("/models/office/route").status_code == 405
+    assert client.head("/models/atlantis").status_code == 404
 
 
 def test_json_is_exact_and_has_no_nan():

@@ -55,9 +55,21 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
     given = Path(path)
     path = output_target(given)
     directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
+        mode = os.stat(path).st_mode & 0o7777  # an existing file keeps its permissions
+    except OSError:
+        mode = 0o666 & ~_umask()  # mkstemp makes 0600; give what open() would
+    else:
+        if not os.access(path, os.W_OK):  # a rename would replace what a write may not
+            raise ModelFileError(f"cannot write {given}: permission denied (it is "
+                                 "read-only; nothing written there)")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
+    except OSError as err:
+        raise ModelFileError(f"cannot write {given}: {err.strerror or err} in "
+                             f"{directory} (nothing written there)") from err
+    try:
+        os.chmod(tmp, mode)
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
@@ -188,6 +200,8 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
         Warning,
         json.JSONDecodeError,
         zlib_error(),
+        NotImplementedError,  # zipfile: a flipped version, flag or compression field
+        RuntimeError,  # zipfile: "is encrypted, password required"
     ) as exc:
         raise ModelFileError(f"{path}: unreadable or truncated {kind} file (corrupt: {exc})"
                              ) from exc

@@ -415,6 +415,10 @@ def _read_graph(a: dict, meta: dict, path, version: int, part: Partition, k: int
                                            or not np.all(np.isfinite(seglen) & (seglen > 0)))
                 or not (np.isfinite(C).all() and (C >= 0).all() and (C.sum(axis=1) > 0).all())):
             raise ModelFileError(f"{path}: corrupt routing graph (inconsistent arrays)")
+        for name in ("graph_points", "graph_polylines"):
+            if not np.isfinite(a[name]).all():  # a route would blame the query's points
+                raise ModelFileError(f"{path}: corrupt routing graph ({name} holds values "
+                                     "that are not finite)")
         catch = _read_catchment(a, path, k, m) if version >= 3 and len(verts) else None
         stats = meta.get("stats", {})
         return SiteGraph(P, C, site_distances(gdiv, C, seglen), E, aug, polylines, gdiv,

@@ -37,6 +37,7 @@ import math
 import os
 import re
 import socket
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -216,6 +217,51 @@ class JSON(JSONResponse):
 
 
 # -- the body limit -------------------------------------------------------------------------
+def _unparsable(body: bytes) -> str | None:
+    """Why a body that is JSON text to the eye cannot be parsed, where json's own error is
+    not a JSONDecodeError (which FastAPI names, with its place): bytes that are not UTF-8,
+    nesting too deep for the parser, an integer of more digits than Python converts; else
+    None (empty bodies and JSONDecodeErrors are left to FastAPI)."""
+    if not body.strip():
+        return None
+    try:
+        json.loads(body)
+    except json.JSONDecodeError:
+        return None
+    except UnicodeDecodeError as exc:
+        return (f"the request body is not UTF-8 text (byte {body[exc.start]:#04x} at "
+                f"position {exc.start})")
+    except RecursionError:
+        return "malformed JSON body: nested too deeply"
+    except ValueError as exc:  # "Exceeds the limit (4300 digits) for integer string ..."
+        if "digits" in str(exc):
+            return ("malformed JSON body: an integer of more than "
+                    f"{sys.get_int_max_str_digits():,} digits")
+        return f"malformed JSON body: {exc}"
+    return None
+
+
+class HeadAsGet:
+    """ASGI middleware: a HEAD request is answered as its GET, headers only (uptime
+    monitors and ``curl -I`` send HEAD)."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "HEAD":
+            return await self.app(scope, receive, send)
+
+        async def headers_only(message):
+            if message["type"] == "http.response.body":
+                if message.get("more_body", False):
+                    return
+                message = {"type": "http.response.body", "body": b""}
+            await send(message)
+
+        await self.app(dict(scope, method="GET"), receive, headers_only)
+
+
 class BodyLimit:
     """ASGI middleware: a body over ``limit`` bytes is answered 413 before the app sees it.
 
@@ -254,6 +300,14 @@ class BodyLimit:
             await send({"type": "http.response.body", "body": payload})
             return
         whole = b"".join(chunks)
+        why = _unparsable(whole)
+        if why is not None:  # (FastAPI's own answer: "There was an error parsing the body")
+            status, payload = error_body(RequestFormatError(why))
+            await send({"type": "http.response.start", "status": status,
+                        "headers": [(b"content-type", b"application/json"),
+                                    (b"content-length", str(len(payload)).encode())]})
+            await send({"type": "http.response.body", "body": payload})
+            return
         delivered = False
 
         async def replay():
@@ -470,6 +524,7 @@ def create_app(models, *, workers: int | None = None, max_body_bytes: int = MAX_
     app.state.models = served
     app.state.limits = limits
     app.add_middleware(BodyLimit, limit=max_body_bytes)
+    app.add_middleware(HeadAsGet)
     _add_docs(app)
 
     async def on_error(request: Request, exc: Exception):
