@@ -610,3 +610,38 @@ def test_load_8_clients_x_250_mixed_requests(models, planner):
         assert health.status_code == 200 and health.json()["status"] == "ok"
         print(f"load: {sent} requests from {CLIENTS} clients in {elapsed:.1f} s "
               f"({sent / elapsed:.0f}/s)")
+
+
+def test_a_batch_whose_client_hung_up_stops_between_chunks(models, monkeypatch):
+    """A /routes batch is routed in chunks of ROUTES_CHUNK pairs, asking between them
+    whether the client is still there: the work of one that hung up stops, so the requests
+    queued behind it (one worker here) are answered in a chunk's time, not the batch's."""
+    from divroute.planner import Planner
+
+    real, calls = Planner.route, []
+
+    def slow(self, *args, **kwargs):
+        calls.append(1)
+        time.sleep(0.02)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "route", slow)
+    pairs = 400  # 8 s of routes, run to its end
+    body = json.dumps({"pairs": [GOOD] * pairs}).encode()
+    with serve.BackgroundServer(serve.create_app(models, workers=1)) as srv:
+        host, port = srv.url.rsplit("//", 1)[1].rsplit(":", 1)
+        with socket.create_connection((host, int(port)), timeout=10) as sock:
+            sock.sendall(b"POST /models/office/routes HTTP/1.1\r\nHost: test\r\n"
+                         b"Content-Type: application/json\r\n"
+                         b"Content-Length: %d\r\n\r\n" % len(body) + body)
+            deadline = time.monotonic() + 10
+            while not calls and time.monotonic() < deadline:  # the batch has begun
+                time.sleep(0.01)
+        time.sleep(0.1)
+        t0 = time.perf_counter()
+        with httpx.Client(base_url=srv.url, timeout=30) as c:
+            r = c.post("/models/office/route", json=GOOD)
+        waited = time.perf_counter() - t0
+    assert r.status_code == 200 and r.json()["properties"]["reached"]
+    assert waited < 3.0, waited
+    assert 0 < len(calls) < pairs / 2

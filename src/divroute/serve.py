@@ -217,6 +217,10 @@ class JSON(JSONResponse):
 
 
 # -- the body limit -------------------------------------------------------------------------
+#: Pairs of a ``/routes`` batch routed between two checks that its client is still there.
+ROUTES_CHUNK = 16
+
+
 def _unparsable(body: bytes) -> str | None:
     """Why a body that is JSON text to the eye cannot be parsed, where json's own error is
     not a JSONDecodeError (which FastAPI names, with its place): bytes that are not UTF-8,
@@ -557,14 +561,15 @@ def create_app(models, *, workers: int | None = None, max_body_bytes: int = MAX_
         res = m.planner.route(start, goal, method=method, taut=taut, divergence=divergence)
         return route_feature(res, start, goal, divergence or m.planner.divergence.name)
 
-    def many_routes(m: Served, pairs, method, taut, divergence) -> dict:
+    def many_routes(m: Served, pairs, method, taut, divergence, first: int = 0) -> list:
+        """The routes' features; ``first`` numbers the pairs in messages (a chunk's)."""
         feats = []
-        for i, p in enumerate(pairs):
+        for i, p in enumerate(pairs, first):
             try:
                 feats.append(one_route(m, p.start, p.goal, method, taut, divergence))
             except DivrouteError as exc:
                 raise type(exc)(f"pairs[{i}]: {exc}") from None
-        return {"type": "FeatureCollection", "features": feats}
+        return feats
 
     def check_route_options(m: Served, method, divergence) -> None:
         from .methods import get_method
@@ -625,7 +630,7 @@ def create_app(models, *, workers: int | None = None, max_body_bytes: int = MAX_
 
     @app.post("/models/{name}/routes", summary=f"up to {max_pairs} routes, as a GeoJSON "
               "FeatureCollection")
-    async def routes(name: str, body: RoutesRequest):
+    async def routes(name: str, body: RoutesRequest, request: Request):
         m = model(name)
         if len(body.pairs) > max_pairs:
             raise RequestTooLargeError(f"pairs holds {len(body.pairs):,} routes, more than "
@@ -633,7 +638,16 @@ def create_app(models, *, workers: int | None = None, max_body_bytes: int = MAX_
         if not body.pairs:
             raise ParameterError("pairs must hold at least one {start, goal} pair")
         check_route_options(m, body.method, body.divergence)
-        return await run(many_routes, m, body.pairs, body.method, body.taut, body.divergence)
+        # In chunks, asking between them whether the client is still there: the work of one
+        # that hung up stops (a dropped 1,000-pair batch of a slow method held a worker for
+        # tens of seconds, and every request queued behind it).
+        feats = []
+        for lo in range(0, len(body.pairs), ROUTES_CHUNK):
+            if lo and await request.is_disconnected():
+                return Response(status_code=499)  # nginx's "client closed request": unsent
+            feats += await run(many_routes, m, body.pairs[lo:lo + ROUTES_CHUNK], body.method,
+                               body.taut, body.divergence, lo)
+        return {"type": "FeatureCollection", "features": feats}
 
     @app.get("/models/{name}/graph", summary="the routing graph: sites and edges as GeoJSON")
     async def graph(name: str):
