@@ -221,27 +221,21 @@ class JSON(JSONResponse):
 ROUTES_CHUNK = 16
 
 
-def _unparsable(body: bytes) -> str | None:
-    """Why a body that is JSON text to the eye cannot be parsed, where json's own error is
-    not a JSONDecodeError (which FastAPI names, with its place): bytes that are not UTF-8,
+def _parse_failure(cause: BaseException | None) -> str | None:
+    """What made a body that FastAPI could not parse fail, where json's error was not a
+    JSONDecodeError (those FastAPI names itself, with their place) and FastAPI answered only
+    "There was an error parsing the body" (raised from ``cause``): bytes that are not UTF-8,
     nesting too deep for the parser, an integer of more digits than Python converts; else
-    None (empty bodies and JSONDecodeErrors are left to FastAPI)."""
-    if not body.strip():
-        return None
-    try:
-        json.loads(body)
-    except json.JSONDecodeError:
-        return None
-    except UnicodeDecodeError as exc:
-        return (f"the request body is not UTF-8 text (byte {body[exc.start]:#04x} at "
-                f"position {exc.start})")
-    except RecursionError:
+    None."""
+    if isinstance(cause, UnicodeDecodeError):
+        return (f"the request body is not UTF-8 text (byte {cause.object[cause.start]:#04x} "
+                f"at position {cause.start})")
+    if isinstance(cause, RecursionError):
         return "malformed JSON body: nested too deeply"
-    except ValueError as exc:  # "Exceeds the limit (4300 digits) for integer string ..."
-        if "digits" in str(exc):
-            return ("malformed JSON body: an integer of more than "
-                    f"{sys.get_int_max_str_digits():,} digits")
-        return f"malformed JSON body: {exc}"
+    if isinstance(cause, ValueError) and "digits" in str(cause):
+        # "Exceeds the limit (4300 digits) for integer string conversion ..."
+        return ("malformed JSON body: an integer of more than "
+                f"{sys.get_int_max_str_digits():,} digits")
     return None
 
 
@@ -304,14 +298,6 @@ class BodyLimit:
             await send({"type": "http.response.body", "body": payload})
             return
         whole = b"".join(chunks)
-        why = _unparsable(whole)
-        if why is not None:  # (FastAPI's own answer: "There was an error parsing the body")
-            status, payload = error_body(RequestFormatError(why))
-            await send({"type": "http.response.start", "status": status,
-                        "headers": [(b"content-type", b"application/json"),
-                                    (b"content-length", str(len(payload)).encode())]})
-            await send({"type": "http.response.body", "body": payload})
-            return
         delivered = False
 
         async def replay():
@@ -534,6 +520,8 @@ def create_app(models, *, workers: int | None = None, max_body_bytes: int = MAX_
     async def on_error(request: Request, exc: Exception):
         if isinstance(exc, RequestValidationError):
             exc = validation_error(exc.errors())
+        elif isinstance(exc, HTTPException) and _parse_failure(exc.__cause__) is not None:
+            exc = RequestFormatError(_parse_failure(exc.__cause__))
         # (A 500 is raised again after this answer, so the server's log shows its traceback.)
         status, payload = error_body(exc)
         # After a 500 uvicorn closes the connection (the exception reaches it): say so, or a
