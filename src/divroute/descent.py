@@ -124,7 +124,7 @@ from .errors import NoPathError
 from .mesh import barycentric_point as _bary
 from .path import PathResult, _length, polyline_length
 from .query import Query, Workspace
-from .taut import _kernel_arrays, _pull
+from .taut import _kernel_arrays, _pull_route
 from .walk import _walk as _segment_walk
 from .walk import segment_inside
 
@@ -502,11 +502,9 @@ class MeshDescent:
         if not reached:
             raise NoPathError(f"no path on the mesh from {tuple(q.start)} to "
                               f"{tuple(q.goal)}: they are not connected")
-        if pulled is None:
-            return PathResult(P, length, len(verts) - 1, int(c[0]), int(c[1]), 0.0, True,
-                              self.engine_name, verts)
-        return PathResult(pulled[0], pulled[1], len(verts) - 1, int(c[0]), int(c[1]), 0.0,
-                          True, self.engine_name, verts, raw_points=P, raw_length=length)
+        points, plen = pulled or (P, length)  # unpulled: raw_points is points
+        return PathResult(points, plen, len(verts) - 1, int(c[0]), int(c[1]), 0.0, True,
+                          self.engine_name, verts, raw_points=P, raw_length=length)
 
     def route_mesh_reference(self, q: Query, ws: Workspace) -> PathResult:
         """Plain twin of :meth:`route_mesh`: the walk by :meth:`walk` (compiled, or plain for
@@ -1782,16 +1780,16 @@ _NO_GRADIENTS = np.zeros((0, 3, 2))
 def _walk_route_taut(mesh, walk_field, zx, zy, start_tri, goal, goal_tri, tol, dist, stamp,
                      seen, parent, qid, epoch, K):
     """:func:`_walk_route`, then its path pulled taut through the navmesh in the same call
-    (:func:`divroute.taut._pull`, K its arrays): _walk_route's results, then whether the pull
-    went through, the taut points and their length (the caller pulls where it did not)."""
+    (:func:`divroute.taut._pull_route`, K its arrays): _walk_route's results, then whether
+    the pull went through, the taut points and their length (the caller pulls where it did
+    not)."""
     P, verts, counters, reached, length, epoch = _walk_route(
         mesh, walk_field, zx, zy, start_tri, goal, goal_tri, tol, dist, stamp, seen, parent,
         qid, epoch)
-    if not reached or len(P) < 2:
+    if not reached:
         return P, verts, counters, reached, length, epoch, False, P, length
-    t0, bad, _, T, taut_length, _, _, _, _ = _pull(K, P, -1, True)
-    return (P, verts, counters, reached, length, epoch, t0 >= 0 and bad == -1, T,
-            taut_length)
+    ok, T, taut_length = _pull_route(K, P)
+    return P, verts, counters, reached, length, epoch, ok, T, taut_length
 
 
 @njit

@@ -39,7 +39,7 @@ from .locate import _find_one
 from .mesh import _clipped_weights
 from .path import _length
 from .routing import _next_hop
-from .taut import _kernel_arrays, _pull
+from .taut import _kernel_arrays, _pull_route
 
 
 @dataclass(frozen=True, eq=False)
@@ -320,18 +320,17 @@ def _buffers(graph, mesh, ws):
 @njit
 def _route_ends_taut(loc, G, ends, st, sw, gt, gw, out, sites, K):
     """:func:`_route_ends`, then the route pulled taut through the navmesh in the same call
-    (:func:`divroute.taut._pull`, K its arrays: the route's check that it stays inside,
+    (:func:`divroute.taut._pull_route`, K its arrays: the route's check that it stays inside,
     :meth:`divroute.planner.Planner.route`): _route_ends's results, then whether the pull
     went through (the route starts in a navmesh triangle and no segment leaves the domain),
     the taut points and their length.  Where it did not, the caller pulls the raw route
     itself (:func:`divroute.taut.taut`: from the boundary, or naming the segment)."""
     status, P, hops, length, evaluated, a, b = _route_ends(loc, G, ends, st, sw, gt, gw, out,
                                                            sites)
-    if status != 0 or len(P) < 2:
+    if status != 0:
         return status, P, hops, length, evaluated, a, b, False, P, length
-    t0, bad, _, T, taut_length, _, _, _, _ = _pull(K, P, -1, True)
-    return (status, P, hops, length, evaluated, a, b, t0 >= 0 and bad == -1, T,
-            taut_length)
+    ok, T, taut_length = _pull_route(K, P)
+    return status, P, hops, length, evaluated, a, b, ok, T, taut_length
 
 
 def route_through_catchment(graph, mesh, catch: Catchment, q, ws=None, nav=None):

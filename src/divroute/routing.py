@@ -737,12 +737,10 @@ def route_points(graph: SiteGraph, mesh, q, ws=None, nav=None) -> PathResult:
         pts, sites, s0, s1 = _route_by_sight(graph, mesh, q)
         length = polyline_length(pts)
         evaluated = int(graph.degree[sites[:-1]].sum()) + 1 if len(sites) > 1 else 1
-    info = {"entry_site": s0, "exit_site": s1}
-    if pulled is None:
-        return PathResult(pts, length, len(sites) - 1, evaluated, 0, 0.0, True, "graph",
-                          sites, info=info)
-    return PathResult(pulled[0], pulled[1], len(sites) - 1, evaluated, 0, 0.0, True, "graph",
-                      sites, info=info, raw_points=pts, raw_length=length)
+    points, plen = pulled or (pts, length)  # unpulled: raw_points is points
+    return PathResult(points, plen, len(sites) - 1, evaluated, 0, 0.0, True, "graph", sites,
+                      info={"entry_site": s0, "exit_site": s1}, raw_points=pts,
+                      raw_length=length)
 
 
 def _route_by_sight(graph: SiteGraph, mesh, q):

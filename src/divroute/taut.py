@@ -342,6 +342,18 @@ def _pull(K, P, t0, taut):
         slacked
 
 
+@njit
+def _pull_route(K, P):
+    """A compiled route's path pulled taut (:func:`_pull` from the navmesh's own location of
+    its start): (whether the pull went through, the taut points, their length).  Where it
+    did not (a start in no navmesh triangle, a segment leaving the domain, a single point),
+    the caller pulls P with :func:`taut`, which tries the boundary or names the segment."""
+    if len(P) < 2:
+        return False, P, 0.0
+    t0, bad, _, T, length, _, _, _, _ = _pull(K, P, -1, True)
+    return t0 >= 0 and bad == -1, T, length
+
+
 # --------------------------------------------------------------------------- public API
 
 def _polyline(points: ArrayLike, *, check: bool = True) -> NDArray[np.float64]:
