@@ -289,7 +289,7 @@ SURE_MARGIN = 1e-12
 
 
 @njit
-def _surely_inside(G, x0, y0, inv_h, nx, ny, ptr, tri, P, margin):
+def _surely_inside(G, x0, y0, inv_h, nx, ny, ptr, tri, margin, P):
     """Whether every point of P (N, 2) lies in some triangle with all three signed distances
     to its edge lines ``G`` (:func:`edge_lines`) above ``margin`` (then strictly inside it,
     rounding and all); False as soon as one does not, or is not finite.  A conservative

@@ -765,13 +765,15 @@ def _cyclic_diff(a, b, period):
 #: points that a partition mark and a corner put nanometres apart rounded to one vertex, and
 #: the Laplacian divided by a zero area.
 MIN_GAP_ROUNDINGS = 64
+#: float64's rounding unit (2.2e-16), as the kernels take it.
+_EPS = float(np.finfo(np.float64).eps)
 
 
 @njit
 def _dedupe_gap(total, magnitude):
     """The arclength within which consecutive boundary points are merged: 1e-9 of the
     loop's length, and at least MIN_GAP_ROUNDINGS roundings of the coordinates' magnitude."""
-    return max(1e-9 * total, MIN_GAP_ROUNDINGS * 2.220446049250313e-16 * magnitude)
+    return max(1e-9 * total, MIN_GAP_ROUNDINGS * _EPS * magnitude)
 
 
 def _dedupe_sorted(s, total, eps):
@@ -1098,7 +1100,7 @@ def _unresolved(P, d, roundings):
             big = max(big, abs(P[t, i, 0]), abs(P[t, i, 1]))
             longest = max(longest, math.hypot(P[t, j, 0] - P[t, i, 0],
                                               P[t, j, 1] - P[t, i, 1]))
-        rounding = 2.220446049250313e-16 * big
+        rounding = _EPS * big
         if not abs(d[t]) > roundings * rounding * longest:
             return t, longest, rounding
     return -1, 0.0, 0.0

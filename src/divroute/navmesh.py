@@ -111,7 +111,7 @@ class NavMesh(Mesh):
         the triangles: the domain, for a navmesh of its own rings.  False says only that
         an exact test must decide (a point near an edge, or outside)."""
         P = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-        return bool(_surely_inside(*self.inside_args[:-1], P, self.inside_args[-1]))
+        return bool(_surely_inside(*self.inside_args, P))
 
     @property
     def departure(self) -> float:

@@ -632,7 +632,7 @@ class Planner:
         # domain's rings, by far more than rounding: inside (compiled, 1 us); else the exact
         # polygon test decides (the ufunc itself: the polygon is prepared, which
         # shapely.contains_xy ensures), the message from check_inside.
-        if not _surely_inside(*nav.inside_args[:-1], ends, nav.inside_args[-1]):
+        if not _surely_inside(*nav.inside_args, ends):
             inside = shapely.lib.contains_xy(polygon, ends[:, 0], ends[:, 1])
             if not (inside[0] and inside[1]):
                 self.check_inside(ends, what=("start", "goal"))
