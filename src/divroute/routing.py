@@ -281,10 +281,9 @@ class RoutingTable:
         NoPathError
             If no path joins p to that site (a site outside the domain: a corrupt table)."""
         p = np.asarray(p, dtype=np.float64)
-        site = self.visible_site(p)
-        if site < 0 and self.m > self.CANDIDATES:
-            site = entry_site(self.points, p, lambda P, Q: self.segments_inside(p, Q),
-                              candidates=self.m)
+        # Nearest first over all the sites: its first CANDIDATES are visible_site's.
+        site = entry_site(self.points, p, lambda P, Q: self.segments_inside(p, Q),
+                          candidates=self.m, batch=self.CANDIDATES)
         if site >= 0:
             return site, np.stack([p, self.points[site]])
         site = int(np.argmin(np.linalg.norm(self.points - p, axis=1)))
@@ -676,18 +675,20 @@ def mesh_geodesics(mesh, vert, pairs) -> list[NDArray[np.int64]]:
     return out
 
 
-def entry_site(points, p, segments_inside, *, candidates: int = CANDIDATES) -> int:
+def entry_site(points, p, segments_inside, *, candidates: int = CANDIDATES,
+               batch: int = CANDIDATES) -> int:
     """The nearest of the ``candidates`` sites (``points``, (m, 2)) nearest point p that p
     sees, or -1: ``segments_inside(P, Q)`` tells which straight segments P[i] Q[i] stay
     inside the domain.  Graph routes (visibility on the mesh) and routing tables (on the
     domain's polygon) both enter and leave this way."""
     p = np.asarray(p, float)
     order = np.argsort(np.linalg.norm(points - p, axis=1), kind="stable")[:candidates]
-    # Nearest first, in growing batches: the nearest site is usually visible, and one walk
-    # costs less than all the candidates' at once (0.37 against 0.83 ms a graph route on the
-    # office at k = 200k, point location included); the answer is the same.
+    # Nearest first, in growing batches (1, 4, ``batch``, the rest): the nearest site is
+    # usually visible, and one walk costs less than all the candidates' at once (0.37
+    # against 0.83 ms a graph route on the office at k = 200k, point location included);
+    # the answer is the same.
     lo = 0
-    for hi in (1, 4, len(order)):
+    for hi in (1, 4, batch, len(order)):
         hi = min(hi, len(order))
         if hi > lo:
             ok = segments_inside(np.repeat(p[None], hi - lo, 0), points[order[lo:hi]])
