@@ -588,11 +588,11 @@ def _contact_error(L: _Loops, rings: list[Any], pairs: set[tuple[int, int]]) -> 
     p, q = shapely.Polygon(loops[ra]), shapely.Polygon(loops[rb])
     oa, ob = int(L.origin[ra]), int(L.origin[rb])
     # A shared edge: of a hole and the outer ring (a notch, unless the hole is all of it),
-    # or of two holes side by side (not one in the other).
+    # or of two holes side by side (not one in the other); neither overlaps.
     side = (shapely.covers(p, q) and not shapely.equals(p, q)) if oa == 0 \
         else shapely.touches(p, q)
     shared = (_shared_stretch(loops[ra], loops[rb], float(L.tol[0]))
-              if oa != ob and side and not shapely.overlaps(p, q) else None)
+              if oa != ob and side else None)
     if shared is not None:
         who = (f"hole {ob - 1} shares an edge with the outer ring" if oa == 0
                else f"holes {oa - 1} and {ob - 1} share an edge")
