@@ -285,7 +285,7 @@ def domain_files(tmp_path):
     ("wkt", InvalidDomainError, r"w\.wkt: cannot parse WKT"),
     ("binary", InvalidDomainError, "domain file is not UTF-8 text"),
     ("txt", ModelFileError, r"unsupported suffix '\.txt' \(use \.geojson, \.json, \.wkt\)"),
-    ("dir", ModelFileError, "domain file not found"),
+    ("dir", ModelFileError, r"dir\.geojson is a folder, not a map file"),
     ("missing", ModelFileError, r"missing\.geojson: domain file not found"),
 ])
 def test_bad_domain_file(domain_files, key, exc, match):
@@ -392,12 +392,12 @@ BAD_POINTS = [
     ("three numbers in a list", [1.0, 1.0, 1.0], ParameterError, r"got shape \(3,\)"),
     ("inf", (1.0, np.inf), OutsideDomainError, r"\(1\.0, inf\) is not a finite point"),
     ("three numbers", (1.0, 1.0, 1.0), ParameterError, r"got shape \(3,\)"),
-    ("a scalar", 1.0, ParameterError, r"got shape \(\)"),
+    ("a scalar", 1.0, ParameterError, r"got 1\.0"),
     ("a (1, 2) array", np.array([[1.0, 1.0]]), ParameterError, r"got shape \(1, 2\)"),
     ("empty", (), ParameterError, r"got shape \(0,\)"),
     ("a string", "ab", ParameterError, "got 'ab'"),
     ("strings", ("a", "b"), ParameterError, r"got \('a', 'b'\)"),
-    ("None", None, ParameterError, r"got shape \(\)"),
+    ("None", None, ParameterError, r"got None"),
 ]
 
 
@@ -423,7 +423,7 @@ def test_distance_field_bad_target(planner, point, exc, match):
 
 @pytest.mark.parametrize(("target", "match"), [
     (-1, "vertex index -1 is out of range 0.."), (10**9, "vertex index 1000000000 is out of"),
-    (True, r"got shape \(\)"), (3.0, r"got shape \(\)")])
+    (True, r"got True"), (3.0, r"got 3\.0")])
 def test_distance_field_bad_vertex_index(planner, target, match):
     with pytest.raises(ParameterError, match=match):
         planner.distance_field(target)
@@ -446,9 +446,12 @@ def test_distance_bad_points(planner, points, exc, match):
     ((5.0, 5.0), OutsideDomainError, r"point \(5, 5\) is outside the domain"),
     ([A, (20.0, 20.0)], OutsideDomainError, r"point \(20, 20\) is outside"),
     ((np.nan, 1.0), OutsideDomainError, r"\(nan, 1\.0\) is not finite"),
-    ((1.0, 1.0, 1.0), ParameterError, r"points must have shape \(N, 2\), got \(3,\)"),
-    (np.zeros((3, 3)), ParameterError, r"got \(3, 3\)"),
-    (None, ParameterError, r"points must have shape \(N, 2\), got \(\)"),
+    ((1.0, 1.0, 1.0), ParameterError,
+     r"points must be an \(N, 2\) array of \(x, y\) points or one \(x, y\) point, got shape "
+     r"\(3,\)"),
+    (np.zeros((3, 3)), ParameterError, r"got shape \(3, 3\)"),
+    (None, ParameterError, r"points must be an \(N, 2\) array of numbers, got None"),
+    ([(1.0, 2.0), (True, 3.0)], ParameterError, r"array of numbers"),  # True is no number
     ("ab", ParameterError, r"points must be an \(N, 2\) array of numbers"),
     ([(1, 2), (3,)], ParameterError, r"points must be an \(N, 2\) array of numbers"),
 ])
@@ -589,12 +592,13 @@ BAD_PARAMETERS = [
     ({"sites": 5000}, "sites: 5,000 sites exceed the mesh.s .* vertices"),
     ({"sites": True}, r"sites must be a number of sites \(int >= 2\) or .* got True"),
     ({"sites": 10.0}, "sites must be a number of sites .* got 10.0"),
-    ({"sites": "a"}, r"sites must be an \(m, 2\) array of numbers"),
+    ({"sites": "a"}, r"sites must be a number of sites \(int >= 2\) or an \(m, 2\) array"),
     ({"sites": 10, "site_method": "grid"}, "site method must be one of fps, random, got 'grid'"),
     ({"sites": [(0.5, 0.5)]}, "a routing graph needs at least 2 sites, got 1"),
     ({"sites": [(0.5, 0.5), (0.5, 0.5), (0.2, 0.2)]}, r"sites 0 and 1 are the same point \(0.5"),
     ({"sites": [(0.5, np.nan), (1, 1)]}, "sites must be finite numbers"),
-    ({"sites": np.zeros((3, 3))}, r"sites must have shape \(m, 2\), got \(3, 3\)"),
+    ({"sites": np.zeros((3, 3))}, r"sites must be an \(N, 2\) array of \(x, y\) points, got "
+                                  r"shape \(3, 3\)"),
 ]
 
 
@@ -727,12 +731,19 @@ def test_save_and_export_into_a_missing_directory(planner, tmp_path):
 @pytest.mark.parametrize(("end", "match"), [
     (-1, "site index -1 is out of range 0..29"), (30, "site index 30 is out of range"),
     (True, "a route end is a site index or an \\(x, y\\) point, got True"),
-    ((np.nan, 1.0), r"got \(nan, 1.0\)"), ((1, 2, 3), r"got \(1, 2, 3\)"), ("ab", "got 'ab'"),
+    ((1, 2, 3), r"start must be an \(x, y\) point, got shape \(3,\)"), ("ab", "got 'ab'"),
+    (("1", "2"), r"start must be an \(x, y\) point, got \('1', '2'\)"),  # as Planner.route
 ])
 def test_table_route_bad_end(files, end, match):
     table = divroute.load_table(files["table"])
     with pytest.raises(ParameterError, match=match):
         table.route(end, 3)
+
+
+def test_table_route_nan_end_is_outside_as_in_planner_route(files):
+    table = divroute.load_table(files["table"])
+    with pytest.raises(OutsideDomainError, match=r"start \(nan, 1\.0\) is not a finite point"):
+        table.route((np.nan, 1.0), 3)
 
 
 # -- map files -------------------------------------------------------------------------------

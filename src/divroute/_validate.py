@@ -55,10 +55,15 @@ def check_real(value, name: str, *, what: str = "a number", allow_none: bool = F
     """``value`` as a float, or None when ``allow_none``."""
     if value is None and allow_none:
         return None
-    if not is_real(value) or (finite and not np.isfinite(value)):
-        expected = ("None or " if allow_none else "") + what
-        raise ParameterError(f"{name} must be {expected}, got {value!r}")
-    return float(value)
+    expected = ("None or " if allow_none else "") + what
+    try:
+        number = float(value) if is_real(value) else None
+    except OverflowError:  # an int beyond float64
+        raise ParameterError(f"{name} must be {expected}, got an integer beyond float64 "
+                             f"({_shown(value)})") from None
+    if number is None or (finite and not math.isfinite(number)):
+        raise ParameterError(f"{name} must be {expected}, got {_shown(value)}")
+    return number
 
 
 def check_bool(value, name: str) -> bool:
@@ -116,6 +121,72 @@ def as_ends(start, goal) -> np.ndarray:
     return ends
 
 
+def as_points(points, what: str = "points", *, single_ok: bool = True
+              ) -> tuple[np.ndarray, bool]:
+    """Points as an (N, 2) float64 array, and whether one (x, y) pair was given (read as
+    (1, 2); refused unless ``single_ok``).  Numbers only, as :func:`as_point` takes them:
+    Python ints of any size, floats and numpy numbers, not text, bools or complex; a masked
+    array only without masked entries.  Never reshaped: (x, y, yaw) poses, or an (N, 2) array
+    transposed, are refused with their shape rather than read as other points.  Non-finite
+    coordinates are left to the caller (a point there is outside the domain)."""
+    if type(points) is np.ndarray and points.dtype == np.float64:
+        raw = points  # the common case: no copy, no per-item checks
+    elif isinstance(points, np.ndarray):
+        if isinstance(points, np.ma.MaskedArray) and np.ma.is_masked(points):
+            raise ParameterError(f"{what} has masked entries: give only the points to use")
+        raw = np.asarray(points)
+        if raw.dtype.kind not in "iufO":
+            kind = _KINDS.get(raw.dtype.kind, raw.dtype.name)
+            raise ParameterError(f"{what} must be an (N, 2) array of numbers, got "
+                                 f"{_shown(points)} ({kind} values)")
+        if raw.dtype.kind == "O":
+            _numbers_only(raw, points, what)
+    else:  # lists and tuples, item by item (True is a mistake, not the number 1)
+        try:
+            raw = np.array(points, dtype=object)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{what} must be an (N, 2) array of numbers, got "
+                                 f"{_shown(points)} ({type(exc).__name__})") from None
+        _numbers_only(raw, points, what)
+    single = raw.shape == (2,)
+    if single and not single_ok:
+        raise ParameterError(f"{what} must be an (N, 2) array of points, got one point")
+    if not single and (raw.ndim != 2 or raw.shape[1] != 2):
+        raise ParameterError(f"{what} must be an (N, 2) array of (x, y) points"
+                             f"{' or one (x, y) point' if single_ok else ''}, got shape "
+                             f"{raw.shape}")
+    try:
+        P = np.asarray(raw.reshape(-1, 2), dtype=np.float64)
+    except OverflowError:  # an int beyond float64: far outside any domain
+        raise OutsideDomainError(f"{what}: a point is outside the domain (a coordinate beyond "
+                                 "float64)") from None
+    return P, single
+
+
+def _numbers_only(raw: np.ndarray, points, what: str) -> None:
+    """Refuse an object array unless it holds numbers only (rows of unequal length hold
+    lists; a scalar is no array of points)."""
+    bad = None if raw.ndim else raw.item()
+    if raw.ndim:
+        bad = next((v for v in raw.ravel().tolist() if not is_real(v)), None)
+        if bad is None:
+            return
+    why = ("rows of unequal length" if isinstance(bad, (list, tuple, np.ndarray)) else
+           f"{_shown(bad)} is not a number")
+    raise ParameterError(f"{what} must be an (N, 2) array of numbers, got {_shown(points)} "
+                         f"({why})")
+
+
+#: How messages name the kinds of numpy arrays that hold no numbers.
+_KINDS = {"U": "text", "S": "bytes", "b": "bool", "c": "complex", "M": "datetime",
+          "m": "timedelta", "V": "raw"}
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def as_point(p, what: str) -> np.ndarray:
     """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'.
 
@@ -138,7 +209,8 @@ def as_point(p, what: str) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
     if raw.shape != (2,) and raw.dtype.kind not in "USV":  # text is named below
-        raise ParameterError(f"{what} must be an (x, y) point, got shape {raw.shape}")
+        got = _shown(p) if raw.ndim == 0 else f"shape {raw.shape}"
+        raise ParameterError(f"{what} must be an (x, y) point, got {got}")
     # (True, 0.5) converts to a float array: bools are looked for among the items too.
     items = list(p) if tp in _PAIRS else raw.tolist()
     if raw.ndim == 0 or raw.dtype.kind not in "iufO" or not all(is_real(v) for v in items):
@@ -146,9 +218,8 @@ def as_point(p, what: str) -> np.ndarray:
     try:
         P = np.array([float(v) for v in items])
     except OverflowError:  # an int beyond float64: far outside any domain
-        shown = repr(p) if len(repr(p)) <= 60 else repr(p)[:57] + "..."
-        raise OutsideDomainError(f"{what} {shown} is outside the domain (a coordinate beyond "
-                                 "float64)") from None
+        raise OutsideDomainError(f"{what} {_shown(p)} is outside the domain (a coordinate "
+                                 "beyond float64)") from None
     if not (math.isfinite(P[0]) and math.isfinite(P[1])):
         raise OutsideDomainError(f"{what} ({P[0]}, {P[1]}) is not a finite point")
     return P

@@ -1381,6 +1381,8 @@ class Domain:
             raise ModelFileError(
                 f"{p}: unsupported suffix {p.suffix!r} (use .geojson, .json, .wkt)"
             )
+        if p.is_dir():
+            raise ModelFileError(f"{p} is a folder, not a map file (use .geojson, .json, .wkt)")
         if not p.is_file():
             raise ModelFileError(f"{p}: domain file not found (or not a regular file)")
         try:

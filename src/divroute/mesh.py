@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._jit import HAVE_NUMBA, njit
-from ._validate import point_text
+from ._validate import as_points, point_text
 from .errors import InvalidDomainError, OutsideDomainError, ParameterError
 from .locate import _SORTED_BATCH, Locator, _find_one
 from .topology import Topology
@@ -590,14 +590,9 @@ def barycentric_point(T: ArrayLike, z: ArrayLike) -> NDArray[np.float64]:
 
 
 def _as_points(points: ArrayLike) -> NDArray[np.float64]:
-    try:
-        P = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"points must be numbers, got {type(points).__name__}") from exc
-    if P.ndim == 1 and P.shape == (2,):
-        P = P[None, :]
-    if P.ndim != 2 or P.shape[1] != 2:
-        raise ParameterError(f"points must have shape (N, 2), got {P.shape}")
+    """(N, 2) finite float64 points (:func:`divroute._validate.as_points`), one (x, y) pair
+    as (1, 2)."""
+    P, _ = as_points(points)
     if not np.all(np.isfinite(P)):
         i = int(np.flatnonzero(~np.all(np.isfinite(P), axis=1))[0])
         raise OutsideDomainError(f"point {i} ({P[i, 0]}, {P[i, 1]}) is not finite")

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import njit
+from .errors import ParameterError
 
 
 @njit
@@ -110,8 +111,20 @@ CSV_STATS = ("method", "length", "raw_length", "reached", "hops", "evaluated", "
 def paths_to_geojson(paths: Sequence[PathResult], *, properties: Sequence[dict] | None = None
                      ) -> dict:
     """A GeoJSON FeatureCollection: one LineString Feature per path, its stats (plus
-    ``properties[i]``, such as the start and goal) as the Feature's properties."""
-    extra = list(properties) if properties is not None else [{}] * len(paths)
+    ``properties[i]``, such as the start and goal) as the Feature's properties.  ``paths``
+    is any iterable of PathResult (one PathResult alone counts as one path)."""
+    paths = _as_results(paths)
+    if properties is None:
+        extra = [{}] * len(paths)
+    else:
+        extra = list(properties) if not isinstance(properties, dict) else [properties]
+        if len(extra) != len(paths):
+            raise ParameterError(f"properties must hold one dict per path: {len(extra)} for "
+                                 f"{len(paths)} paths")
+        bad = next((i for i, d in enumerate(extra) if not isinstance(d, dict)), None)
+        if bad is not None:
+            raise ParameterError(f"properties[{bad}] must be a dict, got "
+                                 f"{type(extra[bad]).__name__}")
     feats = []
     for i, (p, more) in enumerate(zip(paths, extra, strict=True)):
         f = p.to_geojson()
@@ -122,7 +135,9 @@ def paths_to_geojson(paths: Sequence[PathResult], *, properties: Sequence[dict] 
 
 def paths_to_csv(paths: Sequence[PathResult]) -> str:
     """Paths as CSV in long form: a header, then one row per path vertex with the columns
-    ``path, vertex, x, y`` and the path's stats (:data:`CSV_STATS`) repeated on each row."""
+    ``path, vertex, x, y`` and the path's stats (:data:`CSV_STATS`) repeated on each row.
+    ``paths`` is any iterable of PathResult (one PathResult alone counts as one path)."""
+    paths = _as_results(paths)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["path", "vertex", "x", "y", *CSV_STATS])
@@ -132,3 +147,18 @@ def paths_to_csv(paths: Sequence[PathResult]) -> str:
         for j, (x, y) in enumerate(np.asarray(p.points, dtype=np.float64)):
             w.writerow([i, j, repr(float(x)), repr(float(y)), *row])
     return buf.getvalue()
+
+
+def _as_results(paths) -> list:
+    """``paths`` as a list of PathResult: a PathResult alone is one path; anything else that
+    is not a PathResult is named."""
+    if isinstance(paths, PathResult):
+        return [paths]
+    try:
+        out = list(paths)
+    except TypeError:
+        raise ParameterError(f"paths must be PathResults, got {type(paths).__name__}") from None
+    bad = next((i for i, p in enumerate(out) if not isinstance(p, PathResult)), None)
+    if bad is not None:
+        raise ParameterError(f"paths[{bad}] must be a PathResult, got {type(out[bad]).__name__}")
+    return out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +14,11 @@ from numpy.typing import ArrayLike, NDArray
 from ._validate import (
     as_ends,
     as_point,
+    as_points,
     check_bool,
     check_choice,
     check_int,
+    check_real,
     check_seed,
     is_integer,
     point_text,
@@ -97,7 +100,7 @@ def build(
     min_angle: float = 25.0,
     backend: str = "auto",
     sites=None,
-    site_method: str = "fps",
+    site_method: str | None = None,
     map_options: dict | None = None,
     progress=False,
 ) -> Planner:
@@ -137,8 +140,8 @@ def build(
         Sparse Cholesky backend, ``"auto"`` for the fastest available.
     sites : int or (m, 2) array, optional
         Also build the greedy routing graph (:meth:`Planner.build_graph`) on this many sites
-        (chosen by ``site_method``: ``"fps"`` even coverage, ``"random"`` seeded), or on
-        these points.
+        (chosen by ``site_method``: ``"fps"`` even coverage, the default, or ``"random"``,
+        seeded), or on these points (no ``site_method`` then).
     map_options : dict, optional
         Options of :func:`divroute.maps.read_domain` (``inflate``, ``simplify``,
         ``min_hole_area``, ``unknown``, ``water``, ``component``) when ``domain`` is a map
@@ -160,6 +163,14 @@ def build(
     True
     """
     prog = as_progress(progress)
+    if map_options is not None and not isinstance(map_options, Mapping):
+        raise ParameterError(f"map_options must be a dict of read_domain's options, got "
+                             f"{type(map_options).__name__}")
+    # The numbers are checked before the domain is read (a long job for a large map).
+    if width is not None:
+        check_real(width, "basis width", what="a positive number", finite=True)
+    if max_segment_length is not None:
+        check_real(max_segment_length, "max_segment_length", what="> 0", finite=True)
     dom = resolve_domain(domain, **(map_options or {}))
     # Moving AI maps count rows downwards; a model built from one remembers it for plots.
     y_down = isinstance(domain, (str, Path)) and Path(str(domain)).suffix.lower() == ".map"
@@ -183,9 +194,10 @@ def build(
                              f"partition={partition!r}")
     from .sitegraph import SITE_METHODS
 
-    check_choice(site_method, "site method", SITE_METHODS)
+    if site_method is not None:
+        check_choice(site_method, "site method", SITE_METHODS)
     if sites is not None:
-        _check_sites_early(sites, dom)
+        _check_sites_early(sites, dom, site_method)
     if partition == "auto":
         partition = default_partition(dom, coords)
     auto = vertices is None
@@ -282,18 +294,27 @@ def build(
     planner._engines.get("solver", lambda: solver)
     if sites is not None:
         with prog.step("routing graph"):
-            planner.build_graph(sites, method=site_method, seed=seed)
+            planner.build_graph(sites, method=site_method)
     return planner
 
 
-def _check_sites_early(sites, dom) -> None:
+def _check_sites_early(sites, dom, method=None) -> None:
     """Refuse a bad ``sites`` argument of :func:`build` before the build, not after it."""
     from .sitegraph import check_site_count, check_sites
 
     if isinstance(sites, (int, np.integer)) and not isinstance(sites, bool):
         check_site_count(sites)
     else:
+        _no_site_choice(method, None)
         check_sites(sites, dom)
+
+
+def _no_site_choice(method, seed) -> None:
+    """Refuse a site method or seed given with the sites themselves: they choose sites."""
+    given = [name for name, value in (("method", method), ("seed", seed)) if value is not None]
+    if given:
+        raise ParameterError(f"{' and '.join(given)} choose sites by number; given the sites "
+                             "themselves, leave them out")
 
 
 def _get_method(name):
@@ -438,22 +459,24 @@ class Planner:
         A single point ``(x, y)`` gives an (n,) vector.  Points outside the mesh raise
         :class:`OutsideDomainError`.
         """
-        try:
-            P = np.asarray(points, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ParameterError(f"points must be an (N, 2) array of numbers ({exc})") from None
-        single = P.ndim == 1
+        P, single = as_points(points)
         tri, W = self.mesh.locate(P)
         out = np.einsum("ij,ijk->ik", W, self.coordinates[self.mesh.triangles[tri]])
         np.maximum(out, 0.0, out=out)
         return out[0] if single else out
 
     def target_coordinates(self, target) -> NDArray[np.float64]:
-        """Coordinates of a target given as a vertex index or an (x, y) point."""
+        """Coordinates of a target given as an interior vertex's index or an (x, y) point
+        inside (a boundary vertex is refused as a point on the boundary is: its coordinates
+        are those of its segment alone, and its field vanishes along that whole segment)."""
         if is_integer(target):
             i = int(target)
             if not 0 <= i < self.n_vertices:
                 raise ParameterError(f"vertex index {i} is out of range 0..{self.n_vertices - 1}")
+            if self.mesh.is_boundary[i]:
+                x, y = self.mesh.vertices[i]
+                raise OutsideDomainError(f"vertex {i} {point_text(x, y)} is a boundary vertex: "
+                                         "a target is an interior vertex or a point inside")
             return self.coordinates[i]
         try:
             P = np.asarray(target, dtype=np.float64)
@@ -462,9 +485,8 @@ class Planner:
                 f"a target is a vertex index or an (x, y) point, got {target!r:.60}"
             ) from None
         if P.shape != (2,):
-            raise ParameterError(
-                f"a target is a vertex index or an (x, y) point, got shape {P.shape}"
-            )
+            got = f"{target!r:.60}" if P.ndim == 0 else f"shape {P.shape}"
+            raise ParameterError(f"a target is a vertex index or an (x, y) point, got {got}")
         self.check_inside(P)
         y = self.coordinates_at(P)
         return np.maximum(y, COORD_FLOOR)
@@ -487,10 +509,7 @@ class Planner:
         """
         import shapely
 
-        try:
-            P = np.asarray(point, dtype=np.float64).reshape(-1, 2)
-        except (TypeError, ValueError) as exc:
-            raise ParameterError(f"expected (x, y) points, got {point!r} ({exc})") from None
+        P, _ = as_points(point, what if isinstance(what, str) else "points")
         finite = np.isfinite(P).all(axis=1)
         if not finite.all():
             i = int(np.flatnonzero(~finite)[0])
@@ -532,28 +551,38 @@ class Planner:
         vertices: ``[[i], [j]]``)."""
         y = self.target_coordinates(target)
         div = self._div(divergence)
-        pts = np.asarray(points)
-        if pts.dtype.kind in "iu" and (pts.shape == (2,) or (pts.ndim == 2 and pts.shape[1] == 2)):
-            pts = pts.astype(np.float64)  # points given in integers
-        elif pts.dtype.kind in "iu" and pts.ndim == 2 and pts.shape[1] == 1:
-            pts = pts[:, 0]  # vertex indices as a column
-        if pts.dtype.kind in "iu" and pts.size and (pts.min() < 0 or pts.max() >= self.n_vertices):
-            bad = int(pts.min() if pts.min() < 0 else pts.max())
-            raise ParameterError(f"vertex index {bad} is out of range 0..{self.n_vertices - 1}")
-        Z = self.coordinates[pts] if pts.dtype.kind in "iu" else self.coordinates_at(pts)
+        try:
+            pts = np.asarray(points)
+        except (TypeError, ValueError):  # ragged: as_points names it
+            pts = None
+        index = pts is not None and pts.dtype.kind in "iu" and (
+            pts.ndim == 0 or (pts.ndim == 1 and len(pts) != 2)
+            or (pts.ndim == 2 and pts.shape[1] == 1))
+        if index:
+            pts = pts.reshape(-1) if pts.ndim == 2 else pts  # vertex indices as a column
+            if pts.size and (pts.min() < 0 or pts.max() >= self.n_vertices):
+                bad = int(pts.min() if pts.min() < 0 else pts.max())
+                raise ParameterError(f"vertex index {bad} is out of range "
+                                     f"0..{self.n_vertices - 1}")
+            Z = self.coordinates[pts]
+        else:  # points, integers too
+            Z = self.coordinates_at(points)
         return naive_distance(div, y, np.atleast_2d(Z), self.partition.segment_lengths)
 
     # -- paths -------------------------------------------------------------------------
     def segment_inside(self, p, q) -> bool:
         """Whether the straight segment pq stays inside the domain (to 1e-9 x diameter)."""
-        return bool(self.segments_inside(p, q)[0])
+        return bool(self.segments_inside(as_point(p, "p"), as_point(q, "q"))[0])
 
     def segments_inside(self, P, Q) -> NDArray[np.bool_]:
         """Vectorised :meth:`segment_inside` for segments P[i] Q[i] (a point where P[i] ==
         Q[i])."""
         import shapely
 
-        P, Q = np.asarray(P, float).reshape(-1, 2), np.asarray(Q, float).reshape(-1, 2)
+        (P, _), (Q, _) = as_points(P, "P"), as_points(Q, "Q")
+        if len(P) != len(Q):
+            raise ParameterError(f"P and Q must have one point per segment, got {len(P)} and "
+                                 f"{len(Q)}")
         lines = shapely.linestrings(np.stack([P, Q], axis=1))
         return np.asarray(shapely.covers(self._geometry("tight"), lines), dtype=bool)
 
@@ -690,6 +719,8 @@ class Planner:
 
             result.points = np.concatenate([head, P[1:-1], tail])
             result.length = polyline_length(result.points)
+            if result.raw_points is P:  # still the method's path: it starts at the point
+                result.raw_points, result.raw_length = result.points, result.length
 
     @staticmethod
     def _check_and_pull(nav, result, taut: bool) -> None:
@@ -726,6 +757,14 @@ class Planner:
 
         from .methods.walks import prepare_walk
 
+        if isinstance(methods, str):  # one method by name, not its letters
+            methods = (methods,)
+        try:
+            methods = tuple(methods)
+        except TypeError:
+            raise ParameterError(f"methods must be method names, got {methods!r:.60}") from None
+        for name in methods:
+            _get_method(name)  # an unknown name is refused, naming the methods
         t0 = time.perf_counter()
         # Strategy: the walk's transform (numpy: a logarithm of k x n values for KL), the
         # topology and the gradients (compiled) release the GIL, so a second thread makes
@@ -832,15 +871,16 @@ class Planner:
     # -- the routing graph -------------------------------------------------------------
     graph = None
 
-    def build_graph(self, sites=400, *, method: str = "fps", seed: int | None = None,
+    def build_graph(self, sites=400, *, method: str | None = None, seed: int | None = None,
                     divergence=None, initial: str = "voronoi"):
         """Build the augmented Delaunay routing graph (paper section 7) and keep it.
 
         Parameters
         ----------
         sites : int or (m, 2) array
-            A number of sites, chosen by ``method`` ("fps": farthest-point, even coverage;
-            "random": seeded), or the sites themselves (inside the domain, distinct, >= 2).
+            A number of sites, chosen by ``method`` ("fps", the default: farthest-point,
+            even coverage; "random": seeded), or the sites themselves (inside the domain,
+            distinct, >= 2; no ``method`` or ``seed`` then).
         seed : int, optional (default: the build's seed)
         divergence : optional override of the planner's divergence
         initial : {"voronoi", "delaunay"}
@@ -855,6 +895,9 @@ class Planner:
         from .routing import make_site_graph
 
         div = self._div(divergence)
+        if not (isinstance(sites, (int, np.integer)) and not isinstance(sites, bool)):
+            _no_site_choice(method, seed)
+        method = "fps" if method is None else method
         seed = self.params.get("seed", 0) if seed is None else check_seed(seed)
         self.graph = make_site_graph(self.mesh, self.domain, self.coordinates, div, sites,
                                      method=method, seed=seed,

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validate import as_points, check_choice, check_int, check_real, is_integer, is_real
+from .errors import ParameterError
 from .modelfile import atomic_write
 
 SOURCE_COLOR = "#1a9641"
@@ -62,6 +64,10 @@ def plot_mesh(mesh, ax=None, *, color="0.6", linewidth=0.2, **kwargs):
     return ax.triplot(V[:, 0], V[:, 1], F, color=color, linewidth=linewidth, **kwargs)
 
 
+#: The colour scales of :func:`plot_field`.
+SCALES = ("rank", "log", "linear")
+
+
 def plot_field(mesh, values, ax=None, *, isolines: int = 20, cmap="viridis",
                scale: str = "rank", colorbar: bool = False, **kwargs):
     """A scalar field on the mesh, colour-coded, with isolines.
@@ -72,9 +78,18 @@ def plot_field(mesh, values, ax=None, *, isolines: int = 20, cmap="viridis",
     is (a divergence spans many orders of magnitude); ``"log"`` uses ``log10`` and ``"linear"``
     the values themselves.
     """
-    ax = _axis(ax)
+    check_choice(scale, "scale", SCALES)
+    isolines = 0 if isolines is False else check_int(isolines, "isolines", minimum=0)
     V, F = mesh.vertices, mesh.triangles
-    v = np.asarray(values, dtype=np.float64)
+    try:
+        v = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(f"values must be one number per mesh vertex, got "
+                             f"{type(values).__name__}") from None
+    if v.shape != (len(V),):
+        raise ParameterError(f"values must hold one number per mesh vertex ({len(V)}), got "
+                             f"shape {v.shape}")
+    ax = _axis(ax)
     finite = np.isfinite(v)
     top = v[finite].max() if np.any(finite) else 1.0
     v = np.where(finite, v, top)
@@ -101,8 +116,8 @@ def plot_field(mesh, values, ax=None, *, isolines: int = 20, cmap="viridis",
 
 def plot_points(points, ax=None, *, color=PARTITION_COLOR, size=18, zorder=5, **kwargs):
     """Scatter points (partition points by default, in blue)."""
+    P, _ = as_points(points)
     ax = _axis(ax)
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     return ax.scatter(
         P[:, 0],
         P[:, 1],
@@ -117,8 +132,8 @@ def plot_points(points, ax=None, *, color=PARTITION_COLOR, size=18, zorder=5, **
 
 def plot_path(points, ax=None, *, color="black", linewidth=1.6, **kwargs):
     """A path as a polyline."""
+    P, _ = as_points(points)
     ax = _axis(ax)
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     (line,) = ax.plot(P[:, 0], P[:, 1], color=color, linewidth=linewidth, zorder=4, **kwargs)
     return line
 
@@ -150,8 +165,16 @@ def plot_paths(planner, target, sources, ax=None, *, method="descent", divergenc
     pulled taut (:mod:`divroute.taut`); ``show_raw`` also draws each method's own path,
     dashed.
 
+    ``target`` is an (x, y) point or an interior mesh vertex's index; ``sources`` a list of
+    (x, y) points (one point alone is one source).
+
     Returns the list of :class:`~divroute.path.PathResult` drawn.
     """
+    if is_integer(target):
+        planner.target_coordinates(target)  # an interior vertex, or the reason it is not
+        target = planner.mesh.vertices[int(target)]
+    if np.shape(sources) == (2,) and all(is_real(v) for v in np.ravel(sources).tolist()):
+        sources = [sources]
     ax = _axis(ax)
     if show_field:
         plot_planner_field(planner, target, ax, sources=sources, show_mesh=show_mesh,
@@ -178,15 +201,27 @@ def plot_paths(planner, target, sources, ax=None, *, method="descent", divergenc
 def save_figure(fig, path, *, dpi: int = 150) -> None:
     """Save a figure atomically (PNG, SVG or PDF by the file's suffix)."""
     import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    from .errors import ParameterError
-
+    if not isinstance(fig, Figure):
+        raise ParameterError(f"fig must be a matplotlib Figure, got {type(fig).__name__}")
     fmt = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
     if fmt not in ("png", "svg", "pdf"):
         raise ParameterError(f"figure file must end in .png, .svg or .pdf, got {path}")
+    dpi = check_real(dpi, "dpi", what="a positive number of dots per inch", finite=True)
+    w, h = fig.get_size_inches() * dpi
+    if not dpi > 0 or w * h > MAX_PIXELS:
+        raise ParameterError(f"dpi must be a positive number giving at most {MAX_PIXELS:,} "
+                             f"pixels; dpi={dpi:g} gives {w:,.0f} x {h:,.0f} for this "
+                             f"{fig.get_size_inches()[0]:g} x {fig.get_size_inches()[1]:g} "
+                             "inch figure")
     atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight"))
     plt.close(fig)
 
+
+#: The largest figure :func:`save_figure` draws (a 1e6-dpi PNG ran out of memory inside
+#: matplotlib): 400 megapixels, 1.6 GB as RGBA.
+MAX_PIXELS = 400_000_000
 
 DELAUNAY_COLOR = "black"
 AUGMENTED_COLOR = "#d7191c"
@@ -198,6 +233,11 @@ def plot_graph(graph, ax=None, *, linewidth=0.6, site_size=6, **kwargs):
     polylines), sites as dots.  Returns the two LineCollections."""
     from matplotlib.collections import LineCollection
 
+    from .sitegraph import SiteGraph
+
+    if not isinstance(graph, SiteGraph):
+        raise ParameterError(f"graph must be a routing graph (planner.graph, built by "
+                             f"planner.build_graph), got {type(graph).__name__}")
     ax = _axis(ax)
     base = [p for p, a in zip(graph.polylines, graph.augmented) if not a]
     aug = [p for p, a in zip(graph.polylines, graph.augmented) if a]
@@ -214,7 +254,9 @@ def local_voronoi_cell(planner, site: int, *, chunk: int = 50_000):
     ``d_f(z, s) < d_f(z, r)`` for every neighbour r of s (z is the first argument)."""
     from .divergence import distance_matrix
 
-    g = planner.graph
+    g = planner.require_graph()
+    if not is_integer(site) or not 0 <= site < g.m:
+        raise ParameterError(f"site must be a site index 0..{g.m - 1}, got {site!r}")
     cols = np.r_[site, g.neighbours(site)]
     Z = g.coords[cols].astype(np.float64)
     Phi = np.maximum(planner.coordinates, np.finfo(np.float32).tiny)

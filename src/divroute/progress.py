@@ -6,6 +6,10 @@ import sys
 import time
 from contextlib import contextmanager
 
+import numpy as np
+
+from .errors import ParameterError
+
 
 class Progress:
     """Step-wise progress of a long job: one bar over named steps, sub-bars for loops.
@@ -75,6 +79,10 @@ class Progress:
 
 
 def as_progress(progress) -> Progress:
+    """A :class:`Progress` as given, or one shown when ``progress`` is True (a bool, as every
+    flag of the API: ``1`` or ``"yes"`` is refused)."""
     if isinstance(progress, Progress):
         return progress
+    if not isinstance(progress, (bool, np.bool_)):
+        raise ParameterError(f"progress must be a bool, got {progress!r}")
     return Progress(bool(progress))

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import njit
-from ._validate import point_text
+from ._validate import as_point, point_text
 from .divergence import get_divergence
 from .errors import ModelFileError, NoPathError, OutsideDomainError, ParameterError
 from .path import PathResult, polyline_length
@@ -251,12 +251,9 @@ class RoutingTable:
             if not 0 <= int(p) < self.m:
                 raise ParameterError(f"site index {p} is out of range 0..{self.m - 1}")
             return int(p), None
-        try:
-            P = np.asarray(p, dtype=np.float64)
-        except (TypeError, ValueError):
-            P = np.empty(0)
-        if P.shape != (2,) or not np.all(np.isfinite(P)):
+        if isinstance(p, (bool, np.bool_)):
             raise ParameterError(f"a route end is a site index or an (x, y) point, got {p!r}")
+        P = as_point(p, what)  # the planner's rules: numbers only; a NaN point is outside
         if self.domain is None:
             raise ParameterError(
                 "this routing table holds no domain (it was read from a version-1 file), so a "
@@ -345,6 +342,10 @@ class RoutingTable:
         t0 = time.perf_counter()
         s, ps = self._end(start, "start")
         t, pg = self._end(goal, "goal")
+        if ps is not None and pg is not None and ps[0] == pg[0] and ps[1] == pg[1]:
+            # Already there: the one-point path, as Planner.route gives it (the entry leg
+            # would go out to a site and back).
+            return self._result(ps[None].copy(), np.zeros(0, np.int64), t0, True, {})
         info = {}
         legs = {}
         for p, what in ((ps, "start"), (pg, "goal")):

@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import HAVE_NUMBA, njit
-from ._validate import point_text
+from ._validate import as_points, point_text
 from .divergence import (
     Divergence,
     affine_transform,
@@ -719,15 +719,11 @@ def check_site_count(m) -> int:
 
 def check_sites(points, domain) -> NDArray[np.float64]:
     """Validate user-supplied sites: inside, distinct, at least 2."""
-    try:
-        P = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"sites must be an (m, 2) array of numbers: {exc}") from exc
-    if P.ndim == 0:
+    if isinstance(points, (str, bytes)) or (
+            not isinstance(points, (list, tuple, np.ndarray)) and np.ndim(points) == 0):
         raise ParameterError(f"sites must be a number of sites (int >= 2) or an (m, 2) array "
-                             f"of points, got {points!r}")
-    if P.ndim != 2 or P.shape[1] != 2:
-        raise ParameterError(f"sites must have shape (m, 2), got {P.shape}")
+                             f"of points, got {points!r:.60}")
+    P, _ = as_points(points, "sites", single_ok=False)
     if len(P) < 2:
         raise ParameterError(f"a routing graph needs at least 2 sites, got {len(P)}")
     if not np.all(np.isfinite(P)):

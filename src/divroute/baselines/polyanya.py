@@ -526,8 +526,8 @@ class Polyanya:
         g = np.asarray(goal, dtype=np.float64).reshape(2)
         ws = scratch if scratch is not None else self.scratch()
         ws.qid += 1
-        cap = (np.iinfo(np.int64).max if memory_limit is None
-               else int(memory_limit // BYTES_PER_NODE))
+        most = np.iinfo(np.int64).max  # the kernel's counters: a larger limit is no limit
+        cap = most if memory_limit is None else int(min(memory_limit // BYTES_PER_NODE, most))
         status, length, P, expanded, generated = _search(
             self.vertices, self.triangles, self.nbr, self.corner,
             self._ends(s[0], s[1]), self._ends(g[0], g[1]), float(s[0]), float(s[1]),

@@ -66,8 +66,8 @@ def _shrink(dom: Domain, inflate: float, simplify: float, min_hole_area: float,
 
 def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
                 simplify: float | None = None, min_hole_area: float | None = None,
-                component: Any = None, unknown: str = "obstacle",
-                water: str = "blocked", name: str | None = None) -> Domain:
+                component: Any = None, unknown: str | None = None,
+                water: str | None = None, name: str | None = None) -> Domain:
     """Read a domain from any supported file (see the table above).
 
     Parameters
@@ -86,10 +86,12 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
         The free component to keep: the largest (None, the default, warns when it drops
         others of at least 5 % of its area, :func:`divroute.domain.warn_dropped`; "largest"
         keeps it quietly), or the one containing this point.
-    unknown : {"obstacle", "free"}
-        ROS maps only: what unknown cells count as.
-    water : {"blocked", "passable"}
-        Moving AI maps only: what ``W`` cells count as.
+    unknown : {"obstacle", "free"}, optional
+        ROS maps only (refused for other files): what unknown cells count as (default
+        "obstacle").
+    water : {"blocked", "passable"}, optional
+        Moving AI maps only (refused for other files): what ``W`` cells count as (default
+        "blocked").
     name : str, optional
         Default: the file's stem (or a GeoJSON Feature's name).
 
@@ -105,6 +107,13 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     check_path(path)
     p = Path(path)
     suffix = p.suffix.lower()
+    if p.is_dir():
+        raise ModelFileError(f"{p} is a folder, not a map file (use {', '.join(SUFFIXES)})")
+    for key, val, suffixes, kind in (
+            ("unknown", unknown, ROS_SUFFIXES, "ROS map_server maps (.yaml)"),
+            ("water", water, MOVINGAI_SUFFIXES, "Moving AI maps (.map)")):
+        if val is not None and suffix not in suffixes:
+            raise ParameterError(f"{key} applies only to {kind}, not to {p.name}")
     for key, val in (("inflate", inflate), ("simplify", simplify),
                      ("min_hole_area", min_hole_area)):
         if val is not None and not (is_real(val) and 0 <= val < float("inf")):
@@ -112,12 +121,12 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     if suffix in ROS_SUFFIXES:
         from .ros import read_ros_map
 
-        return read_ros_map(p, unknown=unknown, inflate=inflate, simplify=simplify,
+        return read_ros_map(p, unknown=unknown or "obstacle", inflate=inflate, simplify=simplify,
                             min_hole_area=min_hole_area, component=component, name=name)
     if suffix in MOVINGAI_SUFFIXES:
         from .movingai import read_movingai_map
 
-        return read_movingai_map(p, water=water, simplify=simplify or 0.0,
+        return read_movingai_map(p, water=water or "blocked", simplify=simplify or 0.0,
                                  min_hole_area=min_hole_area or 0.0, component=component,
                                  name=name, inflate=float(inflate))
     if suffix in POLYGON_SUFFIXES:
@@ -159,8 +168,9 @@ def resolve_domain(domain, **map_options):
     if is_name:
         if isinstance(domain, str) and domain in gallery.names():
             if options:
-                raise ParameterError(f"{', '.join(sorted(options))} apply only to map files, "
-                                     f"not to the gallery domain {domain!r}")
+                raise ParameterError(f"{', '.join(sorted(options))} "
+                                     f"{'applies' if len(options) == 1 else 'apply'} only to "
+                                     f"map files, not to the gallery domain {domain!r}")
             return gallery.get(domain)
         path = Path(domain)
         if path.suffix.lower() not in SUFFIXES and not path.exists():
