@@ -225,3 +225,28 @@ def test_raw_path_is_the_path_when_not_pulled_taut_near_the_boundary():
             np.testing.assert_array_equal(r.raw_points, r.points)
             assert r.raw_length == r.length
     assert in_sliver > 5
+
+
+def test_options_are_kept_in_plain_types(planner):
+    r = planner.route(A, B, method="harmonic", log_space=np.True_)
+    assert r.info["log_space"] is True and r.stats()["log_space"] is True
+    assert planner.route(A, B, method="descent", max_steps=np.int64(5000)).reached
+
+
+def test_map_option_beyond_float64_is_a_parameter_error(tmp_path):
+    (tmp_path / "m.map").write_text("type octile\nheight 3\nwidth 3\nmap\n...\n...\n...\n")
+    with pytest.raises(ParameterError, match="inflate must be a finite number >= 0, got an "
+                                             "integer beyond float64"):
+        read_domain(tmp_path / "m.map", inflate=10**400)
+    with pytest.raises(ParameterError, match="inflate must be a finite number >= 0, got -1"):
+        read_domain(tmp_path / "m.map", inflate=-1)
+
+
+def test_a_tiny_gaussian_width_is_quiet_and_gives_each_vertex_its_segment():
+    # Narrower than any vertex spacing, each boundary vertex falls back to its own segment,
+    # as at a width where nothing overflows yet (filterwarnings=error: no overflow warning).
+    narrow = divroute.build("disk", vertices=1000, coords=8, basis="gaussian", width=1e-6)
+    tiny = divroute.build("disk", vertices=1000, coords=8, basis="gaussian", width=1e-300)
+    np.testing.assert_array_equal(tiny.mesh.vertices, narrow.mesh.vertices)
+    np.testing.assert_allclose(tiny.coordinates, narrow.coordinates, atol=1e-12)
+    assert np.isfinite(tiny.coordinates).all()

@@ -470,7 +470,11 @@ def basis_values(
             H = np.clip(1 - np.abs(d) / scale, 0, None)
         else:
             sigma = width * seglen[sel]
-            H = np.exp(-0.5 * (d / sigma[None, :]) ** 2)
+            # A tiny width: (d / sigma)^2 overflows to inf (the value 0), or is 0 / 0 where
+            # sigma underflows at d = 0; such a vertex falls back to its own segment below.
+            with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+                H = np.exp(-0.5 * (d / sigma[None, :]) ** 2)
+            H[~np.isfinite(H)] = 0.0
         tot = H.sum(axis=1, keepdims=True)
         # A vertex beyond every tent (narrow width) falls back to its own segment.
         empty = tot[:, 0] <= 0

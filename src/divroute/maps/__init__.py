@@ -21,7 +21,7 @@ from typing import Any
 
 import shapely
 
-from .._validate import check_path, is_real
+from .._validate import check_path, check_real
 from ..domain import LARGEST_NOTED, Domain
 from ..errors import DivrouteWarning, InvalidDomainError, ModelFileError, ParameterError
 from ..simplify import plain_kept, simplify_inside
@@ -116,8 +116,10 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
             raise ParameterError(f"{key} applies only to {kind}, not to {p.name}")
     for key, val in (("inflate", inflate), ("simplify", simplify),
                      ("min_hole_area", min_hole_area)):
-        if val is not None and not (is_real(val) and 0 <= val < float("inf")):
-            raise ParameterError(f"{key} must be a finite number >= 0, got {val!r}")
+        if val is not None:
+            number = check_real(val, key, what="a finite number >= 0", finite=True)
+            if not number >= 0:
+                raise ParameterError(f"{key} must be a finite number >= 0, got {val!r}")
     if suffix in ROS_SUFFIXES:
         from .ros import read_ros_map
 

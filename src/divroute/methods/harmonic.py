@@ -26,7 +26,8 @@ class HarmonicOptions:
     def __post_init__(self):
         from ..baselines.harmonic import VARIANTS  # scipy.sparse: only where it is used
 
-        check_bool(self.log_space, "log_space")
+        # Kept in the plain type: a result's info and stats() carry it (np.True_ was dropped).
+        object.__setattr__(self, "log_space", check_bool(self.log_space, "log_space"))
         check_choice(self.variant, "variant", VARIANTS)
 
 

@@ -38,6 +38,7 @@ class OptimalOptions:
         if limit is not None and not limit > 0:
             raise ParameterError(f"memory_limit must be None or a number of bytes (finite, > 0), "
                                  f"got {self.memory_limit!r}")
+        object.__setattr__(self, "memory_limit", limit)
 
 
 @register

@@ -56,7 +56,8 @@ class DescentOptions:
     max_steps: int | None = None
 
     def __post_init__(self):
-        check_int(self.max_steps, "max_steps", minimum=1, allow_none=True)
+        object.__setattr__(self, "max_steps", check_int(self.max_steps, "max_steps", minimum=1,
+                                                        allow_none=True))
         if self.max_steps is not None and self.max_steps > MAX_STEPS:
             raise ParameterError(f"max_steps must be at most {MAX_STEPS:,} (the compiled "
                                  f"trace counts in 64 bits), got {self.max_steps:,}")
