@@ -33,6 +33,7 @@ only from sources you would take the named module from.
 
 from __future__ import annotations
 
+import collections
 import importlib
 import sys
 import threading
@@ -71,14 +72,24 @@ class Divergence:
     #: ``term(y, z, z / y) = y f(z / y)`` in a form that does not overflow (chi2 squares the
     #: ratio, which overflows for y at the 1e-300 floor although z^2 / y may be finite).
     term: Callable | None = None
+    #: A custom f that takes complex arguments (numpy's log, sqrt, powers ...): its derivative
+    #: by the complex step (:meth:`derivative`), found by :func:`custom`.
+    complex_step: bool = False
 
     def derivative(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``f'(x)`` (analytic for the built-ins, a central difference for a custom f)."""
+        """``f'(x)`` for x >= 0: analytic for the built-ins; for a custom f, by the complex
+        step ``Im f(x + ih) / h`` where f takes complex numbers (no cancellation, so exact
+        to rounding at any x: the ratios phi(z) / y of a descent reach 1e-261 in narrow
+        corridors), else by a central difference with the relative step h = 1e-6 x (never
+        crossing 0, where f may be undefined), a forward one at x = 0."""
         if self.fprime is not None:
             return self.fprime(x)
-        h = 1e-6 * np.maximum(np.abs(x), 1e-12)
+        x = np.asarray(x, dtype=np.float64)
         with np.errstate(all="ignore"):
-            return (self.f(x + h) - self.f(x - h)) / (2 * h)
+            if getattr(self, "complex_step", False):
+                h = np.where(x > 0, _COMPLEX_STEP * x, _ZERO_STEP)
+                return np.imag(np.asarray(self.f(x + 1j * h))) / h
+            return _difference(self.f, x, _REAL_STEP)
 
     @property
     def is_divergence(self) -> bool:
@@ -96,6 +107,56 @@ class Divergence:
     @property
     def is_builtin(self) -> bool:
         return _BUILTIN.get(self.name) == self
+
+
+#: Relative steps of a custom f's derivative (:meth:`Divergence.derivative`), and the step
+#: at x = 0.
+_COMPLEX_STEP = 1e-8
+_REAL_STEP = 1e-6
+_ZERO_STEP = 1e-12
+
+
+def _difference(f, x, rel):
+    """f'(x) by central differences with the step ``rel * x``, which never leaves (0, inf);
+    forward, with the step ``rel``, where that step is below f's resolution (x near 0 with
+    f(0) finite: both values round to f(0)) and at x = 0."""
+    h = rel * x
+    fr = np.asarray(f(x + h), dtype=np.float64)
+    fl = np.asarray(f(x - h), dtype=np.float64)
+    d = (fr - fl) / (2 * h)
+    lost = (x < 1) & ~(np.abs(fr - fl) > 8 * np.finfo(np.float64).eps * np.maximum(
+        np.abs(fr), np.abs(fl)))
+    if np.any(lost):
+        xs = x[lost] if np.ndim(x) else x
+        d_fwd = (np.asarray(f(xs + rel), dtype=np.float64)
+                 - np.asarray(f(xs), dtype=np.float64)) / rel
+        if np.ndim(d):
+            d[lost] = d_fwd
+        else:
+            d = d_fwd
+    return d
+
+
+def _takes_complex(f) -> bool:
+    """Whether the complex step gives f's derivative: f takes complex arguments, its real
+    part is f and its derivative agrees with central differences on a grid (a function
+    using abs, maximum or a cast to float does not)."""
+    import warnings
+
+    x = np.geomspace(1e-3, 1e3, 13)
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            z = np.asarray(f(x + 1j * (_COMPLEX_STEP * x)))
+            fx = np.asarray(f(x), dtype=np.float64)
+            slope = _difference(f, x, 1e-4)
+    except Exception:  # noqa: BLE001 - a user's function may raise anything on complex input
+        return False
+    if not np.iscomplexobj(z) or z.shape != x.shape:
+        return False
+    d = z.imag / (_COMPLEX_STEP * x)
+    return bool(np.isfinite(d).all() and np.allclose(z.real, fx, rtol=1e-9, atol=1e-12)
+                and np.allclose(d, slope, rtol=1e-5, atol=1e-6))
 
 
 def _kl(x):
@@ -148,6 +209,15 @@ def custom(
     below 1e-9 are taken as 0), and to ``+inf`` otherwise.  Pass them for exact values.
     With ``check`` the function is probed on a grid: ``f(1) = 0`` and strict midpoint
     convexity must hold, otherwise :class:`ParameterError` says which failed.
+
+    The descent's gradient needs ``f'``: by the complex step where f takes complex numbers
+    as numpy's functions do (probed here; exact to rounding), else by central differences
+    (:meth:`Divergence.derivative`).  Values are ``y f(z / y)`` evaluated as written: where
+    ``f(z / y)`` overflows (a super-linear f at ratios beyond about 1e154, which a target's
+    coordinate at the 1e-300 floor gives) the value is +inf; the built-in chi2 has an
+    overflow-free form for that reason.  :func:`get_divergence` makes one Divergence per
+    function (the last :data:`CUSTOM_MEMO`), so a function passed with every query is
+    probed once.
     """
     if not callable(f):
         raise ParameterError(f"divergence must be a name or a callable, got {type(f).__name__}")
@@ -196,7 +266,8 @@ def custom(
                 fstar0 = 0.0 if abs(b) < 1e-9 else b
             else:
                 fstar0 = np.inf
-    return Divergence(name, f, float(f0), float(fstar0), None)
+    return Divergence(name, f, float(f0), float(fstar0), None,
+                      complex_step=_takes_complex(f))
 
 
 def get_divergence(spec: str | Callable | Divergence) -> Divergence:
@@ -210,7 +281,31 @@ def get_divergence(spec: str | Callable | Divergence) -> Divergence:
         raise ParameterError(
             f"divergence must be one of {', '.join(NAMES)} or a callable f, got {spec!r}"
         )
-    return custom(spec)
+    # One Divergence per function: each route that passes the same f gets the same object,
+    # so its probes run once and the caches keyed by it (a planner's field evaluators) hold
+    # one entry, not one per call (a QA sweep: 200 after 200 calls).  The last
+    # CUSTOM_MEMO functions are kept (each Divergence holds its f, so a weak mapping would
+    # keep them all).
+    try:
+        with _CUSTOM_LOCK:
+            hit = _CUSTOM.get(spec)
+            if hit is not None:
+                _CUSTOM.move_to_end(spec)
+                return hit
+    except TypeError:  # an unhashable callable: made each time
+        return custom(spec)
+    hit = custom(spec)
+    with _CUSTOM_LOCK:
+        hit = _CUSTOM.setdefault(spec, hit)
+        while len(_CUSTOM) > CUSTOM_MEMO:
+            _CUSTOM.popitem(last=False)
+    return hit
+
+
+#: How many custom functions :func:`get_divergence` remembers the Divergence of.
+CUSTOM_MEMO = 64
+_CUSTOM: collections.OrderedDict = collections.OrderedDict()
+_CUSTOM_LOCK = threading.Lock()
 
 
 def function_name(f) -> str:
@@ -469,6 +564,12 @@ def affine_weights(div: Divergence, y: ArrayLike, segment_lengths: ArrayLike | N
     raise ParameterError(f"divergence {div.name!r} has no affine transform")
 
 
+#: A chi2 target with a coordinate below this is evaluated in float64 (FieldEvaluator.field):
+#: a phi^2 lost to float32's underflow (below 1.2e-38) would have been a term of at most
+#: 1.2e-38 / 1e-20, about 1e-18.
+CHI2_SMALL_TARGET = 1e-20
+
+
 class FieldEvaluator:
     """Fast one-to-all distance fields from transformed coordinates stored once as float32.
 
@@ -485,9 +586,11 @@ class FieldEvaluator:
     measured 5-10x faster than row-major for n ~ 30.  ``w`` is scaled by its largest entry
     before the cast to float32 (chi2's ``1 / y`` can exceed the float32 range) and positive
     entries are kept at least the smallest normal float32 (1.2e-38) so that ``0 * -inf``
-    cannot occur.  A generic f, or a target with zero coordinates (a boundary vertex), is
-    evaluated elementwise in float64.  Float32 cannot separate neighbouring values next to
-    the target; use :func:`naive_distance` on the float64 coordinates for decisions there.
+    cannot occur.  A generic f, a target with zero coordinates (a boundary vertex), and a chi2
+    target with a coordinate below :data:`CHI2_SMALL_TARGET` are evaluated elementwise in
+    float64 (slower: a few tens of milliseconds at k = 200k).  Float32 cannot separate
+    neighbouring values next to the target; use :func:`naive_distance` on the float64
+    coordinates for decisions there.
     """
 
     def __init__(self, Phi: ArrayLike, div: Divergence | str = "kl", *,
@@ -516,9 +619,13 @@ class FieldEvaluator:
         if y.shape[0] != self.shape[1]:
             raise ParameterError(f"target coordinates must have length {self.shape[1]}, "
                                  f"got {y.shape[0]}")
-        if self.T is None or np.any(y <= 0):
+        if (self.T is None or np.any(y <= 0)
+                or (self.div.transform == "square" and y.min() < CHI2_SMALL_TARGET)):
             # A generic f, or a target with zero coordinates (a boundary vertex): the product
-            # forms would meet 0 * inf, so use the elementwise formula.
+            # forms would meet 0 * inf, so use the elementwise formula.  And chi2 for a
+            # target with a tiny coordinate (deep in a corridor): its stored phi^2 is 0 in
+            # float32 below phi = 1e-19, where the weight 1 / y makes phi^2 / y the largest
+            # term of the row (a QA sweep: 4.9e79 where the value is 1.6e87).
             return naive_distance(self.div, y, self.Phi, self.segment_lengths)
         a, w = affine_weights(self.div, y, self.segment_lengths)
         # The product's output is allocated per call: several threads share one evaluator

@@ -13,7 +13,10 @@ plain double-precision potential has plateaus where the walk gets stuck (counted
 reported, ``reached=False``).  The documented remedy (``log_space=True``, the default) descends
 ``-log G`` instead: the same ordering, and G keeps its relative precision however small it
 is, because the Laplacian is an M-matrix and both triangular solves with a non-negative
-right-hand side add only terms of one sign.
+right-hand side add only terms of one sign -- until it underflows: G decays exponentially
+along a narrow passage (a factor per cell of a 1-cell corridor) and below the smallest
+double (about 1e-308; 5e-324 subnormal) it is 0, so ``-log G`` is +inf on a plateau there
+too.  The walk then stops (``reached=False``) and its reason says which of the two happened.
 """
 
 from __future__ import annotations
@@ -103,7 +106,7 @@ class HarmonicPlanner:
         if self._pos[y] < 0:  # a corridor with no interior vertex near the goal at all
             return self._unreached(q, variant, log_space, "no interior mesh vertex near the "
                                    "goal to put the potential's sink at")
-        key, _ = self.potential(y, variant=variant, log_space=log_space)
+        key, G = self.potential(y, variant=variant, log_space=log_space)
         s_cand = m.interior_corners(q.start_tri)  # widened to the ring only where needed
         cur = int(s_cand[np.argmin(key[s_cand])])
         path = [cur]
@@ -126,11 +129,7 @@ class HarmonicPlanner:
         info = {"variant": variant, "log_space": log_space}
         if not reached:
             info["reason"] = (f"the descent stopped at vertex {cur}, where no neighbour has a "
-                              "lower potential (a plateau: the double-precision potential "
-                              "rounds to 1 far from the goal; log_space=True avoids it)"
-                              if not log_space else
-                              f"the descent stopped at vertex {cur}, where no neighbour has a "
-                              "lower potential")
+                              f"lower potential ({_plateau(variant, log_space, G[cur])})")
         return PathResult(P, polyline_length(P), len(verts) - 1, m.n_vertices, stuck,
                           0.0, bool(reached), "harmonic", verts, info=info)
 
@@ -147,3 +146,19 @@ def _interior_near(mesh, tri: int, point) -> int:
     cand = mesh.interior_corners(tri)
     d = np.hypot(*(mesh.vertices[cand] - np.asarray(point, float)).T)
     return int(cand[np.argmin(d)])
+
+
+def _plateau(variant: str, log_space: bool, value: float) -> str:
+    """Why the descent found no lower neighbour: ``value`` is G (green) or u (fresh) where it
+    stopped."""
+    if variant == "green" and value == 0.0:
+        return ("the Green's function underflows to 0 there: a long narrow passage damps it "
+                "below the smallest double, 1e-308, which no log space recovers")
+    if variant == "green" and not log_space:
+        return ("a plateau: the double-precision potential rounds to 1 far from the goal; "
+                "log_space=True avoids it")
+    if variant == "fresh":
+        return ("a plateau: the solved potential rounds to 1 far from the goal, in log space "
+                "too (1 - u has lost it); variant='green' keeps G's relative precision down to "
+                "1e-308")
+    return "a plateau of the potential"

@@ -20,7 +20,9 @@ class HarmonicOptions:
     #: ``"green"``: the Green's function from the factor the build made; ``"fresh"``: a
     #: new Dirichlet solve with the goal as the sink.
     variant: str = "green"
-    #: Descend ``-log G`` (no underflow) rather than the potential itself.
+    #: Descend ``-log G`` rather than the potential itself: no plateau where the potential
+    #: rounds to 1, though G itself underflows below 1e-308 in long narrow passages
+    #: (:mod:`divroute.baselines.harmonic`).
     log_space: bool = True
 
     def __post_init__(self):
