@@ -48,7 +48,7 @@ def test_transposed_points_are_refused(planner):
 def test_segments_need_one_end_each(planner):
     with pytest.raises(ParameterError, match="one point per segment, got 2 and 1"):
         planner.segments_inside([A, B], [A])
-    with pytest.raises(ParameterError, match=r"p must be an \(x, y\) point, got shape \(3,\)"):
+    with pytest.raises(ParameterError, match=r"^p must be an .* got shape \(3,\)"):
         planner.segment_inside((1.0, 1.0, 0.0), B)
     # Answers one per segment, the right way round.
     got = planner.segments_inside([A, A], [(1.0, 9.0), B])
@@ -126,7 +126,7 @@ def test_optimal_with_a_huge_memory_limit_is_no_limit(planner):
     ({"progress": 1}, "progress must be a bool, got 1"),
     ({"progress": "yes"}, "progress must be a bool"),
     ({"sites": [(1.0, 1.0), (9.0, 9.0)], "site_method": "random"},
-     "method choose sites by number"),
+     "^site_method chooses sites by number; given the sites themselves, leave it out"),
 ])
 def test_build_refuses_before_the_build(kw, match):
     with pytest.raises(ParameterError, match=match):
@@ -134,7 +134,9 @@ def test_build_refuses_before_the_build(kw, match):
 
 
 def test_build_graph_with_sites_refuses_a_site_choice(planner):
-    for kw, match in (({"method": "random"}, "^method choose"), ({"seed": 3}, "^seed choose")):
+    for kw, match in (({"method": "random"}, "^method chooses .* leave it out"),
+                      ({"seed": 3}, "^seed chooses"),
+                      ({"method": "random", "seed": 3}, "^method and seed choose .* them out")):
         with pytest.raises(ParameterError, match=match):
             planner.build_graph([(1.0, 1.0), (9.0, 9.0)], **kw)
 
@@ -250,3 +252,42 @@ def test_a_tiny_gaussian_width_is_quiet_and_gives_each_vertex_its_segment():
     np.testing.assert_array_equal(tiny.mesh.vertices, narrow.mesh.vertices)
     np.testing.assert_allclose(tiny.coordinates, narrow.coordinates, atol=1e-12)
     assert np.isfinite(tiny.coordinates).all()
+
+
+def test_targets_are_numbers_only_as_route_ends_are(planner):
+    for bad in (("1", "2"), (True, 2.0)):
+        with pytest.raises(ParameterError, match="target must be a vertex index or an"):
+            planner.distance_field(bad)
+        with pytest.raises(ParameterError):
+            planner.route(A, bad)
+
+
+def test_a_custom_field_is_cached_once_per_function(planner, tmp_path):
+    from divroute.divergence import custom
+
+    def f(x):
+        return -np.log(x)
+
+    a = planner.field_evaluator(f)
+    assert planner.field_evaluator(custom(f)) is a  # another Divergence of the same f
+
+
+def test_empty_point_lists_and_iterators(planner):
+    assert planner.coordinates_at([]).shape == (0, planner.n_coords)
+    assert planner.segments_inside([], []).shape == (0,)
+    planner.check_inside([])
+    got = planner.coordinates_at(zip([1.0, 2.0], [1.0, 1.5]))
+    np.testing.assert_array_equal(got, planner.coordinates_at([(1.0, 1.0), (2.0, 1.5)]))
+    with pytest.raises(ParameterError, match=r"got 3\.0 \(one value, not points\)"):
+        planner.coordinates_at(3.0)
+
+
+def test_a_routing_table_is_drawn_as_a_graph(planner, tmp_path):
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    table = divroute.load_table(planner.export_table(tmp_path / "t.npz"))
+    plotting.plot_graph(table, ax)
+    plotting.save_figure(fig, tmp_path / "g.png", dpi="figure")
+    assert (tmp_path / "g.png").stat().st_size > 0

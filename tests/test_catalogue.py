@@ -416,7 +416,7 @@ def test_route_bad_start_and_goal(planner, method, point, exc, match):
                          ids=[c[0] for c in BAD_POINTS])
 def test_distance_field_bad_target(planner, point, exc, match):
     if exc is ParameterError:
-        match = "a target is a vertex index or an \\(x, y\\) point, " + match
+        match = "target must be a vertex index or an \\(x, y\\) point, " + match
     with pytest.raises(exc, match=match):
         planner.distance_field(point)
 

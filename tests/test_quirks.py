@@ -629,7 +629,7 @@ def test_a_mesh_far_larger_than_asked_warns_and_a_geometry_in_memory_takes_a_com
         divroute.build(two, vertices=2000, coords=8)
     small = divroute.build(two, vertices=2000, coords=8, map_options={"component": (6, 1)})
     assert small.domain.area == 4.0
-    with pytest.raises(Exception, match="inflate apply only to map files"):
+    with pytest.raises(Exception, match="inflate applies only to map files"):
         divroute.build(two, vertices=2000, map_options={"inflate": 0.1})
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
@@ -142,12 +142,16 @@ def as_points(points, what: str = "points", *, single_ok: bool = True
         if raw.dtype.kind == "O":
             _numbers_only(raw, points, what)
     else:  # lists and tuples, item by item (True is a mistake, not the number 1)
+        if isinstance(points, Iterator):  # a generator or zip of pairs: its items
+            points = list(points)
         try:
             raw = np.array(points, dtype=object)
         except (TypeError, ValueError) as exc:
             raise ParameterError(f"{what} must be an (N, 2) array of numbers, got "
                                  f"{_shown(points)} ({type(exc).__name__})") from None
         _numbers_only(raw, points, what)
+    if raw.size == 0 and raw.ndim >= 1:  # no points: [] or an empty (0, 2) array
+        return np.empty((0, 2)), False
     single = raw.shape == (2,)
     if single and not single_ok:
         raise ParameterError(f"{what} must be an (N, 2) array of points, got one point")
@@ -166,13 +170,14 @@ def as_points(points, what: str = "points", *, single_ok: bool = True
 def _numbers_only(raw: np.ndarray, points, what: str) -> None:
     """Refuse an object array unless it holds numbers only (rows of unequal length hold
     lists; a scalar is no array of points)."""
-    bad = None if raw.ndim else raw.item()
-    if raw.ndim:
+    if raw.ndim == 0:
+        why = "one value, not points" if is_real(raw.item()) else "not an array of points"
+    else:
         bad = next((v for v in raw.ravel().tolist() if not is_real(v)), None)
         if bad is None:
             return
-    why = ("rows of unequal length" if isinstance(bad, (list, tuple, np.ndarray)) else
-           f"{_shown(bad)} is not a number")
+        why = ("rows of unequal length" if isinstance(bad, (list, tuple, np.ndarray)) else
+               f"{_shown(bad)} is not a number")
     raise ParameterError(f"{what} must be an (N, 2) array of numbers, got {_shown(points)} "
                          f"({why})")
 
@@ -187,10 +192,11 @@ def _shown(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def as_point(p, what: str) -> np.ndarray:
+def as_point(p, what: str, expected: str = "an (x, y) point") -> np.ndarray:
     """An (x, y) point as a (2,) float64 array; a non-finite point is 'outside'.
 
     Numbers only: Python ints (of any size), floats and numpy numbers, not strings or bools.
+    ``expected`` is what the messages say was wanted.
     """
     tp = type(p)
     if tp in _PAIRS and len(p) == 2:
@@ -202,19 +208,20 @@ def as_point(p, what: str) -> np.ndarray:
             return p.copy()
     if type(p).__name__ == "Point" and type(p).__module__.startswith("shapely"):
         if p.is_empty or p.has_z:
-            raise ParameterError(f"{what} must be an (x, y) point, got {p.wkt}")
-        return as_point((p.x, p.y), what)  # a shapely Point (no import of shapely here)
+            raise ParameterError(f"{what} must be {expected}, got {p.wkt}")
+        # A shapely Point (no import of shapely here).
+        return as_point((p.x, p.y), what, expected)
     try:
         raw = np.asarray(p)
     except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{what} must be an (x, y) point, got {p!r}") from exc
+        raise ParameterError(f"{what} must be {expected}, got {p!r}") from exc
     if raw.shape != (2,) and raw.dtype.kind not in "USV":  # text is named below
         got = _shown(p) if raw.ndim == 0 else f"shape {raw.shape}"
-        raise ParameterError(f"{what} must be an (x, y) point, got {got}")
+        raise ParameterError(f"{what} must be {expected}, got {got}")
     # (True, 0.5) converts to a float array: bools are looked for among the items too.
     items = list(p) if tp in _PAIRS else raw.tolist()
     if raw.ndim == 0 or raw.dtype.kind not in "iufO" or not all(is_real(v) for v in items):
-        raise ParameterError(f"{what} must be an (x, y) point, got {p!r}")
+        raise ParameterError(f"{what} must be {expected}, got {p!r}")
     try:
         P = np.array([float(v) for v in items])
     except OverflowError:  # an int beyond float64: far outside any domain

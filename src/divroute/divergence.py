@@ -79,17 +79,23 @@ class Divergence:
     def derivative(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``f'(x)`` for x >= 0: analytic for the built-ins; for a custom f, by the complex
         step ``Im f(x + ih) / h`` where f takes complex numbers (no cancellation, so exact
-        to rounding at any x: the ratios phi(z) / y of a descent reach 1e-261 in narrow
-        corridors), else by a central difference with the relative step h = 1e-6 x (never
-        crossing 0, where f may be undefined), a forward one at x = 0."""
+        to rounding down to x = 1e-300, the floor of the coordinates: the ratios phi(z) / y
+        of a descent reach 1e-261 in narrow corridors), else (and below that) by
+        :func:`_difference`: central differences with the relative step 1e-6 x, which never
+        crosses 0, where f may be undefined; forward ones where that step is below f's
+        resolution and at x = 0."""
         if self.fprime is not None:
             return self.fprime(x)
         x = np.asarray(x, dtype=np.float64)
         with np.errstate(all="ignore"):
-            if getattr(self, "complex_step", False):
-                h = np.where(x > 0, _COMPLEX_STEP * x, _ZERO_STEP)
-                return np.imag(np.asarray(self.f(x + 1j * h))) / h
-            return _difference(self.f, x, _REAL_STEP)
+            if not self.complex_step:
+                return _difference(self.f, x, _REAL_STEP)
+            h = _COMPLEX_STEP * x
+            ok = h >= _MIN_COMPLEX_STEP
+            d = np.imag(np.asarray(self.f(x + 1j * np.where(ok, h, 1.0)))) / np.where(ok, h, 1.0)
+            if not np.all(ok):
+                d = np.where(ok, d, _difference(self.f, x, _REAL_STEP))
+            return d
 
     @property
     def is_divergence(self) -> bool:
@@ -113,6 +119,8 @@ class Divergence:
 #: at x = 0.
 _COMPLEX_STEP = 1e-8
 _REAL_STEP = 1e-6
+#: The smallest complex step (that of x = 1e-300): below, h loses bits as a subnormal.
+_MIN_COMPLEX_STEP = 1e-308
 _ZERO_STEP = 1e-12
 
 
@@ -141,12 +149,11 @@ def _takes_complex(f) -> bool:
     """Whether the complex step gives f's derivative: f takes complex arguments, its real
     part is f and its derivative agrees with central differences on a grid (a function
     using abs, maximum or a cast to float does not)."""
-    import warnings
-
     x = np.geomspace(1e-3, 1e3, 13)
     try:
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        # (No warnings.catch_warnings: it changes the process's filters, which other threads
+        # share.  A function that casts complex to float warns once, as numpy does.)
+        with np.errstate(all="ignore"):
             z = np.asarray(f(x + 1j * (_COMPLEX_STEP * x)))
             fx = np.asarray(f(x), dtype=np.float64)
             slope = _difference(f, x, 1e-4)

@@ -167,10 +167,12 @@ def build(
         raise ParameterError(f"map_options must be a dict of read_domain's options, got "
                              f"{type(map_options).__name__}")
     # The numbers are checked before the domain is read (a long job for a large map).
-    if width is not None:
-        check_real(width, "basis width", what="a positive number", finite=True)
-    if max_segment_length is not None:
-        check_real(max_segment_length, "max_segment_length", what="> 0", finite=True)
+    if width is not None and not check_real(width, "basis width", what="a positive number",
+                                            finite=True) > 0:
+        raise ParameterError(f"basis width must be a positive number, got {width!r}")
+    if max_segment_length is not None and not check_real(
+            max_segment_length, "max_segment_length", what="> 0", finite=True) > 0:
+        raise ParameterError(f"max_segment_length must be > 0, got {max_segment_length!r}")
     dom = resolve_domain(domain, **(map_options or {}))
     # Moving AI maps count rows downwards; a model built from one remembers it for plots.
     y_down = isinstance(domain, (str, Path)) and Path(str(domain)).suffix.lower() == ".map"
@@ -305,16 +307,30 @@ def _check_sites_early(sites, dom, method=None) -> None:
     if isinstance(sites, (int, np.integer)) and not isinstance(sites, bool):
         check_site_count(sites)
     else:
-        _no_site_choice(method, None)
+        _no_site_choice(sites, method, None, method_name="site_method")
         check_sites(sites, dom)
 
 
-def _no_site_choice(method, seed) -> None:
-    """Refuse a site method or seed given with the sites themselves: they choose sites."""
-    given = [name for name, value in (("method", method), ("seed", seed)) if value is not None]
+def _no_site_choice(sites, method, seed, *, method_name: str = "method") -> None:
+    """Refuse a site method or seed given with the sites themselves (points: anything else
+    is left to the sites' own check, which names it): they choose sites by number."""
+    if not isinstance(sites, (list, tuple)) and np.ndim(sites) == 0:
+        return
+    given = [n for n, v in ((method_name, method), ("seed", seed)) if v is not None]
     if given:
-        raise ParameterError(f"{' and '.join(given)} choose sites by number; given the sites "
-                             "themselves, leave them out")
+        verb, them = ("chooses", "it") if len(given) == 1 else ("choose", "them")
+        raise ParameterError(f"{' and '.join(given)} {verb} sites by number; given the sites "
+                             f"themselves, leave {them} out")
+
+
+def _custom_key(div):
+    """The field cache's key of a custom divergence: the Divergence itself (equal for one f),
+    or its id where a field of it cannot be hashed."""
+    try:
+        hash(div)
+    except TypeError:
+        return f"custom-{id(div)}"
+    return ("custom", div)
 
 
 def _get_method(name):
@@ -449,7 +465,9 @@ class Planner:
     def field_evaluator(self, divergence=None) -> FieldEvaluator:
         """The (cached) fast one-to-all evaluator for a divergence."""
         div = self._div(divergence)
-        key = div.name if div.transform else f"custom-{id(div)}"
+        # A custom divergence by its value (its f, f0 and f*(0)): one field per function,
+        # whether it came from get_divergence's memo or from a model file's description.
+        key = div.name if div.transform else _custom_key(div)
         return self._fields.get(key, lambda: FieldEvaluator(
             self.coordinates, div, segment_lengths=self.partition.segment_lengths))
 
@@ -478,15 +496,8 @@ class Planner:
                 raise OutsideDomainError(f"vertex {i} {point_text(x, y)} is a boundary vertex: "
                                          "a target is an interior vertex or a point inside")
             return self.coordinates[i]
-        try:
-            P = np.asarray(target, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ParameterError(
-                f"a target is a vertex index or an (x, y) point, got {target!r:.60}"
-            ) from None
-        if P.shape != (2,):
-            got = f"{target!r:.60}" if P.ndim == 0 else f"shape {P.shape}"
-            raise ParameterError(f"a target is a vertex index or an (x, y) point, got {got}")
+        # Numbers only, as route takes its ends (text and bools are mistakes).
+        P = as_point(target, "target", "a vertex index or an (x, y) point")
         self.check_inside(P)
         y = self.coordinates_at(P)
         return np.maximum(y, COORD_FLOOR)
@@ -572,7 +583,11 @@ class Planner:
     # -- paths -------------------------------------------------------------------------
     def segment_inside(self, p, q) -> bool:
         """Whether the straight segment pq stays inside the domain (to 1e-9 x diameter)."""
-        return bool(self.segments_inside(as_point(p, "p"), as_point(q, "q"))[0])
+        for name, point in (("p", p), ("q", q)):
+            if not as_points(point, name)[1]:
+                raise ParameterError(f"{name} must be an (x, y) point, got shape "
+                                     f"{np.shape(point)}")
+        return bool(self.segments_inside(p, q)[0])
 
     def segments_inside(self, P, Q) -> NDArray[np.bool_]:
         """Vectorised :meth:`segment_inside` for segments P[i] Q[i] (a point where P[i] ==
@@ -896,7 +911,7 @@ class Planner:
 
         div = self._div(divergence)
         if not (isinstance(sites, (int, np.integer)) and not isinstance(sites, bool)):
-            _no_site_choice(method, seed)
+            _no_site_choice(sites, method, seed)
         method = "fps" if method is None else method
         seed = self.params.get("seed", 0) if seed is None else check_seed(seed)
         self.graph = make_site_graph(self.mesh, self.domain, self.coordinates, div, sites,

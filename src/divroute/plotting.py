@@ -198,7 +198,7 @@ def plot_paths(planner, target, sources, ax=None, *, method="descent", divergenc
     return paths
 
 
-def save_figure(fig, path, *, dpi: int = 150) -> None:
+def save_figure(fig, path, *, dpi: float | str = 150) -> None:
     """Save a figure atomically (PNG, SVG or PDF by the file's suffix)."""
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
@@ -208,7 +208,10 @@ def save_figure(fig, path, *, dpi: int = 150) -> None:
     fmt = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
     if fmt not in ("png", "svg", "pdf"):
         raise ParameterError(f"figure file must end in .png, .svg or .pdf, got {path}")
-    dpi = check_real(dpi, "dpi", what="a positive number of dots per inch", finite=True)
+    if dpi == "figure":  # matplotlib's: the figure's own
+        dpi = fig.dpi
+    dpi = check_real(dpi, "dpi", what='a positive number of dots per inch or "figure"',
+                     finite=True)
     w, h = fig.get_size_inches() * dpi
     if not dpi > 0 or w * h > MAX_PIXELS:
         raise ParameterError(f"dpi must be a positive number giving at most {MAX_PIXELS:,} "
@@ -233,11 +236,10 @@ def plot_graph(graph, ax=None, *, linewidth=0.6, site_size=6, **kwargs):
     polylines), sites as dots.  Returns the two LineCollections."""
     from matplotlib.collections import LineCollection
 
-    from .sitegraph import SiteGraph
-
-    if not isinstance(graph, SiteGraph):
+    if not all(hasattr(graph, a) for a in ("points", "polylines", "augmented")):
         raise ParameterError(f"graph must be a routing graph (planner.graph, built by "
-                             f"planner.build_graph), got {type(graph).__name__}")
+                             f"planner.build_graph) or a routing table, got "
+                             f"{type(graph).__name__}")
     ax = _axis(ax)
     base = [p for p, a in zip(graph.polylines, graph.augmented) if not a]
     aug = [p for p, a in zip(graph.polylines, graph.augmented) if a]

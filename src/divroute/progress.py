@@ -80,9 +80,11 @@ class Progress:
 
 def as_progress(progress) -> Progress:
     """A :class:`Progress` as given, or one shown when ``progress`` is True (a bool, as every
-    flag of the API: ``1`` or ``"yes"`` is refused)."""
+    flag of the API: ``1`` or ``"yes"`` is refused; None is off)."""
     if isinstance(progress, Progress):
         return progress
+    if progress is None:
+        return Progress(False)
     if not isinstance(progress, (bool, np.bool_)):
         raise ParameterError(f"progress must be a bool, got {progress!r}")
     return Progress(bool(progress))

@@ -158,7 +158,7 @@ def _plateau(variant: str, log_space: bool, value: float) -> str:
         return ("a plateau: the double-precision potential rounds to 1 far from the goal; "
                 "log_space=True avoids it")
     if variant == "fresh":
-        return ("a plateau: the solved potential rounds to 1 far from the goal, in log space "
-                "too (1 - u has lost it); variant='green' keeps G's relative precision down to "
-                "1e-308")
+        where = ", in log space too (1 - u has lost it)" if log_space else ""
+        return (f"a plateau: the solved potential rounds to 1 far from the goal{where}; "
+                "variant='green' keeps G's relative precision down to 1e-308")
     return "a plateau of the potential"

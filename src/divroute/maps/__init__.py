@@ -123,14 +123,15 @@ def read_domain(path: str | os.PathLike[str], *, inflate: float = 0.0,
     if suffix in ROS_SUFFIXES:
         from .ros import read_ros_map
 
-        return read_ros_map(p, unknown=unknown or "obstacle", inflate=inflate, simplify=simplify,
-                            min_hole_area=min_hole_area, component=component, name=name)
+        return read_ros_map(p, unknown="obstacle" if unknown is None else unknown,
+                            inflate=inflate, simplify=simplify, min_hole_area=min_hole_area,
+                            component=component, name=name)
     if suffix in MOVINGAI_SUFFIXES:
         from .movingai import read_movingai_map
 
-        return read_movingai_map(p, water=water or "blocked", simplify=simplify or 0.0,
-                                 min_hole_area=min_hole_area or 0.0, component=component,
-                                 name=name, inflate=float(inflate))
+        return read_movingai_map(p, water="blocked" if water is None else water,
+                                 simplify=simplify or 0.0, min_hole_area=min_hole_area or 0.0,
+                                 component=component, name=name, inflate=float(inflate))
     if suffix in POLYGON_SUFFIXES:
         choice = LARGEST_NOTED if component is None else component
         dom = Domain.from_file(p, component=choice, name=name)
@@ -186,7 +187,8 @@ def resolve_domain(domain, **map_options):
     # picks one, as for a polygon file; the other options are the map readers'.
     component = options.pop("component", None)
     if options:
-        raise ParameterError(f"{', '.join(sorted(options))} apply only to map files")
+        raise ParameterError(f"{', '.join(sorted(options))} "
+                             f"{'applies' if len(options) == 1 else 'apply'} only to map files")
     return as_domain(domain, component=component)
 
 

@@ -103,6 +103,19 @@ def get_method(name) -> RouteMethod:
                              f"{name!r}") from None
 
 
+def check_memory_limit(value) -> float | None:
+    """A method's ``memory_limit`` option: None (no limit) or a finite number of bytes > 0,
+    as a float."""
+    from .._validate import check_real
+
+    limit = check_real(value, "memory_limit", what="a number of bytes (finite, > 0)",
+                       allow_none=True, finite=True)
+    if limit is not None and not limit > 0:
+        raise ParameterError(f"memory_limit must be None or a number of bytes (finite, > 0), "
+                             f"got {value!r}")
+    return limit
+
+
 def names() -> tuple[str, ...]:
     return tuple(METHODS)
 

@@ -7,10 +7,9 @@ import dataclasses
 
 import numpy as np
 
-from .._validate import check_real
 from ..coordinates import FULL_KERNEL_LIMIT
-from ..errors import ParameterError, ResourceLimitError
-from . import RouteMethod, register
+from ..errors import ResourceLimitError
+from . import RouteMethod, check_memory_limit, register
 
 #: Bytes per vertex and boundary vertex: the float32 kernel, its float64 copy and transform.
 BYTES_PER_ENTRY = 20
@@ -26,12 +25,7 @@ class FullOptions:
     memory_limit: float | None = FULL_KERNEL_LIMIT
 
     def __post_init__(self):
-        limit = check_real(self.memory_limit, "memory_limit",
-                           what="a number of bytes (finite, > 0)", allow_none=True, finite=True)
-        if limit is not None and not limit > 0:
-            raise ParameterError(f"memory_limit must be None or a number of bytes (finite, > 0), "
-                                 f"got {self.memory_limit!r}")
-        object.__setattr__(self, "memory_limit", limit)
+        object.__setattr__(self, "memory_limit", check_memory_limit(self.memory_limit))
 
 
 @register

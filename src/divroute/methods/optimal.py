@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from .._validate import check_real
-from ..errors import ParameterError, ResourceLimitError
-from . import RouteMethod, register
+from ..errors import ResourceLimitError
+from . import RouteMethod, check_memory_limit, register
 
 #: Default memory limit of the exact method, in bytes: the engine's estimate is refused up
 #: front above it, and a query whose search nodes would pass it stops with the count.
@@ -33,12 +32,7 @@ class OptimalOptions:
     memory_limit: float | None = OPTIMAL_LIMIT
 
     def __post_init__(self):
-        limit = check_real(self.memory_limit, "memory_limit",
-                           what="a number of bytes (finite, > 0)", allow_none=True, finite=True)
-        if limit is not None and not limit > 0:
-            raise ParameterError(f"memory_limit must be None or a number of bytes (finite, > 0), "
-                                 f"got {self.memory_limit!r}")
-        object.__setattr__(self, "memory_limit", limit)
+        object.__setattr__(self, "memory_limit", check_memory_limit(self.memory_limit))
 
 
 @register
