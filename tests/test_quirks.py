@@ -351,7 +351,7 @@ def test_the_cli_refuses_contradictory_options(plain, tmp_path, capsys):
     assert code == 2 and "--site-method chooses the sites of --sites M" in err
     code, _, err = run(["build", "disk", "--vertices", "2000", "--width", "2",
                         "-o", str(model), "--quiet"], capsys)
-    assert code == 1 and "width applies to the tent and gaussian bases" in err
+    assert code == 2 and "width applies to the tent and gaussian bases" in err
     assert not model.exists()
     assert cli.main(["build", str(plain), "--vertices", "2000", "-o", str(model),
                      "--quiet"]) == 0
@@ -854,7 +854,7 @@ def test_cli_messages_name_flags_not_parameters(tmp_path, capsys, args, said):
     """The library's messages said max_segment_length, partition='edges', basis='tent';
     the command line shows its own flags."""
     code, _, err = run(["build", "office", "-o", str(tmp_path / "q.npz"), *args], capsys)
-    assert code == 1 and said in err
+    assert code == 2 and said in err  # a usage error, refused before the map is read
 
 
 def test_simplify_that_cannot_shrink_says_so(tmp_path):

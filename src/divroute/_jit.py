@@ -11,14 +11,87 @@ import threading
 try:
     import numba
 
-    #: Compiled, cached on disk, GIL released.
-    njit = numba.njit(cache=True, nogil=True)
-    #: The same, letting the length-n dot products vectorise by reassociation (2-3x measured);
-    #: no nnan / ninf flags, since +inf distances and NaN guards are meaningful here.
-    njit_dot = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only without numba
     HAVE_NUMBA = False
+
+
+def _cached_jit(**options):
+    """numba.njit(cache=True, **options), for a user who can write no cache too.
+
+    numba caches compiled code next to the source (``__pycache__``) or under the user's home,
+    and refuses ``cache=True`` at decoration, at import, where it can write neither (a
+    service account, a container's user, systemd's DynamicUser: a QA sweep found every
+    command, ``--version`` too, ending in its traceback).  The cache then goes to a folder
+    of this user's own in the temporary directory (:func:`_private_cache_dir`), with one
+    warning; where even that fails, the kernels compile on first use, uncached."""
+    cached = numba.njit(cache=True, **options)
+    plain = numba.njit(**options)
+
+    def decorate(f):
+        try:
+            return cached(f)
+        except RuntimeError:  # "cannot cache function ...: no locator available"
+            with _FALLBACK_LOCK:  # modules import on two threads while a model loads
+                if _FALLBACK["dir"] is None:
+                    _FALLBACK["dir"] = _private_cache_dir() or ""
+                    _warn_cache(_FALLBACK["dir"])
+            if _FALLBACK["dir"]:
+                try:
+                    return cached(f)
+                except RuntimeError:
+                    pass
+            return plain(f)
+
+    return decorate
+
+
+#: The cache folder taken where numba's own were not writable ("" where none was).
+_FALLBACK: dict = {"dir": None}
+_FALLBACK_LOCK = threading.Lock()
+
+
+def _private_cache_dir() -> str | None:
+    """``<tmp>/divroute-numba-<uid>``, made private (mode 0700) and checked to be this user's
+    and writable by no one else (compiled code is loaded from it), set as numba's cache
+    folder; None where it cannot be."""
+    import stat
+    import tempfile
+
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    path = os.path.join(tempfile.gettempdir(),
+                        f"divroute-numba-{uid if uid is not None else 'user'}")
+    try:
+        os.makedirs(path, mode=0o700, exist_ok=True)
+        st = os.lstat(path)
+        if (not stat.S_ISDIR(st.st_mode) or (uid is not None and st.st_uid != uid)
+                or st.st_mode & 0o022 or not os.access(path, os.W_OK)):
+            return None
+    except OSError:
+        return None
+    numba.config.CACHE_DIR = path
+    return path
+
+
+def _warn_cache(path: str) -> None:
+    import warnings
+
+    from .errors import DivrouteWarning
+
+    where = (f"caching it in {path}" if path else "compiling it on first use in every process")
+    # At import: no line of a caller to show, only the message.
+    warnings.warn_explicit(f"numba can write its compiled code neither next to divroute nor in "
+                           f"the home folder; {where} (set NUMBA_CACHE_DIR to choose a folder)",
+                           DivrouteWarning, "divroute", 0, module="divroute._jit")
+
+
+if HAVE_NUMBA:
+    #: Compiled, cached on disk, GIL released.
+    njit = _cached_jit(nogil=True)
+    #: The same, letting the length-n dot products vectorise by reassociation (2-3x measured);
+    #: no nnan / ninf flags, since +inf distances and NaN guards are meaningful here.
+    njit_dot = _cached_jit(nogil=True, fastmath={"reassoc", "contract"})
+else:  # pragma: no cover - exercised only without numba
 
     def njit(f):
         return f

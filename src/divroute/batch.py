@@ -841,7 +841,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
              "| raw p95 | ms median | ms p95 |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     lines += [_md_row(m["map"], m["method"], m) for m in summary["maps"]]
-    lines += [_md_row(f"**all {o['maps']} maps**", o["method"], o) for o in summary["overall"]]
+    lines += [_md_row(f"**all {o['maps']} maps**" if o["maps"] != 1 else "**the 1 map**",
+                      o["method"], o) for o in summary["overall"]]
     return "\n".join(lines) + "\n"
 
 
@@ -916,8 +917,9 @@ def scen_command(
         text = summary_markdown(summary)
     _emit(text, output, atomic_write)
     if out is not None:
-        print(f"{out}: {len(rep['rows'])} scenarios of {len(pairs) - len(rep['failed'])} "
-              f"maps ({len(rep['ran'])} run now in {rep['seconds']:.1f} s, "
+        maps = len(pairs) - len(rep["failed"])
+        print(f"{out}: {len(rep['rows'])} scenarios of {maps} map{'s' if maps != 1 else ''} "
+              f"({len(rep['ran'])} run now in {rep['seconds']:.1f} s, "
               f"{len(rep['skipped'])} complete before)", file=sys.stderr)
     if rep["failed"]:
         name, why = next(iter(rep["failed"].items()))

@@ -462,6 +462,14 @@ def cmd_build(args) -> int:
     opts = _check_map_options(args)
     if args.site_method is not None and args.sites is None:
         raise UsageError("--site-method chooses the sites of --sites M; give --sites too")
+    # Options that contradict each other are usage errors (exit 2), as build would refuse
+    # them (exit 1) only after reading the map.
+    if args.width is not None and args.basis == "box":
+        raise UsageError("--width applies to the tent and gaussian bases; the box basis has "
+                         "none (give --basis tent or gaussian, or no --width)")
+    if args.max_segment_length is not None and args.partition != "edges":
+        raise UsageError(f"--max-segment-length applies to --partition edges only, got "
+                         f"--partition {args.partition}")
     planner = build(
         args.domain,
         vertices=args.vertices,
@@ -646,25 +654,34 @@ def cmd_route(args) -> int:
         prepare_read(planner, args.model, (args.method,))
         prepared = time.perf_counter() - t0
         paths, setup = [], []
-        for i, (s, g) in enumerate(pairs):
-            t0 = time.perf_counter()
-            try:
-                paths.append(planner.route(s, g, method=args.method,
-                                           divergence=args.divergence, taut=not args.raw))
-            except OutsideDomainError as err:
-                if not isinstance(pairs, Pairs):
-                    raise
-                raise OutsideDomainError(f"{pairs.where[i]}: {err}") from None
-            # The route's own time is its seconds; the rest of the call is the set-up its
-            # first use needs (point locator, topology, the method's engines), counted with
-            # the preparation for the first route.
-            setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0)
-                         + (prepared if not setup else 0.0))
+        from .progress import Progress
+
+        # A bar for a batch of routes (18,000 descent routes took 6 s with no sign of life).
+        prog = Progress(not args.quiet and len(pairs) > 1)
+        with prog.loop("routes", len(pairs), unit="routes") as advance:
+            for i, (s, g) in enumerate(pairs):
+                t0 = time.perf_counter()
+                try:
+                    paths.append(planner.route(s, g, method=args.method,
+                                               divergence=args.divergence, taut=not args.raw))
+                except OutsideDomainError as err:
+                    if not isinstance(pairs, Pairs):
+                        raise
+                    raise OutsideDomainError(f"{pairs.where[i]}: {err}") from None
+                # The route's own time is its seconds; the rest of the call is the set-up its
+                # first use needs (point locator, topology, the method's engines), counted
+                # with the preparation for the first route.
+                setup.append(max(time.perf_counter() - t0 - paths[-1].seconds, 0.0)
+                             + (prepared if not setup else 0.0))
+                advance()
     ends = [{"start": list(s), "goal": list(g), "load_seconds": load_s,
              "setup_seconds": u} for (s, g), u in zip(pairs, setup)]
     if fmt == "json":
         docs = [{**e, **p.to_dict()} for e, p in zip(ends, paths)]
-        text = json.dumps(docs[0] if len(docs) == 1 else docs, indent=2)
+        # One object for one --from/--to; a list for a pairs file or several --from, however
+        # many routes it holds (a one-line pairs file gave an object, breaking a loop over it).
+        single = len(docs) == 1 and not isinstance(pairs, Pairs)
+        text = json.dumps(docs[0] if single else docs, indent=2)
     elif fmt == "geojson":
         text = json.dumps(paths_to_geojson(paths, properties=ends))
     elif fmt == "csv":
@@ -799,6 +816,13 @@ def cmd_scen(args) -> int:
                      "water": args.water or "blocked"}
     many = args.resume or any(v is not None for v in (args.scen_dir, args.out, args.workers,
                                                       args.scheduler, args.summarize))
+    if args.summarize is not None and (args.inputs or args.out or args.resume
+                                       or args.workers is not None or args.scheduler):
+        raise UsageError("--summarize reads a results file: give no MAP, --out, --resume, "
+                         "--workers or --scheduler with it")
+    if len(args.inputs) == 1 and Path(args.inputs[0]).suffix.lower() == ".npz":
+        raise UsageError(f"a model runs with its scenario file: divroute scen {args.inputs[0]} "
+                         "SCEN")
     single = single_pair(args.inputs, batch_options=many)
     if single is None:
         if not args.inputs and args.summarize is None:
@@ -1037,6 +1061,17 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
 
 
+def _from_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised from a KeyboardInterrupt, however many times wrapped."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _run(args) -> int:
     try:
         code = int(args.func(args) or 0)
@@ -1059,6 +1094,14 @@ def _run(args) -> int:
         print(f"divroute: error: {in_cli_terms(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        print("divroute: interrupted", file=sys.stderr)
+        return 130
+    except SystemError as exc:
+        # Ctrl-C while compiled code called back into Python (numba boxing a result): numba
+        # reports the KeyboardInterrupt as "returned a result with an exception set", one
+        # SystemError for each call it went through.
+        if not _from_interrupt(exc):
+            raise
         print("divroute: interrupted", file=sys.stderr)
         return 130
     except (OSError, MemoryError) as exc:

@@ -15,6 +15,15 @@ import numpy as np
 
 from .errors import ModelFileError
 
+#: What to do with a file of the other kind, by (kind wanted, kind found).
+_OTHER_KIND = {
+    ("model", "routing-table"): (": a routing table, made by `divroute export`, which routes "
+                                 "from Python: divroute.load_table(path).route(a, b); the "
+                                 "command line takes the model it was exported from"),
+    ("routing-table", "model"): (": a model; divroute.load(path) reads it, and "
+                                 "`divroute export MODEL -o TABLE` makes its routing table"),
+}
+
 
 def output_target(path: str | os.PathLike) -> Path:
     """The file an output named ``path`` is written to: ``path``, or the file a symbolic
@@ -207,7 +216,8 @@ def load_npz(path, kind: str, versions: tuple[int, ...]) -> tuple[dict, dict]:
                              ) from exc
     if not isinstance(header, dict) or header.get("kind") != kind:
         got = header.get("kind") if isinstance(header, dict) else None
-        raise ModelFileError(f"{path}: not a divroute {kind} file (it holds {got!r})")
+        hint = _OTHER_KIND.get((kind, got), "")
+        raise ModelFileError(f"{path}: not a divroute {kind} file (it holds {got!r}){hint}")
     if header.get("version") not in versions:
         raise ModelFileError(
             f"{path}: {kind} file version {header.get('version')!r} is not "

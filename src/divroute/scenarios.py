@@ -119,6 +119,10 @@ def _planner_for(planners: Sequence[Planner], s: Scenario) -> Planner:
     return planners[0]
 
 
+#: The scenarios run_scenarios tries, in order, for its untimed warm-up route.
+WARMUP_TRIES = 5
+
+
 def run_scenarios(
     planner: Planner | Sequence[Planner],
     scenarios: Iterable[Scenario],
@@ -181,7 +185,15 @@ def run_scenarios(
     planner = planners[0]
     prog = as_progress(progress)
     if warmup and scenarios:
-        _route_one(_planner_for(planners, scenarios[0]), scenarios[0], method, divergence)
+        # On a scenario that does the work a query does: the first one may be start == goal
+        # or blocked, which left the first real query paying 13-23 ms of first use, the p95
+        # of a small bucket (a QA sweep).  The first of the next few that routes.
+        real = [x for x in scenarios if x.start != x.goal][:WARMUP_TRIES] or scenarios[:1]
+        for s in real:
+            here = _planner_for(planners, s)
+            if (here.domain.contains(s.start) and here.domain.contains(s.goal)
+                    and _route_one(here, s, method, divergence)["ok"]):
+                break
     rows = []
     with prog.loop(f"routing {len(scenarios)} scenarios ({method})", len(scenarios),
                    unit="query") as advance:

@@ -490,6 +490,15 @@ def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
             warnings.warn(f"{p}:{i + 1}: text after the last scenario is not read ({rest} "
                           f"line{'s' if rest != 1 else ''})", DivrouteWarning, stacklevel=2)
             break
+    zero = [s for s in out if s.optimal == 0 and s.start != s.goal]
+    if zero:
+        # Not an error (the problem itself is well posed), but its length has no ratio, and
+        # a success counted without one hides a broken line (a QA sweep).
+        n = len(zero)
+        what = f"{n} scenarios give" if n != 1 else "1 scenario gives"
+        warnings.warn(f"{p}:{zero[0].line}: {what} optimal length 0 for a start and a goal in "
+                      "different cells (the first here); routed, with no length ratio",
+                      DivrouteWarning, stacklevel=2)
     return out
 
 
