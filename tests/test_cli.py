@@ -5,15 +5,10 @@ import sys
 
 import numpy as np
 import pytest
+from _cli import run
 
 from divroute import cli
 from divroute.analytic import disk_harmonic_measure
-
-
-def run(args, capsys):
-    code = cli.main(args)
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ import argparse
 import json
 
 import pytest
+from _cli import run
 
 import divroute
 from divroute import cli, scenarios
@@ -16,12 +17,6 @@ from divroute.maps.movingai import Scenario, read_scenarios
 from divroute.progress import Progress, as_progress
 
 PLAIN = "type octile\nheight 6\nwidth 10\nmap\n" + "\n".join(["." * 10] * 6) + "\n"
-
-
-def run(args, capsys):
-    code = cli.main(args)
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from _cli import run
 
 from divroute import cli
 from divroute.errors import DivrouteWarning, InvalidDomainError
@@ -32,12 +33,6 @@ map
 @........@
 @@@@@@@@@@
 """
-
-
-def run(args, capsys):
-    code = cli.main(args)
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture
