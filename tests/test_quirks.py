@@ -158,7 +158,7 @@ def test_a_model_must_fit_the_scenarios(plain, tmp_path, capsys):
     wrong = _scen(tmp_path / "wrong.scen", [(1, 1, 8, 4)], size=(12, 6))
     code, _, err = run(["scen", str(model), str(wrong), "--quiet"], capsys)
     assert code == 1
-    assert "line 2 is for a 12x6 map" in err and "built from a 10x6 map" in err
+    assert "wrong.scen:2: the scenario is for a 12x6 map" in err and "built from a 10x6 map" in err
     # A metric map (a ROS map's origin is often negative) is not a model of the grid.
     poly = tmp_path / "room.wkt"
     poly.write_text("POLYGON ((-2 -1, 8 -1, 8 5, -2 5, -2 -1))")

@@ -850,7 +850,7 @@ def cmd_scen(args) -> int:
             raise UsageError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} "
                              f"when building from a .map, not to the model {map_path}")
         planner = load(map_path, prepare=False)
-        _check_model_fits(planner, map_path, scenarios)
+        _check_model_fits(planner, map_path, scenarios, scen_path)
         if args.sites is not None and (planner.graph is not None or args.method != "graph"):
             raise UsageError("--sites builds a routing graph for --method graph on a model "
                              "without one; "
@@ -877,7 +877,7 @@ def cmd_scen(args) -> int:
     return 0
 
 
-def _check_model_fits(planner, path, scenarios) -> None:
+def _check_model_fits(planner, path, scenarios, scen_path="scenarios") -> None:
     """A model meets a scenario file only if it was made from a Moving AI map of the
     scenarios' size (scenarios give map cells): the size it recorded when built from the
     .map, or else its domain lying within that map's grid; otherwise every route would fail,
@@ -886,14 +886,14 @@ def _check_model_fits(planner, path, scenarios) -> None:
     for s in scenarios:
         if size is not None and (s.width, s.height) != tuple(int(v) for v in size):
             raise ParameterError(
-                f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x "
+                f"{scen_path}:{s.line}: the scenario is for a {s.width}x{s.height} map (width x "
                 f"height), but {path} was built from a {size[0]}x{size[1]} map")
         x0, y0, x1, y1 = planner.domain.bounds
         tol = 1e-9 * max(s.width, s.height)
         if size is None and not (x0 >= -tol and y0 >= -tol and x1 <= s.width + tol
                                  and y1 <= s.height + tol):
             raise ParameterError(
-                f"scenario on line {s.line} is for a {s.width}x{s.height} map (width x "
+                f"{scen_path}:{s.line}: the scenario is for a {s.width}x{s.height} map (width x "
                 f"height), but the domain of {path} spans x {x0:g}..{x1:g}, y {y0:g}..{y1:g}: "
                 "not a model of that map (run the .map itself: divroute scen MAP.map SCEN)")
     if size is None and scenarios:
