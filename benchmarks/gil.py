@@ -24,7 +24,18 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-K = int(sys.argv[1]) if len(sys.argv) > 1 else 200_000
+
+def _k(argv) -> int:
+    """The one argument, k; ``--help`` prints the usage (the module's docstring)."""
+    if len(argv) > 1 and argv[1] in ("-h", "--help"):
+        print(__doc__)
+        sys.exit(0)
+    if len(argv) > 1 and not argv[1].isdigit():
+        sys.exit(f"usage: python benchmarks/gil.py [k]  (k: mesh vertices, got {argv[1]!r})")
+    return int(argv[1]) if len(argv) > 1 else 200_000
+
+
+K = _k(sys.argv)
 MODEL = Path(tempfile.gettempdir()) / f"divroute-gil-office{K}.npz"
 RESULTS = Path(__file__).resolve().parent / "results"
 P = None

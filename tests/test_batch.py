@@ -811,7 +811,12 @@ def test_cli_bad_runs_exit_1_in_one_line_with_no_output(index, suite, tmp_path, 
     before = sorted(tmp_path.rglob("*"))
     code = main(argv)
     err = capsys.readouterr().err
-    assert code == 1 and err.count("\n") == 1 and err.startswith("divroute: error: "), err
+    # --resume without --out is a contradictory option: a usage error (exit 2), found first.
+    usage = "resume" in kwargs and "out" not in kwargs
+    want = (2, "divroute scen: usage error: ") if usage else (1, "divroute: error: ")
+    if usage:
+        match = "--resume continues a results file: give it with --out"
+    assert code == want[0] and err.count("\n") == 1 and err.startswith(want[1]), err
     import re
 
     assert re.search(match, err), err

@@ -144,3 +144,18 @@ def test_a_routing_table_where_a_model_is_wanted_says_what_to_do(model, tmp_path
 
 def test_progress_none_is_off():
     assert not as_progress(None).enabled
+
+
+def test_resume_without_out_and_a_table_not_npz_are_refused(model, tmp_path, capsys):
+    code, _, err = run(["scen", str(model.with_name("plain.map")), "--resume"], capsys)
+    assert code == 2 and "--resume continues a results file: give it with --out" in err
+    code, _, err = run(["export", str(model), "-o", str(tmp_path / "t.txt")], capsys)
+    assert code == 1 and "TABLE must end in .npz" in err
+    assert not (tmp_path / "t.txt").exists()
+
+
+def test_the_build_names_the_initial_graph_it_made(tmp_path, capsys):
+    (tmp_path / "p.map").write_text(PLAIN)
+    code, out, _ = run(["build", str(tmp_path / "p.map"), "--vertices", "1500", "--sites",
+                        "12", "-o", str(tmp_path / "p.npz"), "--quiet"], capsys)
+    assert code == 0 and "12 sites, " in out and " Voronoi + " in out

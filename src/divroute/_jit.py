@@ -7,6 +7,7 @@ import contextlib
 import os
 import sys
 import threading
+import time
 
 try:
     import numba
@@ -85,7 +86,57 @@ def _warn_cache(path: str) -> None:
                            DivrouteWarning, "divroute", 0, module="divroute._jit")
 
 
+class _CompileClock:
+    """Seconds each thread spends holding numba's compiler lock: compiling a kernel, or
+    loading its compiled code from the cache, as the first call of a kernel in a process
+    does (10-30 ms each).  numba's event API (``numba:compiler_lock``; its
+    ``numba:compile`` event does not cover cache loads) calls :meth:`on_start` and
+    :meth:`on_end` in the thread that holds the lock; nested holds count once."""
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def on_start(self, event) -> None:
+        local = self._local
+        depth = getattr(local, "depth", 0)
+        local.depth = depth + 1
+        if depth == 0:
+            local.since = time.perf_counter()
+
+    def on_end(self, event) -> None:
+        local = self._local
+        local.depth = getattr(local, "depth", 1) - 1
+        if local.depth == 0:
+            local.total = getattr(local, "total", 0.0) + time.perf_counter() - local.since
+
+    def seconds(self) -> float:
+        return getattr(self._local, "total", 0.0)
+
+
+_CLOCK = _CompileClock()
+
+
+def compile_seconds() -> float:
+    """The seconds the calling thread has spent in numba's compiler so far (compiling, or
+    loading compiled code from the cache): one-off set-up that a route's clock leaves out
+    (:meth:`divroute.planner.Planner.route`).  0 where numba or its event API is missing."""
+    return _CLOCK.seconds()
+
+
+def _listen() -> None:
+    try:
+        from numba.core import event
+
+        listener = type("_Listener", (event.Listener,), {
+            "on_start": lambda self, e: _CLOCK.on_start(e),
+            "on_end": lambda self, e: _CLOCK.on_end(e)})()
+        event.register("numba:compiler_lock", listener)
+    except Exception:  # noqa: BLE001 - an older or newer numba without this API: no clock
+        pass
+
+
 if HAVE_NUMBA:
+    _listen()
     #: Compiled, cached on disk, GIL released.
     njit = _cached_jit(nogil=True)
     #: The same, letting the length-n dot products vectorise by reassociation (2-3x measured);

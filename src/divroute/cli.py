@@ -130,8 +130,8 @@ def _parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="number of reduced coordinates (default: 30, or loops + 20 on maps with more "
-        "than 10 obstacles)",
+        help="number of reduced coordinates (default: 30, or loops + 20 on maps with 10 or "
+        "more obstacles, at most 100; from 100 loops on, small obstacles share coordinates)",
     )
     b.add_argument("--partition", choices=("auto", *RULES), default="auto",
                    help="boundary partition rule (default auto: uniform, or clusters when "
@@ -265,7 +265,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--raw", action="store_true",
                     help="also draw each method's own path (dashed) beside the taut one")
     pl.add_argument("--graph", action="store_true",
-                    help="draw the routing graph (Delaunay black, augmented red); with --to, "
+                    help="draw the routing graph (initial edges black, augmented red); with --to, "
                     "the routing tree of the site nearest the target")
     pl.add_argument("-o", "--output", required=True, metavar="FIG",
                     help="figure file (.png, .svg or .pdf)")
@@ -488,7 +488,8 @@ def cmd_build(args) -> int:
     planner.save(args.output)
     if planner.graph is not None:
         st = planner.graph.stats
-        print(f"routing graph: {st['m']} sites, {st['delaunay_edges']} Delaunay + "
+        initial = "Voronoi" if st.get("initial_graph", "voronoi") == "voronoi" else "Delaunay"
+        print(f"routing graph: {st['m']} sites, {st['delaunay_edges']} {initial} + "
               f"{st['augmented_edges']} augmented edges ({st['geodesic_edges']} geodesic), "
               f"max degree {st['max_degree']}")
     t = planner.timings
@@ -797,6 +798,9 @@ def cmd_export(args) -> int:
     from .planner import load
 
     _check_output_dir(args.output, inputs=(args.model,))
+    if Path(args.output).suffix.lower() != ".npz":
+        raise ParameterError(f"TABLE must end in .npz (a routing table is a numpy archive), "
+                             f"got {args.output}")
     planner = load(args.model, prepare=False)
     path = planner.export_table(args.output)
     g = planner.graph
@@ -816,6 +820,8 @@ def cmd_scen(args) -> int:
                      "water": args.water or "blocked"}
     many = args.resume or any(v is not None for v in (args.scen_dir, args.out, args.workers,
                                                       args.scheduler, args.summarize))
+    if args.resume and args.out is None:
+        raise UsageError("--resume continues a results file: give it with --out")
     if args.summarize is not None and (args.inputs or args.out or args.resume
                                        or args.workers is not None or args.scheduler):
         raise UsageError("--summarize reads a results file: give no MAP, --out, --resume, "

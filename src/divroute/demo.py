@@ -87,7 +87,7 @@ def _write_set(planner, name, out):
                    lambda ax: plot_paths(planner, target, sources, ax, method="descent",
                                          show_raw=True))
     st = planner.graph.stats
-    figure("graph.png", f"greedy routing graph: {st['m']} sites, Delaunay edges black, "
+    figure("graph.png", f"greedy routing graph: {st['m']} sites, geodesic Voronoi edges black, "
            f"{st['augmented_edges']} augmented edges red",
            lambda ax: (plot_domain(planner.domain, ax), plot_graph(planner.graph, ax)))
     figure("tree.png", "routing tree of the red site over its KL field",

@@ -11,6 +11,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from ._jit import compile_seconds
 from ._validate import (
     as_ends,
     as_point,
@@ -70,11 +71,12 @@ MAX_DEFAULT_COORDS = 100
 def default_coords(domain: Domain) -> int:
     """The default number of reduced coordinates for ``domain``.
 
-    Rule: ``min(max(30, loops + 20), 100)`` where loops = 1 + holes.  A domain with up to 10
+    Rule: ``min(max(30, loops + 20), 100)`` where loops = 1 + holes.  A domain with up to 9
     holes gets the paper's 30; a map with dozens of obstacles one coordinate per obstacle
     plus 20 that the loops share in proportion to their lengths (partition rule "uniform"
-    gives each loop a segment of its own); a map with more than 80 obstacles 100, with its
-    small obstacles grouped by proximity (rule "clusters", :mod:`divroute.partition`), so n
+    gives each loop a segment of its own); from 79 holes (80 loops) on, 100.  From 100 holes
+    (101 loops) on, the loops outnumber the coordinates and the small obstacles are grouped by
+    proximity (rule "clusters", :mod:`divroute.partition`, :func:`default_partition`), so n
     stays bounded however many obstacles there are.
     """
     return min(max(DEFAULT_COORDS, len(domain.loops) + EXTRA_COORDS), MAX_DEFAULT_COORDS)
@@ -670,6 +672,7 @@ class Planner:
         polygon = ws.cached(_READY, self._prepare_thread)
         nav = self._engines.peek("navmesh") or self.navmesh()
         ready = time.perf_counter() - t0  # this thread's first query builds its caches
+        c_ready = compile_seconds()
         ends = as_ends(start, goal)
         start, goal = ends[0], ends[1]
         # Finite already (as_ends).  Strictly inside a triangle of the navmesh of the
@@ -684,11 +687,11 @@ class Planner:
         # its standing divergence with every route, whatever the method).
         div = self._div(divergence)
         strategy.check(self, div)
+        c1 = compile_seconds()
         t1 = time.perf_counter()
         strategy.prepare(self, opts, div)
         prepared = time.perf_counter() - t1
-        if prepared > 1e-3:
-            self.timings.setdefault(f"prepare_{method}", prepared)
+        c_prepared = compile_seconds() - c1  # within prepared already
         prepared += ready
         if start[0] == goal[0] and start[1] == goal[1]:
             # Already there: the one-point path, for every method, raw or taut (a method's
@@ -707,7 +710,14 @@ class Planner:
                     self._through_sliver(q, result)
                 if result.reached:
                     self._check_and_pull(nav, result, taut)
-        result.seconds = time.perf_counter() - t0 - prepared
+        # The compiled code a route's steps load on their first call in the process (10-30
+        # ms a kernel: the raw path's check, a method's own search) is set-up too, left out
+        # as the preparation is (a QA sweep: a first raw route took 18.6 ms, the next 0.3).
+        loaded = compile_seconds() - c_ready - c_prepared
+        first_use = prepared - ready + loaded
+        if first_use > 1e-3:
+            self.timings.setdefault(f"prepare_{method}", first_use)
+        result.seconds = time.perf_counter() - t0 - prepared - loaded
         return result
 
     def _through_sliver(self, q, result) -> None:

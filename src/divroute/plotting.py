@@ -232,8 +232,9 @@ CELL_COLOR = "#a6cee3"
 
 
 def plot_graph(graph, ax=None, *, linewidth=0.6, site_size=6, **kwargs):
-    """The routing graph: Delaunay edges black, augmented edges red (geodesic ones along their
-    polylines), sites as dots.  Returns the two LineCollections."""
+    """The routing graph (or a routing table): its initial edges (geodesic Voronoi or
+    Delaunay) black, augmented edges red (geodesic ones along their polylines), sites as
+    dots.  Returns the two LineCollections."""
     from matplotlib.collections import LineCollection
 
     if not all(hasattr(graph, a) for a in ("points", "polylines", "augmented")):
