@@ -86,41 +86,38 @@ def _warn_cache(path: str) -> None:
                            DivrouteWarning, "divroute", 0, module="divroute._jit")
 
 
-class _CompileClock:
+class _CompileTime(threading.local):
     """Seconds each thread spends holding numba's compiler lock: compiling a kernel, or
     loading its compiled code from the cache, as the first call of a kernel in a process
     does (10-30 ms each).  numba's event API (``numba:compiler_lock``; its
-    ``numba:compile`` event does not cover cache loads) calls :meth:`on_start` and
-    :meth:`on_end` in the thread that holds the lock; nested holds count once."""
+    ``numba:compile`` event does not cover cache loads) reports the hold in the thread that
+    holds the lock; nested holds count once.  ``total`` is a plain attribute (class defaults,
+    per-thread values), read in a few tens of nanoseconds by every route."""
 
-    def __init__(self) -> None:
-        self._local = threading.local()
+    total = 0.0
+    depth = 0
+    since = 0.0
 
-    def on_start(self, event) -> None:
-        local = self._local
-        depth = getattr(local, "depth", 0)
-        local.depth = depth + 1
-        if depth == 0:
-            local.since = time.perf_counter()
+    def start(self) -> None:
+        if self.depth == 0:
+            self.since = time.perf_counter()
+        self.depth += 1
 
-    def on_end(self, event) -> None:
-        local = self._local
-        local.depth = getattr(local, "depth", 1) - 1
-        if local.depth == 0:
-            local.total = getattr(local, "total", 0.0) + time.perf_counter() - local.since
-
-    def seconds(self) -> float:
-        return getattr(self._local, "total", 0.0)
+    def end(self) -> None:
+        self.depth -= 1
+        if self.depth == 0:
+            self.total += time.perf_counter() - self.since
 
 
-_CLOCK = _CompileClock()
+#: This thread's seconds in numba's compiler so far (``COMPILE_TIME.total``).
+COMPILE_TIME = _CompileTime()
 
 
 def compile_seconds() -> float:
     """The seconds the calling thread has spent in numba's compiler so far (compiling, or
     loading compiled code from the cache): one-off set-up that a route's clock leaves out
     (:meth:`divroute.planner.Planner.route`).  0 where numba or its event API is missing."""
-    return _CLOCK.seconds()
+    return COMPILE_TIME.total
 
 
 def _listen() -> None:
@@ -128,8 +125,8 @@ def _listen() -> None:
         from numba.core import event
 
         listener = type("_Listener", (event.Listener,), {
-            "on_start": lambda self, e: _CLOCK.on_start(e),
-            "on_end": lambda self, e: _CLOCK.on_end(e)})()
+            "on_start": lambda self, e: COMPILE_TIME.start(),
+            "on_end": lambda self, e: COMPILE_TIME.end()})()
         event.register("numba:compiler_lock", listener)
     except Exception:  # noqa: BLE001 - an older or newer numba without this API: no clock
         pass

@@ -11,7 +11,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from ._jit import compile_seconds
+from ._jit import COMPILE_TIME
 from ._validate import (
     as_ends,
     as_point,
@@ -672,7 +672,7 @@ class Planner:
         polygon = ws.cached(_READY, self._prepare_thread)
         nav = self._engines.peek("navmesh") or self.navmesh()
         ready = time.perf_counter() - t0  # this thread's first query builds its caches
-        c_ready = compile_seconds()
+        c_ready = COMPILE_TIME.total
         ends = as_ends(start, goal)
         start, goal = ends[0], ends[1]
         # Finite already (as_ends).  Strictly inside a triangle of the navmesh of the
@@ -687,11 +687,11 @@ class Planner:
         # its standing divergence with every route, whatever the method).
         div = self._div(divergence)
         strategy.check(self, div)
-        c1 = compile_seconds()
+        c1 = COMPILE_TIME.total
         t1 = time.perf_counter()
         strategy.prepare(self, opts, div)
         prepared = time.perf_counter() - t1
-        c_prepared = compile_seconds() - c1  # within prepared already
+        c_prepared = COMPILE_TIME.total - c1  # within prepared already
         prepared += ready
         if start[0] == goal[0] and start[1] == goal[1]:
             # Already there: the one-point path, for every method, raw or taut (a method's
@@ -713,7 +713,7 @@ class Planner:
         # The compiled code a route's steps load on their first call in the process (10-30
         # ms a kernel: the raw path's check, a method's own search) is set-up too, left out
         # as the preparation is (a QA sweep: a first raw route took 18.6 ms, the next 0.3).
-        loaded = compile_seconds() - c_ready - c_prepared
+        loaded = COMPILE_TIME.total - c_ready - c_prepared
         first_use = prepared - ready + loaded
         if first_use > 1e-3:
             self.timings.setdefault(f"prepare_{method}", first_use)
