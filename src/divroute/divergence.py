@@ -115,13 +115,11 @@ class Divergence:
         return _BUILTIN.get(self.name) == self
 
 
-#: Relative steps of a custom f's derivative (:meth:`Divergence.derivative`), and the step
-#: at x = 0.
+#: Relative steps of a custom f's derivative (:meth:`Divergence.derivative`).
 _COMPLEX_STEP = 1e-8
 _REAL_STEP = 1e-6
 #: The smallest complex step (that of x = 1e-300): below, h loses bits as a subnormal.
 _MIN_COMPLEX_STEP = 1e-308
-_ZERO_STEP = 1e-12
 
 
 def _difference(f, x, rel):
@@ -639,48 +637,24 @@ class FieldEvaluator:
         # (np.matmul releases the GIL), so a buffer kept on self would be overwritten.
         out = np.empty(self.shape[0], dtype=np.float32)
         aw = np.abs(w)
-        if self.div.transform != "square":
-            # One product: weights are scaled by the largest and kept at least the smallest
-            # normal float32, so no positive weight vanishes (KL's log 0 = -inf rows stay
-            # +inf, never NaN).  A weight raised to that floor contributes at most
-            # 1.2e-38 x max|w| x |T| <= 1e-35 max|w|: far below float32 resolution.
-            M = float(aw.max()) or 1.0
-            v = w / M
-            v = np.where(v > 0, np.maximum(v, _F32_TINY), np.where(v < 0, np.minimum(
-                v, -_F32_TINY), 0.0))
-            with _single_threaded_blas():
-                np.matmul(self.T, v.astype(np.float32), out=out)
-            # (M x out) + a in place: the bits of a + M x out, with one k-sized temporary
-            # fewer than the per-call output costs.
-            d = out.astype(np.float64)
-            d *= M
-            d += a
-        else:
-            d = None
-            # chi2's weights 1/y span up to 300 orders of magnitude when the target has
-            # coordinates at the 1e-300 floor, and each term can dominate some row: sum in
-            # groups spanning at most 1e30 (float32 holds 1e-38..3e38), each scaled by its
-            # largest weight and rescaled in float64.  The usual target needs one group.
-            remaining = aw > 0
-            while np.any(remaining):
-                M = float(aw[remaining].max())
-                group = remaining & (aw >= 1e-30 * M)
-                with _single_threaded_blas():
-                    if group.all():
-                        np.matmul(self.T, (w / M).astype(np.float32), out=out)
-                        part = out
-                    else:
-                        part = self.T[:, group] @ (w[group] / M).astype(np.float32)
-                part = part.astype(np.float64)
-                part *= M
-                if d is None:  # a + M x part, as above
-                    d = part
-                    d += a
-                else:
-                    d += part
-                remaining &= ~group
-            if d is None:  # pragma: no cover - y > 0 gives chi2 weights 1 / y > 0
-                d = np.full(self.shape[0], a)
+        # One product: weights are scaled by the largest and kept at least the smallest
+        # normal float32, so no positive weight vanishes (KL's log 0 = -inf rows stay +inf,
+        # never NaN).  A weight raised to that floor contributes at most 1.2e-38 x max|w| x
+        # |T| <= 1e-35 max|w|: far below float32 resolution.  chi2's weights 1 / y span at
+        # most 20 orders of magnitude here (a target below CHI2_SMALL_TARGET went to the
+        # float64 formula above), within float32's range once scaled, so the one product
+        # serves it too.
+        M = float(aw.max()) or 1.0
+        v = w / M
+        v = np.where(v > 0, np.maximum(v, _F32_TINY), np.where(v < 0, np.minimum(
+            v, -_F32_TINY), 0.0))
+        with _single_threaded_blas():
+            np.matmul(self.T, v.astype(np.float32), out=out)
+        # (M x out) + a in place: the bits of a + M x out, with one k-sized temporary fewer
+        # than the per-call output costs.
+        d = out.astype(np.float64)
+        d *= M
+        d += a
         if self.row is not None:
             d += self.row
         # Every divergence (and l2) is >= 0: float32 rounding leaves values near the target

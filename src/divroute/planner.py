@@ -585,11 +585,14 @@ class Planner:
     # -- paths -------------------------------------------------------------------------
     def segment_inside(self, p, q) -> bool:
         """Whether the straight segment pq stays inside the domain (to 1e-9 x diameter)."""
+        ends = []
         for name, point in (("p", p), ("q", q)):
-            if not as_points(point, name)[1]:
+            P, single = as_points(point, name)
+            if not single:
                 raise ParameterError(f"{name} must be an (x, y) point, got shape "
                                      f"{np.shape(point)}")
-        return bool(self.segments_inside(p, q)[0])
+            ends.append(P)
+        return bool(self.segments_inside(*ends)[0])
 
     def segments_inside(self, P, Q) -> NDArray[np.bool_]:
         """Vectorised :meth:`segment_inside` for segments P[i] Q[i] (a point where P[i] ==
@@ -920,8 +923,7 @@ class Planner:
         from .routing import make_site_graph
 
         div = self._div(divergence)
-        if not (isinstance(sites, (int, np.integer)) and not isinstance(sites, bool)):
-            _no_site_choice(sites, method, seed)
+        _no_site_choice(sites, method, seed)  # (a number of sites passes)
         method = "fps" if method is None else method
         seed = self.params.get("seed", 0) if seed is None else check_seed(seed)
         self.graph = make_site_graph(self.mesh, self.domain, self.coordinates, div, sites,

@@ -6,9 +6,7 @@ import sys
 import time
 from contextlib import contextmanager
 
-import numpy as np
-
-from .errors import ParameterError
+from ._validate import check_bool
 
 
 class Progress:
@@ -116,8 +114,4 @@ def as_progress(progress) -> Progress:
     flag of the API: ``1`` or ``"yes"`` is refused; None is off)."""
     if isinstance(progress, Progress):
         return progress
-    if progress is None:
-        return Progress(False)
-    if not isinstance(progress, (bool, np.bool_)):
-        raise ParameterError(f"progress must be a bool, got {progress!r}")
-    return Progress(bool(progress))
+    return Progress(progress is not None and check_bool(progress, "progress"))
